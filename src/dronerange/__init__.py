@@ -1,0 +1,36 @@
+"""dronerange: learning the range of delivery drones by exploration.
+
+The public API: build a world from a map spec, pick a strategy and a belief,
+and simulate::
+
+    >>> from dronerange import load_world, simulate, SimulationSettings
+    >>> world = load_world("grid:n=5,seed=1")
+    >>> result = simulate(world, SimulationSettings(strategy="frontier", requests=20))
+    >>> sorted(result.summary)[:3]
+    ['acceptance_rate', 'belief', 'budget_j']
+"""
+
+from dronerange.belief import BELIEFS, Belief, load_belief, make_belief, save_belief
+from dronerange.configuration import Configuration
+from dronerange.graph import Graph
+from dronerange.maps import World, fingerprint, load_world, normalise_spec, parse_spec
+from dronerange.sim import SimulationResult, SimulationSettings, simulate
+from dronerange.strategies import (
+    STRATEGIES,
+    Decision,
+    PlanningContext,
+    Request,
+    Strategy,
+    StrategyParams,
+    Trip,
+    make_strategy,
+    register_strategy,
+)
+
+__all__ = [
+    "BELIEFS", "STRATEGIES", "Belief", "Configuration", "Decision", "Graph",
+    "PlanningContext", "Request", "SimulationResult", "SimulationSettings", "Strategy",
+    "StrategyParams", "Trip", "World", "fingerprint", "load_belief", "load_world",
+    "make_belief", "make_strategy", "normalise_spec", "parse_spec", "register_strategy",
+    "save_belief", "simulate",
+]

@@ -1,0 +1,333 @@
+"""Learned energy beliefs: buckets, the prior, and the ``paper`` and ``residual`` beliefs.
+
+A belief holds, for each of the 100 buckets and each edge, either a known mean
+(of the measurements in that bucket; variance 0) or a normal belief. Bucket
+vectors are built lazily, only when a decision or an evaluation asks, and cached
+until the next update; an update costs O(measured edges) plus O(edges) once per
+newly flown edge (for the nearest-measurement distance), never buckets x edges.
+
+Regression basis (per metre, so residuals are per metre): with ``d`` the angle
+between the direction the wind blows toward and the edge heading,
+``[1, l, s^2, l s^2, s cos d, l s cos d]``; the prediction is ``L * (features . W)``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.spatial import cKDTree
+
+from dronerange import constants as k
+from dronerange.configuration import Configuration
+from dronerange.errors import BeliefFileError, UnknownNameError
+from dronerange.graph import FloatArray, Graph, IntArray
+
+N_FEATURES = 6
+BELIEF_FORMAT = "dronerange-belief/1"
+
+
+def bucket_of(config: Configuration) -> int:
+    """Index of the nearest bucket: payload-major, then speed, then direction."""
+    p = int(round(config.payload_kg / k.PAYLOAD_MAX_KG * 3))
+    s = int(round(config.wind_speed / k.WIND_SPEED_MAX * 4))
+    d = int(round(config.wind_direction_deg / 72.0)) % 5
+    return (p * 5 + s) * 5 + d
+
+
+def bucket_centre(bucket: int) -> Configuration:
+    """The configuration at the centre of a bucket."""
+    p, rest = divmod(bucket, 25)
+    s, d = divmod(rest, 5)
+    return Configuration(k.BUCKET_PAYLOADS_KG[p], k.BUCKET_WIND_SPEEDS[s],
+                         k.BUCKET_DIRECTIONS_DEG[d])
+
+
+def features(config: Configuration, heading_deg: FloatArray) -> FloatArray:
+    """Per-metre regression features, one row per heading."""
+    toward = np.radians(config.wind_direction_deg + 180.0)
+    cos_d = np.cos(toward - np.radians(heading_deg))
+    l, s = config.payload_kg, config.wind_speed
+    ones = np.ones_like(cos_d)
+    return np.column_stack([ones, l * ones, s * s * ones, l * s * s * ones,
+                            s * cos_d, l * s * cos_d])
+
+
+class Belief(ABC):
+    """Per-bucket normal beliefs over edge energies, learned from measurements."""
+
+    name: ClassVar[str]
+
+    def __init__(self, graph: Graph, rng: np.random.Generator, *,
+                 c1: float = k.C1, c2: float = k.C2_PER_M, ridge: float = k.RIDGE,
+                 min_measurements: int = k.MIN_REGRESSION_MEASUREMENTS,
+                 prior_ratio: FloatArray | None = None) -> None:
+        self.graph = graph
+        self.c1, self.c2, self.ridge, self.min_measurements = c1, c2, ridge, min_measurements
+        e = graph.n_edges
+        if prior_ratio is None:
+            prior_ratio = rng.uniform(*k.PRIOR_RATIO_RANGE, (k.N_BUCKETS, e))
+        self.prior_ratio = np.asarray(prior_ratio, dtype=np.float64).reshape(k.N_BUCKETS, e)
+        self.known_sum = np.zeros((k.N_BUCKETS, e))
+        self.known_count = np.zeros((k.N_BUCKETS, e), dtype=np.int64)
+        self.flown = np.zeros(e, dtype=bool)
+        self.nearest_flown_m = np.full(e, np.inf)
+        self.xtx = np.zeros((N_FEATURES, N_FEATURES))
+        self.xty = np.zeros(N_FEATURES)
+        self.yty = 0.0
+        self.n_measurements = 0
+        self.version = 0
+        self._cache: dict[int, tuple[int, FloatArray, FloatArray]] = {}
+        self._fit_version = -1
+        self._coef = np.zeros(N_FEATURES)
+        self._sigma_per_m = 0.0
+
+    # --- learning ---------------------------------------------------------------
+
+    def update(self, config: Configuration, edges: IntArray | list[int],
+               energy_j: FloatArray | list[float]) -> None:
+        """Learn from one leg flown under ``config``: one energy per edge flown."""
+        edges = np.asarray(edges, dtype=np.int64)
+        energy = np.asarray(energy_j, dtype=np.float64)
+        if edges.shape != energy.shape:
+            raise ValueError("edges and energy_j must have the same length")
+        if not len(edges):
+            return
+        if edges.min() < 0 or edges.max() >= self.graph.n_edges:
+            raise ValueError(f"edge ids must be in [0, {self.graph.n_edges})")
+        if not np.all(np.isfinite(energy)) or np.any(energy < 0):
+            raise ValueError("energies must be finite and non-negative")
+        bucket = bucket_of(config)
+        np.add.at(self.known_sum[bucket], edges, energy)
+        np.add.at(self.known_count[bucket], edges, 1)
+        new = np.unique(edges[~self.flown[edges]])
+        if len(new):
+            self.flown[new] = True
+            g = self.graph
+            dist = np.hypot(g.mid_x[:, None] - g.mid_x[new][None, :],
+                            g.mid_y[:, None] - g.mid_y[new][None, :]).min(axis=1)
+            np.minimum(self.nearest_flown_m, dist, out=self.nearest_flown_m)
+        x = features(config, self.graph.heading_deg[edges])
+        y = energy / self.graph.length_m[edges]
+        self.xtx += x.T @ x
+        self.xty += x.T @ y
+        self.yty += float(y @ y)
+        self.n_measurements += len(edges)
+        self._learn_extra(x, y, edges)
+        self.version += 1
+
+    def _learn_extra(self, x: FloatArray, y: FloatArray, edges: IntArray) -> None:
+        """Hook for subclasses that keep more statistics per measurement."""
+
+    def _fit(self) -> tuple[FloatArray, float]:
+        """Ridge coefficients and RMS residual per metre; O(features^3)."""
+        if self._fit_version != self.version:
+            a = self.xtx + self.ridge * np.eye(N_FEATURES)
+            coef = np.linalg.solve(a, self.xty)
+            rss = self.yty - 2 * coef @ self.xty + coef @ self.xtx @ coef
+            self._coef = coef
+            self._sigma_per_m = float(np.sqrt(max(rss, 0.0) / max(self.n_measurements, 1)))
+            self._fit_version = self.version
+        return self._coef, self._sigma_per_m
+
+    @property
+    def regression_active(self) -> bool:
+        return self.n_measurements >= self.min_measurements
+
+    # --- beliefs ------------------------------------------------------------------
+
+    def moments(self, bucket: int) -> tuple[FloatArray, FloatArray]:
+        """Mean and variance of every edge's energy in ``bucket`` (read-only arrays)."""
+        cached = self._cache.get(bucket)
+        if cached is not None and cached[0] == self.version:
+            return cached[1], cached[2]
+        g = self.graph
+        scale = k.PRIOR_K_J_PER_M * g.length_m
+        mu = self.prior_ratio[bucket] * scale
+        sigma = np.full(g.n_edges, k.PRIOR_SIGMA_FACTOR) * scale
+        if self.regression_active:
+            w = np.minimum(1.0, self.c1 * np.exp(-self.c2 * self.nearest_flown_m))
+            model_mu, model_sigma = self._model(bucket)
+            mu = (1 - w) * mu + w * model_mu
+            sigma = (1 - w) * sigma + w * model_sigma
+        count = self.known_count[bucket]
+        known = count > 0
+        mu = np.where(known, self.known_sum[bucket] / np.maximum(count, 1), mu)
+        var = np.where(known, 0.0, sigma * sigma)
+        mu = np.maximum(mu, k.MIN_WEIGHT_PER_M * g.length_m)
+        mu.setflags(write=False)
+        var.setflags(write=False)
+        self._cache[bucket] = (self.version, mu, var)
+        return mu, var
+
+    def moments_for(self, config: Configuration) -> tuple[FloatArray, FloatArray]:
+        return self.moments(bucket_of(config))
+
+    @abstractmethod
+    def _model(self, bucket: int) -> tuple[FloatArray, FloatArray]:
+        """The learned model's mean and sigma (joules) per edge at the bucket centre."""
+
+    def _regression(self, bucket: int) -> tuple[FloatArray, FloatArray, float]:
+        coef, sigma_per_m = self._fit()
+        per_m = features(bucket_centre(bucket), self.graph.heading_deg) @ coef
+        return per_m, coef, sigma_per_m
+
+    # --- persistence -----------------------------------------------------------------
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Every array needed to restore this belief."""
+        return {
+            "prior_ratio": self.prior_ratio, "known_sum": self.known_sum,
+            "known_count": self.known_count, "flown": self.flown,
+            "nearest_flown_m": self.nearest_flown_m, "xtx": self.xtx, "xty": self.xty,
+            "yty": np.array(self.yty), "n_measurements": np.array(self.n_measurements),
+            "params": np.array([self.c1, self.c2, self.ridge, self.min_measurements]),
+        }
+
+    def _restore(self, state: dict[str, np.ndarray]) -> None:
+        self.known_sum = state["known_sum"].copy()
+        self.known_count = state["known_count"].copy()
+        self.flown = state["flown"].copy()
+        self.nearest_flown_m = state["nearest_flown_m"].copy()
+        self.xtx, self.xty = state["xtx"].copy(), state["xty"].copy()
+        self.yty = float(state["yty"])
+        self.n_measurements = int(state["n_measurements"])
+        self.version += 1
+
+
+class PaperBelief(Belief):
+    """The paper's belief: one global ridge regression blended in near measurements."""
+
+    name = "paper"
+
+    def _model(self, bucket: int) -> tuple[FloatArray, FloatArray]:
+        per_m, _, sigma_per_m = self._regression(bucket)
+        length = self.graph.length_m
+        return per_m * length, sigma_per_m * length
+
+
+class ResidualBelief(Belief):
+    """The paper's regression plus a spatially smoothed residual of nearby flown edges.
+
+    For every flown edge it keeps the sums of its per-metre targets and features,
+    so its mean residual under the *current* regression costs O(features) to
+    compute and a refit never replays measurements. The residual field at an edge
+    is a Gaussian-kernel mean (bandwidth ``RESIDUAL_BANDWIDTH_M``) of flown edges'
+    residuals, shrunk toward zero by one pseudo-observation; so a sheltered
+    street teaches its neighbours. The residual pools all configurations of an
+    edge: shelter acts on the wind term, so this is an approximation.
+    """
+
+    name = "residual"
+
+    def __init__(self, graph: Graph, rng: np.random.Generator, **params: object) -> None:
+        super().__init__(graph, rng, **params)  # type: ignore[arg-type]
+        self.res_y = np.zeros(graph.n_edges)
+        self.res_x = np.zeros((graph.n_edges, N_FEATURES))
+        self.res_n = np.zeros(graph.n_edges)
+        self._kernel_key = -1
+        self._kernel: csr_matrix | None = None
+        self._field_version = -1
+        self._field = np.zeros(graph.n_edges)
+
+    def _learn_extra(self, x: FloatArray, y: FloatArray, edges: IntArray) -> None:
+        np.add.at(self.res_y, edges, y)
+        np.add.at(self.res_x, edges, x)
+        np.add.at(self.res_n, edges, 1.0)
+
+    def _kernel_matrix(self) -> tuple[csr_matrix, IntArray]:
+        flown = np.flatnonzero(self.flown)
+        if self._kernel_key != len(flown) or self._kernel is None:
+            g = self.graph
+            mids = np.column_stack([g.mid_x, g.mid_y])
+            pairs = cKDTree(mids).sparse_distance_matrix(
+                cKDTree(mids[flown]), k.RESIDUAL_CUTOFF_M, output_type="coo_matrix")
+            weight = np.exp(-0.5 * (pairs.data / k.RESIDUAL_BANDWIDTH_M) ** 2)
+            # sparse_distance_matrix omits zero distances: add each flown edge to itself.
+            rows = np.concatenate([pairs.row, flown])
+            cols = np.concatenate([pairs.col, np.arange(len(flown))])
+            vals = np.concatenate([weight, np.ones(len(flown))])
+            self._kernel = csr_matrix((vals, (rows, cols)), shape=(g.n_edges, len(flown)))
+            self._kernel_key = len(flown)
+        return self._kernel, flown
+
+    def residual_field(self) -> FloatArray:
+        """Smoothed mean residual per metre at every edge under the current fit."""
+        if self._field_version != self.version:
+            coef, _ = self._fit()
+            kernel, flown = self._kernel_matrix()
+            resid = (self.res_y[flown] - self.res_x[flown] @ coef) / self.res_n[flown]
+            self._field = (kernel @ resid) / (kernel @ np.ones(len(flown)) + 1.0)
+            self._field_version = self.version
+        return self._field
+
+    def _model(self, bucket: int) -> tuple[FloatArray, FloatArray]:
+        per_m, _, sigma_per_m = self._regression(bucket)
+        length = self.graph.length_m
+        return (per_m + self.residual_field()) * length, sigma_per_m * length
+
+    def state(self) -> dict[str, np.ndarray]:
+        return {**super().state(), "res_y": self.res_y, "res_x": self.res_x,
+                "res_n": self.res_n}
+
+    def _restore(self, state: dict[str, np.ndarray]) -> None:
+        super()._restore(state)
+        self.res_y, self.res_x = state["res_y"].copy(), state["res_x"].copy()
+        self.res_n = state["res_n"].copy()
+
+
+BELIEFS: dict[str, type[Belief]] = {"paper": PaperBelief, "residual": ResidualBelief}
+
+
+def belief_class(name: str) -> type[Belief]:
+    try:
+        return BELIEFS[name]
+    except KeyError:
+        raise UnknownNameError(
+            f"unknown belief {name!r}; known beliefs: {', '.join(sorted(BELIEFS))}"
+        ) from None
+
+
+def make_belief(name: str, graph: Graph, rng: np.random.Generator, **params: object
+                ) -> Belief:
+    """A fresh belief of the registered ``name`` with its prior drawn from ``rng``."""
+    return belief_class(name)(graph, rng, **params)  # type: ignore[arg-type]
+
+
+def save_belief(belief: Belief, path: str | Path, *, map_fingerprint: str, spec: str) -> None:
+    """Write a belief as ``.npz`` (format documented in docs/belief-format.md)."""
+    meta = {"format": BELIEF_FORMAT, "belief": belief.name,
+            "map_fingerprint": map_fingerprint, "map_spec": spec}
+    arrays = {f"meta_{key}": np.array(value) for key, value in meta.items()}
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays, **belief.state())
+
+
+def load_belief(path: str | Path, graph: Graph, *, map_fingerprint: str | None = None
+                ) -> Belief:
+    """Read a belief written by :func:`save_belief`, checking it fits ``graph``."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            state = {key: data[key] for key in data.files}
+    except (OSError, ValueError) as exc:
+        raise BeliefFileError(f"{path}: not a readable belief file ({exc})") from None
+    if str(state.get("meta_format", "")) != BELIEF_FORMAT:
+        raise BeliefFileError(f"{path}: not a {BELIEF_FORMAT} file")
+    if map_fingerprint is not None and str(state["meta_map_fingerprint"]) != map_fingerprint:
+        raise BeliefFileError(
+            f"{path}: belief was learned on map {state['meta_map_spec']} "
+            f"(fingerprint {state['meta_map_fingerprint']}), not this map"
+        )
+    if state["flown"].shape != (graph.n_edges,):
+        raise BeliefFileError(f"{path}: belief has {state['flown'].shape[0]} edges, "
+                              f"the map has {graph.n_edges}")
+    c1, c2, ridge, min_n = state["params"]
+    cls = belief_class(str(state["meta_belief"]))
+    belief = cls(graph, np.random.default_rng(0), c1=float(c1), c2=float(c2),
+                 ridge=float(ridge), min_measurements=int(min_n),
+                 prior_ratio=state["prior_ratio"])
+    belief._restore(state)
+    return belief

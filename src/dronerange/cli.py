@@ -1,0 +1,226 @@
+"""The ``dronerange`` command line: one app, subcommands registered by subsystems.
+
+Bad input raises a :class:`~dronerange.errors.DroneRangeError`; :func:`main`
+turns it into a one-line ``error: ...`` on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from dronerange import constants as k
+from dronerange.configuration import Configuration
+from dronerange.errors import DroneRangeError, ParameterError
+
+app = typer.Typer(
+    help="Learn the range of delivery drones by exploration (simulate, plan, serve).",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+# Subsystems add their commands through ``register(app)`` in these modules.
+COMMAND_MODULES = (
+    "dronerange.mapview",
+    "dronerange.experiments.commands",
+    "dronerange.service.commands",
+)
+
+MapOption = Annotated[str, typer.Option("--map", help="Map spec, e.g. random:n=200,seed=3, "
+                                                     "grid:n=15, city:berlin.")]
+
+
+@contextmanager
+def progress_bar(total: int, description: str) -> Iterator[Callable[[int], None]]:
+    """A rich progress bar on a terminal (stderr); silent otherwise."""
+    if not sys.stderr.isatty():
+        yield lambda _n: None
+        return
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=_stderr_console()) as bar:
+        task = bar.add_task(description, total=total)
+        yield lambda n: bar.advance(task, n)
+
+
+def _stderr_console() -> Any:
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def config_from_options(payload_kg: float, wind_speed: float, wind_dir_deg: float
+                        ) -> Configuration:
+    return Configuration(payload_kg, wind_speed, wind_dir_deg)
+
+
+@app.command()
+def simulate(
+    map_spec: MapOption = "random:seed=1",
+    strategy: Annotated[str, typer.Option(help="shortest-path, frontier, optimal, random")
+                        ] = "frontier",
+    belief: Annotated[str, typer.Option(help="paper or residual")] = "paper",
+    requests: Annotated[int, typer.Option(help="Number of delivery requests.")] = 1000,
+    seed: Annotated[int, typer.Option(help="Run seed (the map's seed is in the spec).")] = 0,
+    alpha: Annotated[float, typer.Option(help="Virtual budget increase (0.1 = +10%).")
+                     ] = k.ALPHA,
+    beta: Annotated[float, typer.Option(help="Frontier-expansion probability.")] = k.BETA,
+    phi: Annotated[float, typer.Option(help="Success-probability threshold.")] = k.PHI,
+    eval_every: Annotated[int, typer.Option(
+        help="0: evaluate after every request at its configuration; N: every N requests "
+             "on a fixed panel.")] = 0,
+    out: Annotated[Path | None, typer.Option(help="Write result rows (.csv or .parquet).")
+                   ] = None,
+    plot: Annotated[Path | None, typer.Option(help="Write a PNG of the learning curves.")
+                    ] = None,
+    save_belief: Annotated[Path | None, typer.Option(
+        help="Write the final belief (.npz, docs/belief-format.md).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Run one seeded simulation and print its summary."""
+    from dronerange.belief import save_belief as write_belief
+    from dronerange.maps import load_world
+    from dronerange.sim import SimulationSettings
+    from dronerange.sim import simulate as run
+
+    if out is not None and out.suffix not in (".csv", ".parquet"):
+        raise ParameterError(f"--out must end in .csv or .parquet, got {out}")
+    settings = SimulationSettings(strategy=strategy, belief=belief, requests=requests,
+                                  seed=seed, alpha=alpha, beta=beta, phi=phi,
+                                  eval_every=eval_every)
+    from dronerange.strategies import make_strategy
+
+    chosen = make_strategy(strategy)
+    world = load_world(map_spec)
+    with progress_bar(requests, f"{strategy} on {map_spec}") as advance:
+        result = run(world, settings, strategy=chosen, progress=advance)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if out.suffix == ".csv":
+            result.rows.to_csv(out, index=False)
+        else:
+            result.rows.to_parquet(out, index=False)
+    if plot is not None:
+        from dronerange.plots import plot_run
+
+        plot_run(result.rows, result.summary, plot)
+    if save_belief is not None:
+        write_belief(result.belief, save_belief, map_fingerprint=world.fingerprint,
+                     spec=world.spec)
+    if as_json:
+        typer.echo(json.dumps(result.summary))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{strategy} / {belief} on {world.spec} (seed {seed})")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key, value in result.summary.items():
+        table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
+    Console().print(table)
+    for path in (out, plot, save_belief):
+        if path is not None:
+            typer.echo(f"wrote {path}")
+
+
+def layout(world: Any, config: Configuration) -> dict[str, Any]:
+    """The node/edge layout shared by ``reachable --json`` and the service's ``/map``."""
+    from dronerange.planning import truly_reachable
+
+    g = world.graph
+    loaded = world.true_energy(config)
+    empty = world.true_energy(config.empty())
+    mask, _, _ = truly_reachable(world.kernel, loaded, empty, world.budget_j)
+    nodes = [{"id": i, "x": float(g.x[i]), "y": float(g.y[i])} for i in range(g.n_nodes)]
+    if g.osm_id is not None:
+        for node, osm in zip(nodes, g.osm_id, strict=True):
+            node["osm_id"] = int(osm)
+    edges = [
+        {"id": e, "u": int(g.tail[e]), "v": int(g.head[e]), "length_m": float(g.length_m[e]),
+         "heading_deg": float(g.heading_deg[e]), "energy_loaded_j": float(loaded[e]),
+         "energy_empty_j": float(empty[e])}
+        for e in range(g.n_edges)
+    ]
+    return {"map": world.spec, "budget_j": world.budget_j, "base": g.base,
+            "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
+            "wind_direction_deg": config.wind_direction_deg, "nodes": nodes, "edges": edges,
+            "reachable": [int(v) for v in np.flatnonzero(mask)]}
+
+
+@app.command()
+def reachable(
+    map_spec: MapOption = "random:seed=1",
+    payload_kg: Annotated[float, typer.Option(help="Payload in kg, [0, 1].")] = 0.0,
+    wind_speed: Annotated[float, typer.Option(help="Wind speed in m/s, [0, 10].")] = 0.0,
+    wind_dir_deg: Annotated[float, typer.Option(
+        help="Direction the wind blows from, degrees clockwise from north.")] = 0.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the full layout as JSON.")
+                       ] = False,
+) -> None:
+    """The truly reachable set at one configuration, with the energies behind it."""
+    from dronerange.maps import load_world
+
+    config = config_from_options(payload_kg, wind_speed, wind_dir_deg)
+    world = load_world(map_spec)
+    data = layout(world, config)
+    if as_json:
+        typer.echo(json.dumps(data))
+        return
+    n_dest = world.graph.n_nodes - 1
+    typer.echo(f"map {world.spec}: {world.graph.n_nodes} nodes, {world.graph.n_edges} edges, "
+               f"base {world.graph.base}, budget {world.budget_j:.0f} J")
+    typer.echo(f"truly reachable at payload {config.payload_kg} kg, wind {config.wind_speed} "
+               f"m/s from {config.wind_direction_deg} deg: {len(data['reachable'])} of "
+               f"{n_dest} destinations")
+
+
+def _register_subsystems() -> None:
+    for module in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name is not None and module.startswith(exc.name):
+                continue
+            raise
+        mod.register(app)
+
+
+_register_subsystems()
+
+
+def main() -> None:
+    """Console entry point: one-line errors with exit code 2, never a traceback."""
+    try:
+        app(standalone_mode=False)
+    except DroneRangeError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise SystemExit(2) from None
+    except (typer.Exit, SystemExit) as exc:
+        code = getattr(exc, "exit_code", getattr(exc, "code", 0))
+        raise SystemExit(code) from None
+    except Exception as exc:  # click usage errors
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            raise SystemExit(exc.exit_code) from None
+        if isinstance(exc, click.exceptions.Abort):
+            raise SystemExit(1) from None
+        raise
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,31 @@
+"""Specific exception types; every message says what to fix."""
+
+from __future__ import annotations
+
+
+class DroneRangeError(ValueError):
+    """Base of every error the library raises on bad input."""
+
+
+class MapSpecError(DroneRangeError):
+    """A map spec names an unknown kind or key, or a value out of range."""
+
+
+class MapDataError(DroneRangeError):
+    """A map file is missing, malformed, or leaves too few nodes after cleaning."""
+
+
+class ConfigurationError(DroneRangeError):
+    """A payload, wind speed or wind direction is NaN or outside the box."""
+
+
+class ParameterError(DroneRangeError):
+    """A strategy parameter (phi, alpha, beta, ...) is out of range."""
+
+
+class UnknownNameError(DroneRangeError):
+    """A strategy or belief name is not in its registry."""
+
+
+class BeliefFileError(DroneRangeError):
+    """A saved belief file cannot be read or belongs to another map."""

@@ -1,0 +1,69 @@
+"""Metrics at a configuration: recall, precision and edge coverage (DESIGN §6)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dronerange import constants as k
+from dronerange.belief import Belief
+from dronerange.configuration import Configuration
+from dronerange.maps import World
+from dronerange.planning import optimal_edges, probabilistic_reachable, truly_reachable
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The truly reachable set and the optimal-walk edges at one configuration."""
+
+    reachable: np.ndarray
+    optimal_edges: np.ndarray
+
+
+@dataclass(frozen=True)
+class Metrics:
+    recall: float
+    precision: float
+    edge_coverage: float
+
+
+def truth_at(world: World, config: Configuration) -> Truth:
+    loaded = world.true_energy(config)
+    empty = world.true_energy(config.empty())
+    mask, out, back = truly_reachable(world.kernel, loaded, empty, world.budget_j)
+    edges = optimal_edges(world.kernel, loaded, empty, mask, out, back, k.TIE_RTOL)
+    return Truth(mask, edges)
+
+
+def learned_reachable(world: World, belief: Belief, config: Configuration, phi: float
+                      ) -> np.ndarray:
+    """The probabilistic reachable set ``D^t`` (alpha = 0) as a node mask."""
+    lm, lv = belief.moments_for(config)
+    em, ev = belief.moments_for(config.empty())
+    out = world.kernel.tree(lm, lv, outbound=True)
+    back = world.kernel.tree(em, ev, outbound=False)
+    return probabilistic_reachable(out, back, world.budget_j, phi)
+
+
+def frontier_set(world: World, learned: np.ndarray) -> np.ndarray:
+    """Nodes of ``D^t`` with a neighbour (either direction) outside ``D^t``."""
+    g = world.graph
+    outside = ~learned
+    outside[g.base] = False  # the base counts as inside its own coverage
+    touches = np.zeros(g.n_nodes, dtype=bool)
+    np.logical_or.at(touches, g.tail, outside[g.head])
+    np.logical_or.at(touches, g.head, outside[g.tail])
+    return learned & touches
+
+
+def score(truth: Truth, learned: np.ndarray, flown: np.ndarray) -> Metrics:
+    """Recall, precision and edge coverage of a learned set against the truth."""
+    hit = int((learned & truth.reachable).sum())
+    n_true, n_learned = int(truth.reachable.sum()), int(learned.sum())
+    n_opt = int(truth.optimal_edges.sum())
+    return Metrics(
+        recall=hit / n_true if n_true else 1.0,
+        precision=hit / n_learned if n_learned else 1.0,
+        edge_coverage=int((truth.optimal_edges & flown).sum()) / n_opt if n_opt else 1.0,
+    )

@@ -1,0 +1,188 @@
+"""The flight graph: an immutable directed graph on arrays (DESIGN §3).
+
+Edges are stored in CSR order (sorted by tail, then head), so an edge id is its
+position in the CSR arrays and a weight vector indexed by edge id can be handed
+to scipy's csgraph without reordering.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from dronerange.errors import MapDataError
+
+MIN_NODES = 10
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class CleaningReport:
+    """What building the graph dropped, so callers can report it."""
+
+    self_loops: int = 0
+    parallel_edges: int = 0
+    dropped_nodes: int = 0
+    dropped_edges: int = 0
+
+    def describe(self) -> str:
+        return (
+            f"dropped {self.dropped_nodes} nodes and {self.dropped_edges} edges outside the "
+            f"largest strongly connected component; merged {self.parallel_edges} parallel "
+            f"edges; removed {self.self_loops} self-loops"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Graph:
+    """Directed, strongly connected flight graph; positions in metres (x east, y north)."""
+
+    x: FloatArray
+    y: FloatArray
+    tail: IntArray
+    head: IntArray
+    length_m: FloatArray
+    base: int
+    osm_id: IntArray | None = None
+    report: CleaningReport = field(default_factory=CleaningReport)
+    heading_deg: FloatArray = field(init=False)
+    mid_x: FloatArray = field(init=False)
+    mid_y: FloatArray = field(init=False)
+    indptr: IntArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        dx = self.x[self.head] - self.x[self.tail]
+        dy = self.y[self.head] - self.y[self.tail]
+        object.__setattr__(self, "heading_deg", np.degrees(np.arctan2(dx, dy)) % 360.0)
+        object.__setattr__(self, "mid_x", (self.x[self.tail] + self.x[self.head]) / 2)
+        object.__setattr__(self, "mid_y", (self.y[self.tail] + self.y[self.head]) / 2)
+        indptr = np.zeros(self.n_nodes + 1, dtype=np.int64)
+        np.add.at(indptr, self.tail + 1, 1)
+        object.__setattr__(self, "indptr", np.cumsum(indptr))
+        for array in (self.x, self.y, self.tail, self.head, self.length_m, self.heading_deg,
+                      self.mid_x, self.mid_y, self.indptr):
+            array.setflags(write=False)
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.x.shape[0])
+
+    @property
+    def n_edges(self) -> int:
+        return int(self.tail.shape[0])
+
+    @property
+    def destinations(self) -> IntArray:
+        """Every node but the base."""
+        nodes = np.arange(self.n_nodes)
+        return nodes[nodes != self.base]
+
+    def edge_ids(self, tails: IntArray | list[int], heads: IntArray | list[int]) -> IntArray:
+        """Edge ids of (tail, head) pairs; raises KeyError for a pair that is no edge."""
+        t = np.asarray(tails, dtype=np.int64)
+        h = np.asarray(heads, dtype=np.int64)
+        keys = self.tail * self.n_nodes + self.head
+        wanted = t * self.n_nodes + h
+        pos = np.searchsorted(keys, wanted)
+        pos = np.minimum(pos, len(keys) - 1)
+        if not np.all(keys[pos] == wanted):
+            bad = int(np.flatnonzero(keys[pos] != wanted)[0])
+            raise KeyError(f"no edge {int(t[bad])} -> {int(h[bad])}")
+        return pos
+
+    def successors(self, node: int) -> IntArray:
+        return self.head[self.indptr[node]: self.indptr[node + 1]]
+
+    def predecessors(self, node: int) -> IntArray:
+        return self.tail[self.head == node]
+
+    def csr(self, weights: FloatArray | None = None) -> csr_matrix:
+        """A CSR matrix of this graph with ``weights`` (edge lengths by default)."""
+        data = self.length_m if weights is None else weights
+        return csr_matrix(
+            (np.array(data, dtype=np.float64), self.head.copy(), self.indptr.copy()),
+            shape=(self.n_nodes, self.n_nodes),
+        )
+
+    @classmethod
+    def from_edges(
+        cls,
+        x: FloatArray,
+        y: FloatArray,
+        tail: IntArray,
+        head: IntArray,
+        *,
+        length_m: FloatArray | None = None,
+        osm_id: IntArray | None = None,
+        min_length_m: float = 0.1,
+        source: str = "graph",
+    ) -> Graph:
+        """Clean raw edges into a Graph.
+
+        Drops self-loops, merges parallel edges (keeping the shortest), raises
+        lengths below ``min_length_m`` to it (zero-length edges would make free
+        flights), keeps the largest strongly connected component, relabels nodes
+        ``0..n-1`` and puts the base at the node nearest the centre of the area.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        tail = np.asarray(tail, dtype=np.int64)
+        head = np.asarray(head, dtype=np.int64)
+        if length_m is None:
+            length = np.hypot(x[head] - x[tail], y[head] - y[tail])
+        else:
+            length = np.asarray(length_m, dtype=np.float64)
+        if not np.all(np.isfinite(length)) or not np.all(np.isfinite(x)) or not np.all(
+            np.isfinite(y)
+        ):
+            raise MapDataError(f"{source}: coordinates and lengths must be finite")
+        loops = tail == head
+        tail, head, length = tail[~loops], head[~loops], length[~loops]
+        length = np.maximum(length, min_length_m)
+        n = len(x)
+        order = np.lexsort((length, head, tail))
+        tail, head, length = tail[order], head[order], length[order]
+        keys = tail * n + head
+        first = np.ones(len(keys), dtype=bool)
+        first[1:] = keys[1:] != keys[:-1]
+        parallel = int((~first).sum())
+        tail, head, length = tail[first], head[first], length[first]
+
+        matrix = csr_matrix((np.ones(len(tail)), (tail, head)), shape=(n, n))
+        _, labels = connected_components(matrix, directed=True, connection="strong")
+        counts = np.bincount(labels)
+        keep = labels == int(np.argmax(counts)) if len(counts) else np.zeros(n, dtype=bool)
+        kept_nodes = int(keep.sum())
+        if kept_nodes < MIN_NODES:
+            raise MapDataError(
+                f"{source}: only {kept_nodes} nodes remain in the largest strongly connected "
+                f"component; at least {MIN_NODES} are needed"
+            )
+        new_id = np.full(n, -1, dtype=np.int64)
+        new_id[keep] = np.arange(kept_nodes)
+        edge_keep = keep[tail] & keep[head]
+        report = CleaningReport(
+            self_loops=int(loops.sum()),
+            parallel_edges=parallel,
+            dropped_nodes=n - kept_nodes,
+            dropped_edges=int((~edge_keep).sum()),
+        )
+        nx, ny = x[keep], y[keep]
+        cx = (nx.min() + nx.max()) / 2
+        cy = (ny.min() + ny.max()) / 2
+        base = int(np.argmin(np.hypot(nx - cx, ny - cy)))
+        return cls(
+            x=nx,
+            y=ny,
+            tail=new_id[tail[edge_keep]],
+            head=new_id[head[edge_keep]],
+            length_m=length[edge_keep],
+            base=base,
+            osm_id=None if osm_id is None else np.asarray(osm_id, dtype=np.int64)[keep],
+            report=report,
+        )

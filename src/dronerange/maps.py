@@ -1,0 +1,246 @@
+"""Map specs (``kind:key=value,...``), the built-in generators, and the World.
+
+A spec names one world: its ``seed`` fixes geometry, buildings (shelter) and
+the configuration panel that calibrates the budget. Other modules add kinds
+with :func:`register_map_kind` (the OSM loaders do), so the core never imports
+them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from dronerange import constants as k
+from dronerange.configuration import Configuration, random_configurations
+from dronerange.errors import MapSpecError
+from dronerange.graph import FloatArray, Graph
+from dronerange.physics import edge_energy, place_shelter
+from dronerange.planning import TreeKernel
+
+
+@dataclass(frozen=True)
+class MapKind:
+    """How to build one kind of map: typed defaults and a builder.
+
+    ``build(params, rng)`` returns a Graph; ``rng`` is the geometry stream.
+    ``shorthand`` names the key that ``kind:VALUE`` (no ``=``) sets.
+    """
+
+    defaults: dict[str, Any]
+    build: Callable[[dict[str, Any], np.random.Generator], Graph]
+    shorthand: str | None = None
+    help: str = ""
+
+
+_KINDS: dict[str, MapKind] = {}
+
+
+def register_map_kind(name: str, kind: MapKind) -> None:
+    _KINDS[name] = kind
+
+
+def map_kinds() -> dict[str, MapKind]:
+    _load_plugins()
+    return dict(_KINDS)
+
+
+def _load_plugins() -> None:
+    """Import optional map kinds (OSM, cities) if their module is present."""
+    import importlib
+
+    for module in ("dronerange.osm",):
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+
+
+def _convert(kind: str, key: str, raw: str, default: Any) -> Any:
+    try:
+        if isinstance(default, bool):
+            if raw.lower() in ("1", "true", "yes"):
+                return True
+            if raw.lower() in ("0", "false", "no"):
+                return False
+            raise ValueError(raw)
+        if isinstance(default, int):
+            return int(raw)
+        if isinstance(default, float):
+            value = float(raw)
+            if not np.isfinite(value):
+                raise ValueError(raw)
+            return value
+    except ValueError:
+        raise MapSpecError(
+            f"map spec {kind}: {key}={raw!r} is not a valid {type(default).__name__}"
+        ) from None
+    return raw
+
+
+def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """Split a spec into its kind and typed parameters, defaults filled in.
+
+    >>> parse_spec("grid:n=4")
+    ('grid', {'n': 4, 'spacing': 100.0, 'seed': 0})
+    """
+    kinds = map_kinds()
+    kind, _, rest = spec.strip().partition(":")
+    if kind not in kinds:
+        raise MapSpecError(
+            f"unknown map kind {kind!r} in {spec!r}; known kinds: {', '.join(sorted(kinds))}"
+        )
+    mk = kinds[kind]
+    params = dict(mk.defaults)
+    rest = rest.strip()
+    if rest and "=" not in rest.split(",")[0] and mk.shorthand:
+        first, _, rest = rest.partition(",")
+        params[mk.shorthand] = first
+    for item in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, raw = item.partition("=")
+        key = key.strip()
+        if not eq:
+            raise MapSpecError(f"map spec {spec!r}: expected key=value, got {item!r}")
+        if key not in mk.defaults:
+            raise MapSpecError(
+                f"unknown key {key!r} for map kind {kind!r}; known keys: "
+                f"{', '.join(sorted(mk.defaults))}"
+            )
+        params[key] = _convert(kind, key, raw.strip(), mk.defaults[key])
+    return kind, params
+
+
+def normalise_spec(spec: str) -> str:
+    """The canonical form: kind, keys sorted, defaults filled in."""
+    kind, params = parse_spec(spec)
+    return kind + ":" + ",".join(f"{key}={params[key]}" for key in sorted(params))
+
+
+def fingerprint(spec: str) -> str:
+    """A hash of the spec's normalised form (DESIGN §3)."""
+    return hashlib.sha256(normalise_spec(spec).encode()).hexdigest()[:16]
+
+
+# --- generators -------------------------------------------------------------------
+
+
+def _positive(kind: str, params: dict[str, Any], *keys: str) -> None:
+    for key in keys:
+        if params[key] <= 0:
+            raise MapSpecError(f"map spec {kind}: {key} must be positive, got {params[key]}")
+
+
+def build_random(params: dict[str, Any], rng: np.random.Generator) -> Graph:
+    """``n`` uniform points in a ``size`` square, each joined both ways to its ``k`` nearest."""
+    _positive("random", params, "n", "k", "size")
+    n, nearest, size = params["n"], params["k"], params["size"]
+    if nearest >= n:
+        raise MapSpecError(f"map spec random: k={nearest} must be below n={n}")
+    pts = rng.uniform(0.0, size, (n, 2))
+    _, idx = cKDTree(pts).query(pts, k=nearest + 1)
+    a = np.repeat(np.arange(n), nearest)
+    b = idx[:, 1:].ravel()
+    # Joining both ways makes mutual neighbours appear twice: keep one copy.
+    pairs = np.unique(np.column_stack([np.concatenate([a, b]), np.concatenate([b, a])]), axis=0)
+    return Graph.from_edges(pts[:, 0], pts[:, 1], pairs[:, 0], pairs[:, 1],
+                            source="random map")
+
+
+def build_grid(params: dict[str, Any], rng: np.random.Generator) -> Graph:
+    """An ``n`` x ``n`` lattice with ``spacing`` metre edges in both directions."""
+    _positive("grid", params, "n", "spacing")
+    n, spacing = params["n"], params["spacing"]
+    ij = np.arange(n * n)
+    x = (ij % n) * spacing
+    y = (ij // n) * spacing
+    right = ij[(ij % n) < n - 1]
+    up = ij[ij < n * (n - 1)]
+    a = np.concatenate([right, up])
+    b = np.concatenate([right + 1, up + n])
+    return Graph.from_edges(x.astype(float), y.astype(float), np.concatenate([a, b]),
+                            np.concatenate([b, a]), source="grid map")
+
+
+register_map_kind("random", MapKind({"n": 200, "k": 5, "size": 1000.0, "seed": 0},
+                                    build_random, help="random geometric graph"))
+register_map_kind("grid", MapKind({"n": 15, "spacing": 100.0, "seed": 0}, build_grid,
+                                  help="square lattice"))
+
+
+# --- the world ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """One map: its graph, hidden shelter, budget and the kernel shared by all planning."""
+
+    spec: str
+    seed: int
+    graph: Graph
+    shelter: FloatArray
+    budget_j: float
+    kernel: TreeKernel = field(repr=False)
+
+    @property
+    def fingerprint(self) -> str:
+        return hashlib.sha256(self.spec.encode()).hexdigest()[:16]
+
+    def true_energy(self, config: Configuration) -> FloatArray:
+        """Ground-truth joules per edge under ``config`` (hidden from learners)."""
+        return edge_energy(self.graph, self.shelter, config)
+
+
+def map_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator,
+                                     np.random.Generator]:
+    """The geometry, buildings and budget-panel streams of a map seed."""
+    geometry, buildings, panel = np.random.SeedSequence([seed, 0xD20]).spawn(3)
+    return (np.random.default_rng(geometry), np.random.default_rng(buildings),
+            np.random.default_rng(panel))
+
+
+def calibrate_budget(graph: Graph, kernel: TreeKernel, shelter: FloatArray,
+                     rng: np.random.Generator) -> float:
+    """``B`` making ``BUDGET_REACHABLE_SHARE`` of destinations truly reachable on average.
+
+    Over a panel of configurations the mean reachable share at ``B`` is the
+    share of pooled (configuration, destination) trip costs ``<= B``, so ``B``
+    is that pooled quantile.
+    """
+    costs = []
+    dest = graph.destinations
+    for config in random_configurations(rng, k.BUDGET_PANEL_SIZE):
+        out, _ = kernel.distances(edge_energy(graph, shelter, config), outbound=True)
+        back, _ = kernel.distances(edge_energy(graph, shelter, config.empty()), outbound=False)
+        costs.append((out + back)[dest])
+    pooled = np.sort(np.concatenate(costs))
+    index = int(np.ceil(k.BUDGET_REACHABLE_SHARE * len(pooled))) - 1
+    return float(pooled[max(index, 0)])
+
+
+def world_from_graph(spec: str, seed: int, graph: Graph,
+                     buildings: np.random.Generator, panel: np.random.Generator) -> World:
+    kernel = TreeKernel(graph)
+    shelter = place_shelter(graph, buildings)
+    budget = calibrate_budget(graph, kernel, shelter, panel)
+    return World(spec=spec, seed=seed, graph=graph, shelter=shelter, budget_j=budget,
+                 kernel=kernel)
+
+
+@lru_cache(maxsize=16)
+def _load(normal: str) -> World:
+    kind, params = parse_spec(normal)
+    geometry, buildings, panel = map_streams(params["seed"])
+    graph = map_kinds()[kind].build(params, geometry)
+    return world_from_graph(normal, params["seed"], graph, buildings, panel)
+
+
+def load_world(spec: str) -> World:
+    """Build (or reuse, within a process) the world a spec names."""
+    return _load(normalise_spec(spec))

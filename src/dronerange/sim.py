@@ -1,0 +1,194 @@
+"""The seeded simulator: requests, decisions, flights, learning, evaluation.
+
+Every random stream of a run derives from (map seed, run seed) alone, so a
+run's rows never depend on what ran before or beside it, and every strategy
+facing the same (map seed, run seed) meets the same requests and the same prior.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from dronerange import constants as k
+from dronerange.belief import Belief, belief_class, make_belief
+from dronerange.configuration import Configuration, random_configurations
+from dronerange.errors import ParameterError
+from dronerange.evaluation import Metrics, Truth, learned_reachable, score, truth_at
+from dronerange.maps import World
+from dronerange.strategies import (
+    Decision,
+    PlanningContext,
+    Request,
+    Strategy,
+    StrategyParams,
+    make_strategy,
+)
+
+ROW_COLUMNS = (
+    "run", "request", "destination", "payload_kg", "wind_speed", "wind_direction_deg",
+    "accepted", "trip_kind", "predicted_energy_j", "decision_probability",
+    "success_probability", "true_energy_j", "success", "recall", "precision", "edge_coverage",
+)
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Everything that defines one run besides the map (serialised with results).
+
+    ``eval_every = 0`` evaluates after every request at its own configuration;
+    ``eval_every = N`` evaluates every N requests on a fixed panel of
+    ``panel_size`` configurations drawn from the run's seed. The last request is
+    always evaluated.
+    """
+
+    strategy: str = "frontier"
+    belief: str = "paper"
+    requests: int = 1000
+    seed: int = 0
+    phi: float = k.PHI
+    alpha: float = k.ALPHA
+    beta: float = k.BETA
+    eval_every: int = 0
+    panel_size: int = k.EVAL_PANEL_SIZE
+
+    def __post_init__(self) -> None:
+        StrategyParams(phi=self.phi, alpha=self.alpha, beta=self.beta)
+        belief_class(self.belief)
+        if self.requests < 1:
+            raise ParameterError(f"requests must be >= 1, got {self.requests}")
+        if self.eval_every < 0:
+            raise ParameterError(f"eval_every must be >= 0, got {self.eval_every}")
+        if self.panel_size < 1:
+            raise ParameterError(f"panel_size must be >= 1, got {self.panel_size}")
+
+    @property
+    def params(self) -> StrategyParams:
+        return StrategyParams(phi=self.phi, alpha=self.alpha, beta=self.beta)
+
+
+@dataclass
+class SimulationResult:
+    rows: pd.DataFrame
+    summary: dict[str, Any]
+    belief: Belief
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunStreams:
+    """The independent random streams of one run."""
+
+    requests: np.random.Generator
+    prior: np.random.Generator
+    strategy: np.random.Generator
+    panel: np.random.Generator
+
+
+def run_streams(map_seed: int, run_seed: int) -> RunStreams:
+    seqs = np.random.SeedSequence([map_seed, run_seed, 0x51]).spawn(4)
+    return RunStreams(*(np.random.default_rng(s) for s in seqs))
+
+
+def draw_requests(world: World, rng: np.random.Generator, count: int) -> list[Request]:
+    """``count`` requests: uniform destinations (not the base), uniform configurations."""
+    dests = rng.choice(world.graph.destinations, size=count)
+    configs = random_configurations(rng, count)
+    return [Request(int(d), c) for d, c in zip(dests, configs, strict=True)]
+
+
+def trip_true_energy(world: World, decision: Decision, config: Configuration
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """True joules of each edge flown, outbound (loaded) and return (empty)."""
+    assert decision.trip is not None
+    out = np.asarray(decision.trip.outbound_edges, dtype=np.int64)
+    back = np.asarray(decision.trip.return_edges, dtype=np.int64)
+    return world.true_energy(config)[out], world.true_energy(config.empty())[back]
+
+
+def simulate(world: World, settings: SimulationSettings, *,
+             strategy: Strategy | None = None,
+             progress: Callable[[int], None] | None = None) -> SimulationResult:
+    """Run ``settings.requests`` requests on ``world``; rows follow DESIGN §2."""
+    strategy = strategy or make_strategy(settings.strategy)
+    streams = run_streams(world.seed, settings.seed)
+    requests = draw_requests(world, streams.requests, settings.requests)
+    belief = make_belief(settings.belief, world.graph, streams.prior)
+    ctx = PlanningContext(world.graph, world.kernel, belief, world.budget_j, settings.params,
+                          truth=world.true_energy if strategy.needs_truth else None)
+    panel = random_configurations(streams.panel, settings.panel_size)
+    panel_truth: list[Truth] = []
+    timings = dict.fromkeys(("plan", "fly", "update", "evaluate"), 0.0)
+    cols: dict[str, list[Any]] = {name: [] for name in ROW_COLUMNS}
+    accepted = successes = 0
+    last = Metrics(float("nan"), float("nan"), float("nan"))
+    started = time.perf_counter()
+    for i, req in enumerate(requests):
+        t0 = time.perf_counter()
+        decision = strategy.decide(req, ctx, streams.strategy)
+        t1 = time.perf_counter()
+        true_energy = float("nan")
+        success: bool | None = None
+        if decision.accepted:
+            out_j, back_j = trip_true_energy(world, decision, req.config)
+            true_energy = float(out_j.sum() + back_j.sum())
+            success = true_energy <= world.budget_j
+            accepted += 1
+            successes += int(success)
+            t2 = time.perf_counter()
+            assert decision.trip is not None
+            belief.update(req.config, decision.trip.outbound_edges, out_j)
+            belief.update(req.config.empty(), decision.trip.return_edges, back_j)
+            t3 = time.perf_counter()
+        else:
+            t2 = t3 = t1
+        metrics: Metrics | None = None
+        last_request = i == len(requests) - 1
+        if settings.eval_every == 0:
+            metrics = score(truth_at(world, req.config),
+                            learned_reachable(world, belief, req.config, settings.phi),
+                            belief.flown)
+        elif (i + 1) % settings.eval_every == 0 or last_request:
+            if not panel_truth:
+                panel_truth = [truth_at(world, c) for c in panel]
+            scores = [score(t, learned_reachable(world, belief, c, settings.phi), belief.flown)
+                      for t, c in zip(panel_truth, panel, strict=True)]
+            metrics = Metrics(*(float(np.mean([getattr(s, f) for s in scores]))
+                                for f in ("recall", "precision", "edge_coverage")))
+        t4 = time.perf_counter()
+        timings["plan"] += t1 - t0
+        timings["fly"] += t2 - t1
+        timings["update"] += t3 - t2
+        timings["evaluate"] += t4 - t3
+        if metrics is not None:
+            last = metrics
+        row = (settings.seed, i, req.destination, req.config.payload_kg, req.config.wind_speed,
+               req.config.wind_direction_deg, decision.accepted, decision.trip_kind,
+               decision.predicted_energy_j, decision.decision_probability,
+               decision.success_probability, true_energy, success,
+               *(asdict(metrics).values() if metrics else (None, None, None)))
+        for name, value in zip(ROW_COLUMNS, row, strict=True):
+            cols[name].append(value)
+        if progress is not None:
+            progress(1)
+    run_time = time.perf_counter() - started
+    rows = pd.DataFrame(cols)
+    for name in ("recall", "precision", "edge_coverage"):
+        rows[name] = rows[name].astype("float64")
+    rows["success"] = rows["success"].astype("boolean")
+    n = len(requests)
+    summary: dict[str, Any] = {
+        "map": world.spec, "strategy": strategy.name, "belief": settings.belief,
+        "seed": settings.seed, "requests": n, "budget_j": world.budget_j,
+        "acceptance_rate": accepted / n,
+        "success_rate": successes / accepted if accepted else 0.0,
+        "delivery_rate": successes / n,
+        "recall": last.recall, "precision": last.precision, "edge_coverage": last.edge_coverage,
+        "run_time_s": run_time,
+    }
+    return SimulationResult(rows, summary, belief, timings)
