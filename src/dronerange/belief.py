@@ -14,6 +14,7 @@ between the direction the wind blows toward and the edge heading,
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from pathlib import Path
 from typing import ClassVar
 
@@ -32,9 +33,9 @@ BELIEF_FORMAT = "dronerange-belief/1"
 
 def bucket_of(config: Configuration) -> int:
     """Index of the nearest bucket: payload-major, then speed, then direction."""
-    p = int(round(config.payload_kg / k.PAYLOAD_MAX_KG * 3))
-    s = int(round(config.wind_speed / k.WIND_SPEED_MAX * 4))
-    d = int(round(config.wind_direction_deg / 72.0)) % 5
+    p = round(config.payload_kg / k.PAYLOAD_MAX_KG * 3)
+    s = round(config.wind_speed / k.WIND_SPEED_MAX * 4)
+    d = round(config.wind_direction_deg / 72.0) % 5
     return (p * 5 + s) * 5 + d
 
 
@@ -50,10 +51,10 @@ def features(config: Configuration, heading_deg: FloatArray) -> FloatArray:
     """Per-metre regression features, one row per heading."""
     toward = np.radians(config.wind_direction_deg + 180.0)
     cos_d = np.cos(toward - np.radians(heading_deg))
-    l, s = config.payload_kg, config.wind_speed
+    load, s = config.payload_kg, config.wind_speed
     ones = np.ones_like(cos_d)
-    return np.column_stack([ones, l * ones, s * s * ones, l * s * s * ones,
-                            s * cos_d, l * s * cos_d])
+    return np.column_stack([ones, load * ones, s * s * ones, load * s * s * ones,
+                            s * cos_d, load * s * cos_d])
 
 
 class Belief(ABC):
@@ -87,8 +88,8 @@ class Belief(ABC):
 
     # --- learning ---------------------------------------------------------------
 
-    def update(self, config: Configuration, edges: IntArray | list[int],
-               energy_j: FloatArray | list[float]) -> None:
+    def update(self, config: Configuration, edges: IntArray | Sequence[int],
+               energy_j: FloatArray | Sequence[float]) -> None:
         """Learn from one leg flown under ``config``: one energy per edge flown."""
         edges = np.asarray(edges, dtype=np.int64)
         energy = np.asarray(energy_j, dtype=np.float64)
@@ -119,15 +120,15 @@ class Belief(ABC):
         self._learn_extra(x, y, edges)
         self.version += 1
 
-    def _learn_extra(self, x: FloatArray, y: FloatArray, edges: IntArray) -> None:
-        """Hook for subclasses that keep more statistics per measurement."""
+    def _learn_extra(self, x: FloatArray, y: FloatArray, edges: IntArray) -> None:  # noqa: B027
+        """Hook for subclasses that keep more statistics per measurement (default: none)."""
 
     def _fit(self) -> tuple[FloatArray, float]:
         """Ridge coefficients and RMS residual per metre; O(features^3)."""
         if self._fit_version != self.version:
             a = self.xtx + self.ridge * np.eye(N_FEATURES)
-            coef = np.linalg.solve(a, self.xty)
-            rss = self.yty - 2 * coef @ self.xty + coef @ self.xtx @ coef
+            coef = np.asarray(np.linalg.solve(a, self.xty), dtype=np.float64)
+            rss = float(self.yty - 2 * coef @ self.xty + coef @ self.xtx @ coef)
             self._coef = coef
             self._sigma_per_m = float(np.sqrt(max(rss, 0.0) / max(self.n_measurements, 1)))
             self._fit_version = self.version
@@ -303,7 +304,7 @@ def save_belief(belief: Belief, path: str | Path, *, map_fingerprint: str, spec:
             "map_fingerprint": map_fingerprint, "map_spec": spec}
     arrays = {f"meta_{key}": np.array(value) for key, value in meta.items()}
     with open(path, "wb") as fh:
-        np.savez_compressed(fh, **arrays, **belief.state())
+        np.savez_compressed(fh, **arrays, **belief.state())  # type: ignore[arg-type]
 
 
 def load_belief(path: str | Path, graph: Graph, *, map_fingerprint: str | None = None

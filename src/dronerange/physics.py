@@ -26,7 +26,7 @@ def place_shelter(graph: Graph, rng: np.random.Generator) -> FloatArray:
     width = float(graph.x.max() - graph.x.min())
     height = float(graph.y.max() - graph.y.min())
     area_km2 = max(width * height, 1.0) / 1e6
-    sites = max(1, int(round(k.BUILDING_SITES_PER_KM2 * area_km2)))
+    sites = max(1, round(k.BUILDING_SITES_PER_KM2 * area_km2))
     weights = graph.length_m / graph.length_m.sum()
     edge = rng.choice(graph.n_edges, size=sites, p=weights)
     t = rng.uniform(0.0, 1.0, sites)

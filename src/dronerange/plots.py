@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 
@@ -28,10 +29,11 @@ def plot_run(rows: pd.DataFrame, summary: dict[str, Any], path: str | Path) -> N
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     ax = axes[1]
-    n = pd.Series(range(1, len(rows) + 1))
-    ax.plot(n, rows["accepted"].cumsum().values / n, label="acceptance rate")
-    delivered = rows["success"].fillna(False).astype(bool)
-    ax.plot(n, delivered.cumsum().values / n, label="delivery rate")
+    n = np.arange(1, len(rows) + 1)
+    accepted = rows["accepted"].to_numpy(dtype=float)
+    delivered = rows["success"].fillna(False).to_numpy(dtype=float)
+    ax.plot(n, np.cumsum(accepted) / n, label="acceptance rate")
+    ax.plot(n, np.cumsum(delivered) / n, label="delivery rate")
     ax.set_xlabel("requests")
     ax.set_ylabel("cumulative rate")
     ax.set_ylim(0, 1.02)
