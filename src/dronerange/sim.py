@@ -96,10 +96,17 @@ def run_streams(map_seed: int, run_seed: int) -> RunStreams:
 
 
 def draw_requests(world: World, rng: np.random.Generator, count: int) -> list[Request]:
-    """``count`` requests: uniform destinations (not the base), uniform configurations."""
-    dests = rng.choice(world.graph.destinations, size=count)
-    configs = random_configurations(rng, count)
-    return [Request(int(d), c) for d, c in zip(dests, configs, strict=True)]
+    """``count`` requests: uniform destinations (not the base), uniform configurations.
+
+    Drawn one request (four uniforms) at a time, so the first ``m`` requests of
+    a longer run are those of an ``m``-request run (the experiments rely on it).
+    """
+    u = rng.random((count, 4))
+    dest = world.graph.destinations
+    index = np.minimum((u[:, 0] * len(dest)).astype(np.int64), len(dest) - 1)
+    return [Request(int(dest[i]), Configuration(float(p * k.PAYLOAD_MAX_KG),
+                                                float(s * k.WIND_SPEED_MAX), float(d * 360.0)))
+            for i, p, s, d in zip(index, u[:, 1], u[:, 2], u[:, 3], strict=True)]
 
 
 def trip_true_energy(world: World, decision: Decision, config: Configuration
