@@ -29,3 +29,7 @@ class UnknownNameError(DroneRangeError):
 
 class BeliefFileError(DroneRangeError):
     """A saved belief file cannot be read or belongs to another map."""
+
+
+class StrategyConformanceError(DroneRangeError):
+    """A strategy broke the contract checked by :func:`dronerange.conformance.check_strategy`."""

@@ -121,6 +121,7 @@ class Graph:
         osm_id: IntArray | None = None,
         min_length_m: float = 0.1,
         source: str = "graph",
+        min_nodes: int = MIN_NODES,
     ) -> Graph:
         """Clean raw edges into a Graph.
 
@@ -128,6 +129,8 @@ class Graph:
         lengths below ``min_length_m`` to it (zero-length edges would make free
         flights), keeps the largest strongly connected component, relabels nodes
         ``0..n-1`` and puts the base at the node nearest the centre of the area.
+        Fewer than ``min_nodes`` remaining nodes is an error (tests lower it to
+        build hand-checked 4-node graphs).
         """
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
@@ -158,10 +161,10 @@ class Graph:
         counts = np.bincount(labels)
         keep = labels == int(np.argmax(counts)) if len(counts) else np.zeros(n, dtype=bool)
         kept_nodes = int(keep.sum())
-        if kept_nodes < MIN_NODES:
+        if kept_nodes < max(min_nodes, 2):
             raise MapDataError(
                 f"{source}: only {kept_nodes} nodes remain in the largest strongly connected "
-                f"component; at least {MIN_NODES} are needed"
+                f"component; at least {max(min_nodes, 2)} are needed"
             )
         new_id = np.full(n, -1, dtype=np.int64)
         new_id[keep] = np.arange(kept_nodes)
