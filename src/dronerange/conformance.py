@@ -1,0 +1,246 @@
+"""A conformance check for strategies, the project's and a user's (like Gymnasium's ``check_env``).
+
+:func:`check_strategy` runs a strategy on a small world for a number of seeded
+requests, flies every accepted trip (so later decisions meet a learned belief),
+and checks the contract of :class:`~dronerange.strategies.Strategy`:
+
+* ``decide`` returns a :class:`~dronerange.strategies.Decision`;
+* every accepted trip is a walk base -> destination -> base along existing
+  edges: the outbound nodes start at the base and end at the destination, the
+  return nodes start at the destination and end at the base, and each edge id
+  joins consecutive nodes;
+* a rejection carries no trip and a non-empty reason;
+* probabilities are in [0, 1] and the predicted energy is a finite number;
+* deciding does not change the belief (its version, its state arrays and the
+  moments of the request's buckets are the same before and after) and draws no
+  number from numpy's or Python's global random state;
+* the same seed gives the same decisions (a second run from a fresh copy of
+  the strategy and a fresh belief).
+
+Every failure is collected and reported together in one
+:class:`~dronerange.errors.StrategyConformanceError`::
+
+    >>> from dronerange.conformance import check_strategy
+    >>> from dronerange.strategies import ShortestPath
+    >>> report = check_strategy(ShortestPath(), requests=20)
+    >>> report.requests
+    20
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import random
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dronerange.belief import Belief, bucket_of, make_belief
+from dronerange.errors import ParameterError, StrategyConformanceError
+from dronerange.maps import World, load_world
+from dronerange.sim import draw_requests
+from dronerange.strategies import (
+    TRIP_KINDS,
+    Decision,
+    PlanningContext,
+    Request,
+    Strategy,
+    StrategyParams,
+)
+
+DEFAULT_WORLD = "grid:n=6,seed=3"
+MAX_LISTED = 12  # failures listed in the error message (the count says how many in all)
+
+
+@dataclass(frozen=True)
+class ConformanceReport:
+    """What a passing check exercised: so a test can tell both branches were run."""
+
+    strategy: str
+    requests: int
+    accepted: int
+    rejected: int
+    trip_kinds: tuple[str, ...]
+
+
+def _trip_problems(decision: Decision, request: Request, world: World) -> list[str]:
+    g = world.graph
+    trip = decision.trip
+    if trip is None:
+        return ["accepted without a trip"]
+    problems: list[str] = []
+    if trip.kind not in TRIP_KINDS:
+        problems.append(f"trip kind {trip.kind!r} is not one of {', '.join(TRIP_KINDS)}")
+    legs = (("outbound", trip.outbound_nodes, trip.outbound_edges, g.base, request.destination),
+            ("return", trip.return_nodes, trip.return_edges, request.destination, g.base))
+    for leg, nodes, edges, start, end in legs:
+        nodes, edges = tuple(nodes), tuple(edges)
+        if not nodes:
+            problems.append(f"{leg} walk has no nodes")
+            continue
+        if nodes[0] != start:
+            problems.append(f"{leg} walk starts at {nodes[0]}, not {start}")
+        if nodes[-1] != end:
+            problems.append(f"{leg} walk ends at {nodes[-1]}, not {end}")
+        if len(nodes) != len(edges) + 1:
+            problems.append(f"{leg} walk has {len(nodes)} nodes but {len(edges)} edges "
+                            f"(expected one node more than edges)")
+            continue
+        for i, e in enumerate(edges):
+            if not isinstance(e, (int, np.integer)) or not 0 <= e < g.n_edges:
+                problems.append(f"{leg} edge #{i} is {e!r}, not an edge id in [0, {g.n_edges})")
+                break
+            if (int(g.tail[e]), int(g.head[e])) != (nodes[i], nodes[i + 1]):
+                problems.append(
+                    f"{leg} edge #{i} (id {e}) joins {int(g.tail[e])} -> {int(g.head[e])}, "
+                    f"but the walk steps {nodes[i]} -> {nodes[i + 1]}")
+                break
+    return problems
+
+
+def _decision_problems(decision: Any, request: Request, world: World) -> list[str]:
+    if not isinstance(decision, Decision):
+        return [f"decide returned {type(decision).__name__}, not a Decision"]
+    problems: list[str] = []
+    for name in ("decision_probability", "success_probability"):
+        value = getattr(decision, name)
+        if not isinstance(value, (int, float, np.floating, np.integer)) or not (
+                0.0 <= float(value) <= 1.0):
+            problems.append(f"{name} = {value!r} is not a probability in [0, 1]")
+    energy = decision.predicted_energy_j
+    if not isinstance(energy, (int, float, np.floating, np.integer)) or not math.isfinite(
+            float(energy)):
+        problems.append(f"predicted_energy_j = {energy!r} is not a finite number")
+    if decision.accepted:
+        problems += _trip_problems(decision, request, world)
+    else:
+        if decision.trip is not None:
+            problems.append("rejected but carries a trip")
+        if not isinstance(decision.reason, str) or not decision.reason.strip():
+            problems.append("rejected without a reason")
+    return problems
+
+
+def _belief_snapshot(belief: Belief, request: Request) -> dict[str, np.ndarray]:
+    snap = {key: np.array(value, copy=True) for key, value in belief.state().items()}
+    snap["version"] = np.array(belief.version)
+    for leg, config in (("loaded", request.config), ("empty", request.config.empty())):
+        mu, var = belief.moments(bucket_of(config))
+        snap[f"{leg}_mu"] = np.array(mu, copy=True)
+        snap[f"{leg}_var"] = np.array(var, copy=True)
+    return snap
+
+
+def _changed(before: dict[str, np.ndarray], after: dict[str, np.ndarray]) -> list[str]:
+    return sorted(key for key in before.keys() | after.keys()
+                  if key not in before or key not in after
+                  or not np.array_equal(before[key], after[key], equal_nan=True))
+
+
+def _fingerprint(decision: Any) -> tuple[Any, ...]:
+    if not isinstance(decision, Decision):
+        return (repr(decision),)
+    trip = decision.trip
+    return (bool(decision.accepted),
+            None if trip is None else (trip.kind, tuple(map(int, trip.outbound_nodes)),
+                                       tuple(map(int, trip.return_nodes)),
+                                       tuple(map(int, trip.outbound_edges)),
+                                       tuple(map(int, trip.return_edges))),
+            float(decision.predicted_energy_j), float(decision.decision_probability),
+            float(decision.success_probability), decision.reason)
+
+
+def _run(strategy: Strategy, world: World, requests: Sequence[Request], seed: int,
+         belief_name: str, params: StrategyParams, problems: list[str]
+         ) -> list[tuple[Any, ...]]:
+    """Decide and fly every request; append contract violations to ``problems``."""
+    streams = np.random.SeedSequence([seed, 0xC0F]).spawn(2)
+    belief = make_belief(belief_name, world.graph, np.random.default_rng(streams[0]))
+    rng = np.random.default_rng(streams[1])
+    ctx = PlanningContext(world.graph, world.kernel, belief, world.budget_j, params,
+                          truth=world.true_energy if strategy.needs_truth else None)
+    decisions: list[tuple[Any, ...]] = []
+    for i, request in enumerate(requests):
+        where = f"request {i} (destination {request.destination})"
+        before = _belief_snapshot(belief, request)
+        n_problems = len(problems)
+        np_state, py_state = np.random.get_state(), random.getstate()  # noqa: NPY002
+        try:
+            decision = strategy.decide(request, ctx, rng)
+        except Exception as exc:  # a plug-in may raise anything; report it
+            problems.append(f"{where}: decide raised {type(exc).__name__}: {exc}")
+            decisions.append(("raised", type(exc).__name__))
+            continue
+        np_after = np.random.get_state()  # noqa: NPY002
+        if random.getstate() != py_state or any(
+                not np.array_equal(a, b) if isinstance(a, np.ndarray) else a != b
+                for a, b in zip(np_state, np_after, strict=True)):
+            problems.append(f"{where}: decide drew from the global random state; draw from "
+                            f"the rng it is handed")
+        changed = _changed(before, _belief_snapshot(belief, request))
+        if changed:
+            problems.append(f"{where}: deciding changed the belief ({', '.join(changed)})")
+        problems.extend(f"{where}: {p}" for p in _decision_problems(decision, request, world))
+        decisions.append(_fingerprint(decision))
+        if isinstance(decision, Decision) and decision.accepted and len(problems) == n_problems:
+            assert decision.trip is not None
+            out = np.asarray(decision.trip.outbound_edges, dtype=np.int64)
+            back = np.asarray(decision.trip.return_edges, dtype=np.int64)
+            belief.update(request.config, out, world.true_energy(request.config)[out])
+            empty = request.config.empty()
+            belief.update(empty, back, world.true_energy(empty)[back])
+    return decisions
+
+
+def check_strategy(strategy: Strategy | type[Strategy], *, world: World | str | None = None,
+                   requests: int | Sequence[Request] = 60, seed: int = 0,
+                   belief: str = "paper", params: StrategyParams | None = None
+                   ) -> ConformanceReport:
+    """Check ``strategy`` against the Strategy contract; raise listing every failure.
+
+    ``strategy`` is an instance or a class (instantiated without arguments).
+    ``world`` is a World or a map spec (default ``grid:n=6,seed=3``, 36 nodes);
+    ``requests`` a count of seeded random requests or the requests themselves;
+    ``seed`` fixes the requests, the belief's prior and the strategy's stream.
+    The check runs twice from fresh copies to compare decisions. Returns a
+    :class:`ConformanceReport`; raises
+    :class:`~dronerange.errors.StrategyConformanceError` on any failure.
+    """
+    instance = strategy() if isinstance(strategy, type) else strategy
+    if not isinstance(instance, Strategy):
+        raise StrategyConformanceError(
+            f"{type(instance).__name__} is not a dronerange.strategies.Strategy subclass")
+    name = getattr(instance, "name", type(instance).__name__)
+    if isinstance(world, str) or world is None:
+        world = load_world(world or DEFAULT_WORLD)
+    if isinstance(requests, int):
+        if requests < 1:
+            raise ParameterError(f"requests must be >= 1, got {requests}")
+        request_list = draw_requests(world, np.random.default_rng([seed, 0xEE]), requests)
+    else:
+        request_list = list(requests)
+    params = params or StrategyParams()
+    pristine = copy.deepcopy(instance)
+    problems: list[str] = []
+    first = _run(instance, world, request_list, seed, belief, params, problems)
+    second = _run(pristine, world, request_list, seed, belief, params, [])
+    for i, (a, b) in enumerate(zip(first, second, strict=True)):
+        if a != b:
+            problems.append(f"request {i}: the same seed gave a different decision on a second "
+                            f"run ({a[:2]} vs {b[:2]}); draw randomness only from the rng "
+                            f"handed to decide")
+            break
+    if problems:
+        listed = "\n  - ".join(problems[:MAX_LISTED])
+        more = f"\n  ... and {len(problems) - MAX_LISTED} more" if len(problems) > MAX_LISTED \
+            else ""
+        raise StrategyConformanceError(
+            f"strategy {name!r} failed {len(problems)} conformance check(s) on "
+            f"{world.spec}:\n  - {listed}{more}")
+    accepted = [d for d in first if d[0] is True]
+    kinds = tuple(sorted({d[1][0] for d in accepted if d[1] is not None}))
+    return ConformanceReport(strategy=name, requests=len(request_list), accepted=len(accepted),
+                             rejected=len(first) - len(accepted), trip_kinds=kinds)

@@ -1,0 +1,111 @@
+"""Ground-truth energy (paper eq. 3) with shelter, checked against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import edge, make_graph
+from dronerange import constants as k
+from dronerange.configuration import Configuration
+from dronerange.errors import ConfigurationError
+from dronerange.physics import edge_energy, place_shelter
+
+# A 100 m square: edges heading north, east, south, west (both ways).
+SQUARE = make_graph([(0.0, 0.0), (0.0, 100.0), (100.0, 100.0), (100.0, 0.0)],
+                    [(0, 1), (1, 2), (2, 3), (3, 0)])
+NORTH = edge(SQUARE, 0, 1)
+EAST = edge(SQUARE, 1, 2)
+SOUTH = edge(SQUARE, 2, 3)
+
+
+def energy(config: Configuration, shelter: float = 0.0) -> np.ndarray:
+    return edge_energy(SQUARE, np.full(SQUARE.n_edges, shelter), config)
+
+
+def test_calm_air_by_hand() -> None:
+    # 0.0148 * (1.5 + l) * (15^2 + 225) * 100 m: about 1 kJ per 100 m.
+    np.testing.assert_allclose(energy(Configuration(0.0, 0.0, 0.0)), 0.0148 * 1.5 * 450 * 100)
+    np.testing.assert_allclose(energy(Configuration(0.0, 0.0, 0.0)), 999.0)
+    np.testing.assert_allclose(energy(Configuration(1.0, 0.0, 123.0)), 1665.0)
+
+
+def test_head_tail_and_cross_wind_by_hand() -> None:
+    # Wind FROM the north (0 deg) blows toward the south.
+    e = energy(Configuration(0.0, 10.0, 0.0))
+    c = 0.0148 * 1.5 * 100
+    assert e[NORTH] == pytest.approx(c * ((15 + 10) ** 2 + 225))  # headwind: 1887 J
+    assert e[SOUTH] == pytest.approx(c * ((15 - 10) ** 2 + 225))  # tailwind: 555 J
+    va2 = 10.0**2 + 15.0**2  # crosswind: va^2 = s^2 + V^2, cos(beta) = V / va
+    assert e[EAST] == pytest.approx(c * (va2 + 225) / (15 / math.sqrt(va2)))
+    assert e[NORTH] == pytest.approx(1887.0)
+    assert e[SOUTH] == pytest.approx(555.0)
+
+
+def test_meteorological_direction() -> None:
+    # Wind from the east (90 deg) is a headwind for an edge heading east.
+    e = energy(Configuration(0.0, 10.0, 90.0))
+    assert e[EAST] == pytest.approx(1887.0)
+    assert e[edge(SQUARE, 3, 0)] == pytest.approx(555.0)  # heading west: tailwind
+
+
+def test_shelter_scales_the_wind_the_edge_feels() -> None:
+    full = energy(Configuration(0.5, 10.0, 0.0), shelter=0.0)
+    half = energy(Configuration(0.5, 5.0, 0.0), shelter=0.0)
+    sheltered = energy(Configuration(0.5, 10.0, 0.0), shelter=0.5)
+    calm = energy(Configuration(0.5, 0.0, 0.0))
+    np.testing.assert_allclose(sheltered, half)
+    # Fully sheltered (h -> 1) is calm air.
+    nearly = edge_energy(SQUARE, np.full(SQUARE.n_edges, 1.0), Configuration(0.5, 10.0, 0.0))
+    np.testing.assert_allclose(nearly, calm)
+    assert full[NORTH] > sheltered[NORTH] > calm[NORTH]
+
+
+@settings(max_examples=60, deadline=None)
+@given(kg=st.floats(0, k.PAYLOAD_MAX_KG), s=st.floats(0, k.WIND_SPEED_MAX),
+       d=st.floats(0, 360), h=st.floats(0, k.SHELTER_CAP))
+def test_energy_is_positive_and_grows_with_payload(kg: float, s: float, d: float, h: float
+                                                   ) -> None:
+    e = energy(Configuration(kg, s, d), shelter=h)
+    heavier = energy(Configuration(min(kg + 0.1, 1.0), s, d), shelter=h)
+    assert np.all(e > 0)
+    assert np.all(np.isfinite(e))
+    assert np.all(heavier >= e)
+
+
+def test_place_shelter_is_seeded_and_bounded() -> None:
+    from dronerange.maps import load_world
+
+    g = load_world("grid:n=8,seed=4").graph
+    a = place_shelter(g, np.random.default_rng(5))
+    b = place_shelter(g, np.random.default_rng(5))
+    np.testing.assert_array_equal(a, b)
+    assert a.min() >= 0 and a.max() <= k.SHELTER_CAP
+    # Shelter is shared by an edge and its reverse (same midpoint).
+    rev = g.edge_ids(g.head, g.tail)
+    np.testing.assert_allclose(a, a[rev])
+
+
+@pytest.mark.parametrize(("payload", "speed", "message"), [
+    (float("nan"), 0.0, "payload_kg must be a finite number"),
+    (-0.1, 0.0, "payload_kg must be in"),
+    (1.5, 0.0, "payload_kg must be in"),
+    (0.5, 10.5, "wind_speed must be in"),
+    (0.5, -1.0, "wind_speed must be in"),
+    (0.5, float("inf"), "wind_speed must be a finite number"),
+])
+def test_configuration_outside_the_box(payload: float, speed: float, message: str) -> None:
+    with pytest.raises(ConfigurationError, match=message):
+        Configuration(payload, speed, 0.0)
+
+
+def test_configuration_direction_normalised_and_empty() -> None:
+    c = Configuration(0.7, 4.0, -90.0)
+    assert c.wind_direction_deg == 270.0
+    assert c.empty() == Configuration(0.0, 4.0, 270.0)
+    with pytest.raises(ConfigurationError, match="wind_direction_deg"):
+        Configuration(0.5, 1.0, float("nan"))
