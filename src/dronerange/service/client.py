@@ -1,0 +1,111 @@
+"""The ``fly`` client: plays the physical world against a running service.
+
+It checks that its map is the server's (the spec's fingerprint against ``/map``),
+asks for deliveries to random destinations under random configurations, "flies"
+each accepted trip with the map's ground-truth physics (outbound loaded, return
+empty, DESIGN §4) and posts the telemetry. Every drone returns (a reserve
+covers overruns), so every flight drops its parcel (``delivered`` is true) and
+measures every edge it flew.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import httpx
+import numpy as np
+
+from dronerange.configuration import random_configurations
+from dronerange.maps import World, fingerprint, load_world
+from dronerange.service import ServiceError
+
+
+def fly_stream(seed: int) -> np.random.Generator:
+    """The client's own stream of destinations and configurations."""
+    return np.random.default_rng(np.random.SeedSequence([seed, 0xF1]))
+
+
+def _check(response: httpx.Response, what: str) -> Any:
+    if response.status_code >= 400:
+        try:
+            detail = response.json().get("detail", response.text)
+        except ValueError:
+            detail = response.text
+        raise ServiceError(f"server answered {response.status_code} to {what}: {detail}")
+    return response.json()
+
+
+def telemetry_for(world: World, answer: dict[str, Any]) -> dict[str, Any]:
+    """The telemetry of flying an accepted delivery's trip with the true physics."""
+    from dronerange.configuration import Configuration
+
+    config = Configuration(answer["payload_kg"], answer["wind_speed"],
+                           answer["wind_direction_deg"])
+    trip = answer["trip"]
+    loaded = world.true_energy(config)
+    empty = world.true_energy(config.empty())
+    measurements = (
+        [{"leg": "outbound", "index": i, "edge": e, "energy_j": float(loaded[e])}
+         for i, e in enumerate(trip["outbound_edges"])]
+        + [{"leg": "return", "index": i, "edge": e, "energy_j": float(empty[e])}
+           for i, e in enumerate(trip["return_edges"])])
+    return {"measurements": measurements, "delivered": True,
+            "energy_used_j": math.fsum(m["energy_j"] for m in measurements)}
+
+
+def check_map(client: httpx.Client, spec: str) -> World:
+    """The world of ``spec``, after checking the server serves the same map."""
+    served = _check(client.get("/map"), "GET /map")
+    mine = fingerprint(spec)
+    if served.get("fingerprint") != mine:
+        raise ServiceError(
+            f"the server serves map {served.get('map')} (fingerprint "
+            f"{served.get('fingerprint')}), but --map {spec} has fingerprint {mine}")
+    world = load_world(spec)
+    if len(served["nodes"]) != world.graph.n_nodes or len(served["edges"]) != world.graph.n_edges:
+        raise ServiceError("the server's map has another node or edge count than --map")
+    return world
+
+
+def fly(client: httpx.Client, spec: str, requests: int, seed: int = 0, *,
+        on_delivery: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Ask for ``requests`` deliveries, fly the accepted ones, post their telemetry.
+
+    ``client`` carries the base URL and the token. ``on_delivery`` sees one record
+    per delivery, after its telemetry is acknowledged. Returns a summary.
+    """
+    if requests < 1:
+        raise ServiceError(f"--requests must be >= 1, got {requests}")
+    world = check_map(client, spec)
+    rng = fly_stream(seed)
+    accepted = successes = 0
+    for _ in range(requests):
+        destination = int(rng.choice(world.graph.destinations))
+        (config,) = random_configurations(rng, 1)
+        body = {"destination": destination, "payload_kg": config.payload_kg,
+                "wind_speed": config.wind_speed,
+                "wind_direction_deg": config.wind_direction_deg}
+        answer = _check(client.post("/deliveries", json=body), "POST /deliveries")
+        record: dict[str, Any] = {"id": answer["id"], "destination": destination,
+                                  "accepted": answer["accepted"]}
+        if answer["accepted"]:
+            accepted += 1
+            report = telemetry_for(world, answer)
+            ack = _check(client.post(f"/deliveries/{answer['id']}/telemetry", json=report),
+                         f"POST /deliveries/{answer['id']}/telemetry")
+            successes += int(ack["success"])
+            record.update(acknowledged=True, measurements=ack["measurements"],
+                          success=ack["success"], energy_used_j=ack["energy_used_j"])
+        if on_delivery is not None:
+            on_delivery(record)
+    return {"map": world.spec, "requests": requests, "accepted": accepted,
+            "successes": successes, "acceptance_rate": accepted / requests,
+            "success_rate": successes / accepted if accepted else 0.0,
+            "delivery_rate": successes / requests}
+
+
+def connect(server: str, token: str | None, *, timeout: float = 30.0) -> httpx.Client:
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    return httpx.Client(base_url=server, headers=headers, timeout=timeout)

@@ -1,0 +1,111 @@
+"""``dronerange serve`` and ``dronerange fly`` (registered by the main CLI)."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from typing import Annotated, Any
+
+import typer
+
+from dronerange import constants as k
+
+
+def serve(
+    map_spec: Annotated[str, typer.Option("--map", help="Map spec, e.g. random:n=200,seed=3.")],
+    db: Annotated[str | None, typer.Option(
+        help="Log database, sqlite:///PATH (relative) or sqlite:////PATH (absolute). "
+             "Default: ./state/service-<fingerprint>.sqlite3 ($DRONERANGE_STATE_DIR).")
+                  ] = None,
+    host: Annotated[str, typer.Option(help="Interface to listen on.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
+    token: Annotated[str | None, typer.Option(
+        help="Bearer token for writes (else $DRONERANGE_TOKEN, else a token stored next to "
+             "the log, generated and printed on first start).")] = None,
+    budget_j: Annotated[float | None, typer.Option(
+        help="The battery budget B in joules (default: the simulator's B for the map, a "
+             "demo value).")] = None,
+    strategy: Annotated[str, typer.Option(help="shortest-path, frontier or random.")
+                        ] = "frontier",
+    belief: Annotated[str, typer.Option(help="paper or residual.")] = "paper",
+    alpha: Annotated[float, typer.Option(help="Virtual budget increase (0.1 = +10%).")
+                     ] = k.ALPHA,
+    beta: Annotated[float, typer.Option(help="Frontier-expansion probability.")] = k.BETA,
+    phi: Annotated[float, typer.Option(help="Success-probability threshold.")] = k.PHI,
+    seed: Annotated[int, typer.Option(help="Seed of the prior and of every decision.")] = 0,
+    private_reads: Annotated[bool, typer.Option(
+        "--private-reads", help="Reads need the token too.")] = False,
+    max_body_bytes: Annotated[int, typer.Option(help="Request body size limit.")] = 1 << 20,
+    log_level: Annotated[str, typer.Option(help="uvicorn log level.")] = "warning",
+) -> None:
+    """Run the base-station service: HTTP API, durable log, live coverage map at /."""
+    import uvicorn
+
+    from dronerange.service.app import create_app
+    from dronerange.service.state import ServiceSettings, ServiceState, resolve_token
+    from dronerange.service.store import parse_db_url
+
+    settings = ServiceSettings(
+        map_spec=map_spec, db_path=None if db is None else parse_db_url(db),
+        strategy=strategy, belief=belief, phi=phi, alpha=alpha, beta=beta, seed=seed,
+        budget_j=budget_j, private_reads=private_reads, max_body_bytes=max_body_bytes)
+    state = ServiceState(settings)  # validates everything before any file is written
+    db_path = state.db_path
+    secret, source = resolve_token(token, db_path)
+    app = create_app(state, token=secret)
+    if source == "generated":
+        typer.echo(f"generated token (stored in {db_path.parent / 'token'}, mode 0600; "
+                   f"shown only now): {secret}")
+    else:
+        typer.echo(f"token from {source}")
+    label = "set by --budget-j" if state.budget_source == "option" else "demo value"
+    typer.echo(f"serving {state.world.spec} (fingerprint {state.world.fingerprint}) on "
+               f"http://{host}:{port}/ ; log {db_path} ({state.replayed_reports} reports "
+               f"replayed); budget {state.budget_j:.0f} J ({label})")
+    sys.stdout.flush()
+    uvicorn.run(app, host=host, port=port, log_level=log_level)
+
+
+def fly(
+    server: Annotated[str, typer.Option(help="Service URL, e.g. http://127.0.0.1:8000.")],
+    map_spec: Annotated[str, typer.Option("--map", help="The map spec the server serves.")],
+    requests: Annotated[int, typer.Option(help="Number of delivery requests.")] = 100,
+    token: Annotated[str | None, typer.Option(help="Bearer token (else $DRONERANGE_TOKEN).")
+                     ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of destinations and configurations.")] = 0,
+    jsonl: Annotated[bool, typer.Option(
+        "--jsonl", help="Print one JSON line per delivery once acknowledged.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")
+                       ] = False,
+) -> None:
+    """Play the physical world: ask for deliveries, fly them with true physics, report."""
+    import httpx
+
+    from dronerange.service import ServiceError
+    from dronerange.service.client import connect
+    from dronerange.service.client import fly as run
+
+    secret = token or os.environ.get("DRONERANGE_TOKEN")
+
+    def echo(record: dict[str, Any]) -> None:
+        if jsonl:
+            typer.echo(json.dumps(record))
+            sys.stdout.flush()
+
+    try:
+        with connect(server, secret) as client:
+            summary = run(client, map_spec, requests, seed, on_delivery=echo)
+    except httpx.HTTPError as exc:
+        raise ServiceError(f"cannot talk to {server}: {exc}") from None
+    if as_json or jsonl:
+        typer.echo(json.dumps(summary))
+        return
+    for key, value in summary.items():
+        typer.echo(f"{key:16} {value:.4f}" if isinstance(value, float) else f"{key:16} {value}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(serve)
+    app.command()(fly)
+

@@ -1,0 +1,293 @@
+"""The durable log of deliveries and measurements: SQLite in WAL mode, ``synchronous=FULL``.
+
+The log is the source of truth. The service writes through one connection, under
+its writer lock, each answer in its own transaction that is committed before
+the answer is sent; readers use their own read-only connections, which WAL lets
+run beside the writer. ``telemetry.seq`` records the order in which reports were
+applied to the belief, so a replay applies them in exactly that order and
+rebuilds a bit-identical belief.
+
+Schema (format ``dronerange-service/1``)::
+
+    meta(key, value)                       settings the log was written with
+    deliveries(id, created_at, destination, payload_kg, wind_speed,
+               wind_direction_deg, accepted, outbound_edges, return_edges, answer)
+    telemetry(seq, delivery_id, received_at, body_sha256, delivered,
+              energy_used_j, success, answer)
+    measurements(delivery_id, leg, idx, edge, energy_j)
+
+``outbound_edges``/``return_edges`` and ``answer`` are JSON text; energies are
+IEEE doubles (SQLite ``REAL``), so they round-trip exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dronerange.service import ServiceError
+
+STORE_FORMAT = "dronerange-service/1"
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS deliveries (
+    id INTEGER PRIMARY KEY,
+    created_at TEXT NOT NULL,
+    destination INTEGER NOT NULL,
+    payload_kg REAL NOT NULL,
+    wind_speed REAL NOT NULL,
+    wind_direction_deg REAL NOT NULL,
+    accepted INTEGER NOT NULL,
+    outbound_edges TEXT NOT NULL,
+    return_edges TEXT NOT NULL,
+    answer TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS telemetry (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    delivery_id INTEGER NOT NULL UNIQUE REFERENCES deliveries(id),
+    received_at TEXT NOT NULL,
+    body_sha256 TEXT NOT NULL,
+    delivered INTEGER NOT NULL,
+    energy_used_j REAL NOT NULL,
+    success INTEGER NOT NULL,
+    answer TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS measurements (
+    delivery_id INTEGER NOT NULL REFERENCES telemetry(delivery_id),
+    leg TEXT NOT NULL CHECK (leg IN ('outbound', 'return')),
+    idx INTEGER NOT NULL,
+    edge INTEGER NOT NULL,
+    energy_j REAL NOT NULL,
+    PRIMARY KEY (delivery_id, leg, idx)
+);
+"""
+
+
+@dataclass(frozen=True)
+class DeliveryRow:
+    id: int
+    destination: int
+    payload_kg: float
+    wind_speed: float
+    wind_direction_deg: float
+    accepted: bool
+    outbound_edges: tuple[int, ...]
+    return_edges: tuple[int, ...]
+    answer: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class TelemetryRow:
+    seq: int
+    delivery_id: int
+    body_sha256: str
+    delivered: bool
+    energy_used_j: float
+    success: bool
+    answer: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    leg: str
+    index: int
+    edge: int
+    energy_j: float
+
+
+@dataclass(frozen=True)
+class Counts:
+    deliveries: int
+    accepted: int
+    reported: int
+    successes: int
+    delivered: int
+    measurements: int
+    last_delivery_id: int
+
+
+def parse_db_url(url: str) -> Path:
+    """``sqlite:///relative/path``, ``sqlite:////absolute/path`` or a plain path.
+
+    >>> parse_db_url("sqlite:///state/x.sqlite3")
+    PosixPath('state/x.sqlite3')
+    >>> parse_db_url("sqlite:////tmp/x.sqlite3")
+    PosixPath('/tmp/x.sqlite3')
+    """
+    if "://" not in url:
+        return Path(url)
+    scheme, _, rest = url.partition("://")
+    if scheme != "sqlite" or not rest.startswith("/") or rest == "/":
+        raise ServiceError(f"--db must look like sqlite:///PATH (relative) or "
+                           f"sqlite:////PATH (absolute), got {url!r}")
+    return Path(rest[1:])
+
+
+class Store:
+    """The SQLite log. Writes must be serialised by the caller (the service's lock)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._writer = sqlite3.connect(path, isolation_level=None,
+                                           check_same_thread=False)
+            self._writer.execute("PRAGMA journal_mode=WAL")
+            self._writer.execute("PRAGMA synchronous=FULL")
+            self._writer.execute("PRAGMA foreign_keys=ON")
+            self._writer.executescript(SCHEMA)
+        except sqlite3.DatabaseError as exc:
+            raise ServiceError(f"{path}: not a usable SQLite database ({exc})") from None
+        self._local = threading.local()
+        self._readers: list[sqlite3.Connection] = []
+        self._readers_lock = threading.Lock()
+
+    # --- connections ------------------------------------------------------------
+
+    def _reader(self) -> sqlite3.Connection:
+        conn: sqlite3.Connection | None = getattr(self._local, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True,
+                                   check_same_thread=False)
+            self._local.conn = conn
+            with self._readers_lock:
+                self._readers.append(conn)
+        return conn
+
+    def close(self) -> None:
+        with self._readers_lock:
+            for conn in self._readers:
+                conn.close()
+            self._readers.clear()
+        self._writer.close()
+
+    # --- meta ---------------------------------------------------------------------
+
+    def ensure_meta(self, meta: dict[str, str]) -> None:
+        """Record the settings of a new log, or check they equal an existing log's."""
+        rows = dict(self._writer.execute("SELECT key, value FROM meta").fetchall())
+        wanted = {"format": STORE_FORMAT, **meta}
+        if not rows:
+            self._writer.execute("BEGIN IMMEDIATE")
+            self._writer.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
+                                     sorted(wanted.items()))
+            self._writer.execute("COMMIT")
+            return
+        diff = [f"{key}: log has {rows.get(key)!r}, asked for {value!r}"
+                for key, value in wanted.items() if rows.get(key) != value]
+        if diff:
+            raise ServiceError(
+                f"{self.path} was written with other settings ({'; '.join(diff)}); "
+                "start with the same settings or choose another --db")
+
+    # --- writes (caller holds the writer lock) -------------------------------------------
+
+    def insert_delivery(self, row: DeliveryRow, created_at: str) -> None:
+        conn = self._writer
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            conn.execute(
+                "INSERT INTO deliveries (id, created_at, destination, payload_kg, wind_speed,"
+                " wind_direction_deg, accepted, outbound_edges, return_edges, answer)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (row.id, created_at, row.destination, row.payload_kg, row.wind_speed,
+                 row.wind_direction_deg, int(row.accepted), json.dumps(row.outbound_edges),
+                 json.dumps(row.return_edges), json.dumps(row.answer)))
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+
+    def insert_telemetry(self, delivery_id: int, received_at: str, body_sha256: str,
+                         delivered: bool, energy_used_j: float, success: bool,
+                         answer: dict[str, Any], measurements: list[Measurement]) -> int:
+        """Commit one report and its measurements in one transaction; return its seq."""
+        conn = self._writer
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            cur = conn.execute(
+                "INSERT INTO telemetry (delivery_id, received_at, body_sha256, delivered,"
+                " energy_used_j, success, answer) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (delivery_id, received_at, body_sha256, int(delivered), energy_used_j,
+                 int(success), json.dumps(answer)))
+            seq = int(cur.lastrowid or 0)
+            conn.executemany(
+                "INSERT INTO measurements (delivery_id, leg, idx, edge, energy_j)"
+                " VALUES (?, ?, ?, ?, ?)",
+                [(delivery_id, m.leg, m.index, m.edge, m.energy_j) for m in measurements])
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+        return seq
+
+    # --- reads -----------------------------------------------------------------------
+
+    @staticmethod
+    def _delivery(row: tuple[Any, ...]) -> DeliveryRow:
+        return DeliveryRow(int(row[0]), int(row[1]), float(row[2]), float(row[3]),
+                           float(row[4]), bool(row[5]), tuple(json.loads(row[6])),
+                           tuple(json.loads(row[7])), json.loads(row[8]))
+
+    _DELIVERY_COLUMNS = ("id, destination, payload_kg, wind_speed, wind_direction_deg, "
+                         "accepted, outbound_edges, return_edges, answer")
+
+    def delivery(self, delivery_id: int, *, writer: bool = False) -> DeliveryRow | None:
+        conn = self._writer if writer else self._reader()
+        row = conn.execute(f"SELECT {self._DELIVERY_COLUMNS} FROM deliveries WHERE id = ?",
+                           (delivery_id,)).fetchone()
+        return None if row is None else self._delivery(row)
+
+    def telemetry(self, delivery_id: int, *, writer: bool = False) -> TelemetryRow | None:
+        conn = self._writer if writer else self._reader()
+        row = conn.execute(
+            "SELECT seq, delivery_id, body_sha256, delivered, energy_used_j, success, answer"
+            " FROM telemetry WHERE delivery_id = ?", (delivery_id,)).fetchone()
+        if row is None:
+            return None
+        return TelemetryRow(int(row[0]), int(row[1]), str(row[2]), bool(row[3]),
+                            float(row[4]), bool(row[5]), json.loads(row[6]))
+
+    def recent(self, limit: int) -> list[tuple[DeliveryRow, TelemetryRow | None]]:
+        """The ``limit`` most recent deliveries, newest first, with their telemetry."""
+        conn = self._reader()
+        rows = conn.execute(
+            f"SELECT {self._DELIVERY_COLUMNS} FROM deliveries ORDER BY id DESC LIMIT ?",
+            (limit,)).fetchall()
+        out = []
+        for row in rows:
+            d = self._delivery(row)
+            out.append((d, self.telemetry(d.id)))
+        return out
+
+    def counts(self) -> Counts:
+        conn = self._writer
+        deliveries, accepted, last = conn.execute(
+            "SELECT COUNT(*), COALESCE(SUM(accepted), 0), COALESCE(MAX(id), 0)"
+            " FROM deliveries").fetchone()
+        reported, successes, delivered = conn.execute(
+            "SELECT COUNT(*), COALESCE(SUM(success), 0), COALESCE(SUM(delivered), 0)"
+            " FROM telemetry").fetchone()
+        (measurements,) = conn.execute("SELECT COUNT(*) FROM measurements").fetchone()
+        return Counts(int(deliveries), int(accepted), int(reported), int(successes),
+                      int(delivered), int(measurements), int(last))
+
+    def replay(self) -> Iterator[tuple[DeliveryRow, list[Measurement], list[Measurement]]]:
+        """Every report in the order it was applied: (delivery, outbound, return)."""
+        conn = self._writer
+        seqs = conn.execute("SELECT delivery_id FROM telemetry ORDER BY seq").fetchall()
+        for (delivery_id,) in seqs:
+            delivery = self.delivery(int(delivery_id), writer=True)
+            assert delivery is not None
+            rows = conn.execute(
+                "SELECT leg, idx, edge, energy_j FROM measurements WHERE delivery_id = ?"
+                " ORDER BY leg = 'return', idx", (delivery_id,)).fetchall()
+            ms = [Measurement(str(r[0]), int(r[1]), int(r[2]), float(r[3])) for r in rows]
+            yield (delivery, [m for m in ms if m.leg == "outbound"],
+                   [m for m in ms if m.leg == "return"])
