@@ -1,0 +1,291 @@
+"""Beliefs: buckets, prior, known edges, the paper's blend, the residual belief, the file."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dronerange import constants as k
+from dronerange.belief import (
+    BELIEF_FORMAT,
+    BELIEFS,
+    N_FEATURES,
+    PaperBelief,
+    ResidualBelief,
+    bucket_centre,
+    bucket_of,
+    features,
+    load_belief,
+    make_belief,
+    save_belief,
+)
+from dronerange.configuration import Configuration, random_configurations
+from dronerange.errors import BeliefFileError, UnknownNameError
+from dronerange.maps import load_world
+
+WORLD = load_world("grid:n=4,seed=1")
+G = WORLD.graph
+
+
+def test_bucket_of_by_hand() -> None:
+    assert bucket_of(Configuration(0.0, 0.0, 0.0)) == 0
+    assert bucket_of(Configuration(1.0, 10.0, 288.0)) == 99
+    # payload 0.4 -> 1/3 (index 1), speed 2.4 -> 2.5 (index 1), 350 deg -> 0 deg (circular)
+    assert bucket_of(Configuration(0.4, 2.4, 350.0)) == (1 * 5 + 1) * 5 + 0
+    assert bucket_of(Configuration(0.0, 0.0, 100.0)) == 1  # nearest centre 72
+    assert bucket_of(Configuration(0.0, 0.0, 330.0)) == 0  # 288 is 42 away, 360 only 30
+    assert bucket_of(Configuration(0.0, 0.0, 320.0)) == 4  # 288 is 32 away, 360 is 40
+    c = bucket_centre(30)
+    assert (c.payload_kg, c.wind_speed, c.wind_direction_deg) == pytest.approx((1 / 3, 2.5, 0))
+
+
+def test_bucket_centres_round_trip() -> None:
+    assert k.N_BUCKETS == 100
+    assert [bucket_of(bucket_centre(b)) for b in range(k.N_BUCKETS)] == list(range(100))
+
+
+def test_circular_direction_distance() -> None:
+    cases = [(0, 0), (35, 0), (37, 72), (359, 0), (325, 0), (320, 288), (-10, 0)]
+    for direction, expected in cases:
+        assert bucket_of(Configuration(0.0, 0.0, direction)) % 5 == expected // 72
+
+
+def belief_with_ratio(ratio: float | np.ndarray, cls: type = PaperBelief, **params: object
+                      ) -> PaperBelief:
+    full = np.broadcast_to(np.asarray(ratio, dtype=float), (k.N_BUCKETS, G.n_edges))
+    return cls(G, np.random.default_rng(0), prior_ratio=full.copy(), **params)  # type: ignore
+
+
+def test_prior_by_hand() -> None:
+    b = belief_with_ratio(0.75)
+    mu, var = b.moments(7)
+    kl = k.PRIOR_K_J_PER_M * G.length_m  # k = 0.0148 * 2 kg * 450 = 13.32 J/m
+    assert pytest.approx(13.32) == k.PRIOR_K_J_PER_M
+    np.testing.assert_allclose(mu, 0.75 * kl)
+    np.testing.assert_allclose(var, (kl / math.sqrt(12)) ** 2)
+    # make_belief draws r ~ U(0.5, 1.5) per bucket and edge.
+    drawn = make_belief("paper", G, np.random.default_rng(3))
+    assert drawn.prior_ratio.shape == (k.N_BUCKETS, G.n_edges)
+    assert drawn.prior_ratio.min() >= 0.5 and drawn.prior_ratio.max() <= 1.5
+
+
+def test_known_edges_are_the_mean_of_their_measurements() -> None:
+    b = belief_with_ratio(1.0)
+    cfg = Configuration(0.5, 3.0, 100.0)
+    bucket = bucket_of(cfg)
+    b.update(cfg, [0, 1], [1000.0, 500.0])
+    b.update(Configuration(0.6, 2.0, 80.0), [0], [1200.0])  # same bucket
+    mu, var = b.moments(bucket)
+    assert mu[0] == pytest.approx(1100.0)
+    assert mu[1] == pytest.approx(500.0)
+    assert var[0] == 0.0 and var[1] == 0.0
+    assert np.all(var[2:] > 0)
+    # Fewer than 20 measurements: other buckets keep the prior exactly.
+    other_mu, other_var = b.moments(bucket_of(Configuration(0.0, 0.0, 0.0)))
+    np.testing.assert_allclose(other_mu, k.PRIOR_K_J_PER_M * G.length_m)
+    assert np.all(other_var > 0)
+    assert b.version == 2
+    assert b.flown[[0, 1]].all() and b.flown.sum() == 2
+
+
+def test_weights_are_clamped_positive() -> None:
+    b = belief_with_ratio(-1.0)
+    mu, _ = b.moments(0)
+    np.testing.assert_allclose(mu, k.MIN_WEIGHT_PER_M * G.length_m)
+
+
+def test_update_rejects_bad_measurements() -> None:
+    b = belief_with_ratio(1.0)
+    cfg = Configuration(0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="same length"):
+        b.update(cfg, [0, 1], [1.0])
+    with pytest.raises(ValueError, match="edge ids"):
+        b.update(cfg, [G.n_edges], [1.0])
+    with pytest.raises(ValueError, match="finite and non-negative"):
+        b.update(cfg, [0], [float("nan")])
+    with pytest.raises(ValueError, match="finite and non-negative"):
+        b.update(cfg, [0], [-1.0])
+    assert b.version == 0 and b.n_measurements == 0  # nothing changed
+    b.update(cfg, [], [])
+    assert b.version == 0
+
+
+def calm_measurements(belief: PaperBelief, count: int, rng: np.random.Generator) -> None:
+    """Flights in calm air (energy exactly linear in payload), one edge at a time."""
+    for _ in range(count):
+        e = int(rng.integers(G.n_edges // 4))  # only some edges get measured
+        cfg = Configuration(float(rng.uniform(0, 1)), 0.0, 0.0)
+        belief.update(cfg, [e], WORLD.true_energy(cfg)[[e]])
+
+
+def reference_ridge(measurements: list[tuple[Configuration, int, float]], ridge: float
+                    ) -> tuple[np.ndarray, float]:
+    x = np.vstack([features(c, G.heading_deg[[e]]) for c, e, _ in measurements])
+    y = np.array([j / G.length_m[e] for _, e, j in measurements])
+    coef = np.linalg.solve(x.T @ x + ridge * np.eye(N_FEATURES), x.T @ y)
+    rms = float(np.sqrt(np.mean((y - x @ coef) ** 2)))
+    return coef, rms
+
+
+def test_paper_blend_by_hand() -> None:
+    """DESIGN §5: mu = (1-w) prior + w W, sigma = (1-w) sigma_prior + w sigma_W L."""
+    b = belief_with_ratio(1.2)
+    rng = np.random.default_rng(11)
+    log: list[tuple[Configuration, int, float]] = []
+    for _ in range(25):
+        e = int(rng.integers(8))
+        cfg = Configuration(float(rng.uniform(0, 1)), float(rng.uniform(0, 10)),
+                            float(rng.uniform(0, 360)))
+        j = float(WORLD.true_energy(cfg)[e])
+        b.update(cfg, [e], [j])
+        log.append((cfg, e, j))
+    assert b.regression_active
+    coef, rms = reference_ridge(log, k.RIDGE)
+    np.testing.assert_allclose(b._fit()[0], coef, rtol=1e-8, atol=1e-10)
+    assert b._fit()[1] == pytest.approx(rms, rel=1e-6, abs=1e-9)
+
+    bucket = 57
+    centre = bucket_centre(bucket)
+    flown = np.unique([e for _, e, _ in log])
+    dist = np.array([np.min(np.hypot(G.mid_x[i] - G.mid_x[flown], G.mid_y[i] - G.mid_y[flown]))
+                     for i in range(G.n_edges)])
+    w = np.minimum(1.0, k.C1 * np.exp(-k.C2_PER_M * dist))
+    scale = k.PRIOR_K_J_PER_M * G.length_m
+    model = (features(centre, G.heading_deg) @ coef) * G.length_m
+    expected_mu = (1 - w) * 1.2 * scale + w * model
+    expected_sigma = (1 - w) * scale / math.sqrt(12) + w * rms * G.length_m
+    known = np.zeros(G.n_edges, dtype=bool)
+    for cfg, e, _ in log:
+        if bucket_of(cfg) == bucket:
+            known[e] = True
+    mu, var = b.moments(bucket)
+    expected_mu = np.maximum(expected_mu, k.MIN_WEIGHT_PER_M * G.length_m)
+    np.testing.assert_allclose(mu[~known], expected_mu[~known], rtol=1e-8)
+    np.testing.assert_allclose(var[~known], expected_sigma[~known] ** 2, rtol=1e-6)
+    assert np.all(var[known] == 0)
+
+
+def test_regression_recovers_calm_air_physics() -> None:
+    b = belief_with_ratio(1.0)
+    calm_measurements(b, 40, np.random.default_rng(2))
+    coef, sigma_per_m = b._fit()
+    # Calm air per metre: 0.0148 * 450 * (1.5 + l) = 9.99 + 6.66 l, nothing else.
+    np.testing.assert_allclose(coef[:2], [9.99, 6.66], rtol=1e-3)
+    assert sigma_per_m < 1e-2
+
+
+def test_c1_zero_learns_only_measured_edges() -> None:
+    b = belief_with_ratio(1.3, c1=0.0)
+    calm_measurements(b, 40, np.random.default_rng(2))
+    mu, var = b.moments(bucket_of(Configuration(0.0, 0.0, 0.0)))
+    unknown = var > 0
+    assert unknown.any()
+    np.testing.assert_allclose(mu[unknown], 1.3 * k.PRIOR_K_J_PER_M * G.length_m[unknown])
+
+
+def test_residual_belief_learns_local_shelter() -> None:
+    """A sheltered neighbourhood teaches unflown neighbours: closer to truth than paper."""
+    world = load_world("random:n=120,seed=5")
+    g = world.graph
+    rng = np.random.default_rng(0)
+    beliefs = [cls(g, np.random.default_rng(1)) for cls in (PaperBelief, ResidualBelief)]
+    flown = rng.choice(g.n_edges, g.n_edges // 2, replace=False)
+    for cfg in random_configurations(rng, 60):
+        edges = rng.choice(flown, 20, replace=False)
+        for b in beliefs:
+            b.update(cfg, edges, world.true_energy(cfg)[edges])
+    cfg = Configuration(0.5, 10.0, 0.0)  # a bucket centre: strong wind
+    truth = world.true_energy(cfg)
+    unflown = ~beliefs[0].flown
+    errors = [np.abs(b.moments_for(cfg)[0] - truth)[unflown].mean() for b in beliefs]
+    assert errors[1] < errors[0]
+
+
+@pytest.mark.parametrize("name", sorted(BELIEFS))
+def test_save_and_load_round_trip(name: str, tmp_path: Path) -> None:
+    b = make_belief(name, G, np.random.default_rng(4))
+    for cfg in random_configurations(np.random.default_rng(5), 30):
+        edges = np.arange(0, G.n_edges, 3)
+        b.update(cfg, edges, WORLD.true_energy(cfg)[edges])
+    path = tmp_path / "belief.npz"
+    save_belief(b, path, map_fingerprint=WORLD.fingerprint, spec=WORLD.spec)
+    back = load_belief(path, G, map_fingerprint=WORLD.fingerprint)
+    assert type(back) is type(b)
+    for bucket in range(k.N_BUCKETS):
+        for mine, theirs in zip(b.moments(bucket), back.moments(bucket), strict=True):
+            np.testing.assert_allclose(theirs, mine, rtol=1e-12)
+    with np.load(path) as data:
+        keys = set(data.files)
+    documented = {"meta_format", "meta_belief", "meta_map_fingerprint", "meta_map_spec",
+                  "prior_ratio", "known_sum", "known_count", "flown", "nearest_flown_m",
+                  "xtx", "xty", "yty", "n_measurements", "params"}
+    if name == "residual":
+        documented |= {"res_y", "res_x", "res_n"}
+    assert keys == documented
+    with np.load(path) as data:
+        assert str(data["meta_format"]) == BELIEF_FORMAT
+        assert str(data["meta_belief"]) == name
+        assert data["known_count"].shape == (k.N_BUCKETS, G.n_edges)
+        assert data["params"].tolist() == [k.C1, k.C2_PER_M, k.RIDGE,
+                                           k.MIN_REGRESSION_MEASUREMENTS]
+
+
+def test_load_belief_rejects_bad_files(tmp_path: Path) -> None:
+    b = make_belief("paper", G, np.random.default_rng(4))
+    path = tmp_path / "b.npz"
+    save_belief(b, path, map_fingerprint=WORLD.fingerprint, spec=WORLD.spec)
+    with pytest.raises(BeliefFileError, match="not this map"):
+        load_belief(path, G, map_fingerprint="0" * 16)
+    other = load_world("grid:n=5,seed=1").graph
+    with pytest.raises(BeliefFileError, match="edges"):
+        load_belief(path, other)
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(BeliefFileError, match="not a readable belief file"):
+        load_belief(junk, G)
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, a=np.zeros(3))
+    with pytest.raises(BeliefFileError, match="not a dronerange-belief/1 file"):
+        load_belief(foreign, G)
+    with pytest.raises(BeliefFileError):
+        load_belief(tmp_path / "missing.npz", G)
+
+
+def test_unknown_belief_name() -> None:
+    with pytest.raises(UnknownNameError, match="known beliefs: paper, residual"):
+        make_belief("bayes", G, np.random.default_rng(0))
+
+
+measurement = st.tuples(
+    st.floats(0, 1), st.floats(0, 10), st.floats(0, 360),
+    st.lists(st.integers(0, G.n_edges - 1), min_size=1, max_size=6),
+    st.floats(50.0, 5000.0))
+
+
+@settings(max_examples=30, deadline=None)
+@given(name=st.sampled_from(sorted(BELIEFS)), flights=st.lists(measurement, max_size=30))
+def test_known_edges_have_zero_variance(name: str, flights: list) -> None:
+    """Property: every edge measured in a bucket has variance 0 and its measured mean."""
+    b = make_belief(name, G, np.random.default_rng(0))
+    sums: dict[tuple[int, int], list[float]] = {}
+    for payload, speed, direction, edges, joules in flights:
+        cfg = Configuration(payload, speed, direction)
+        energies = [joules * (1 + 0.01 * i) for i in range(len(edges))]
+        b.update(cfg, edges, energies)
+        for e, j in zip(edges, energies, strict=True):
+            sums.setdefault((bucket_of(cfg), e), []).append(j)
+    for (bucket, e), values in sums.items():
+        mu, var = b.moments(bucket)
+        assert var[e] == 0.0
+        assert mu[e] == pytest.approx(np.mean(values))
+    for bucket in {bkt for bkt, _ in sums} | {0}:
+        mu, var = b.moments(bucket)
+        measured = {e for bkt, e in sums if bkt == bucket}
+        unmeasured = [e for e in range(G.n_edges) if e not in measured]
+        assert np.all(var[unmeasured] > 0)
+        assert np.all(mu > 0)
