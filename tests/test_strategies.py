@@ -1,0 +1,252 @@
+"""Strategies on the T-square with hand-chosen beliefs; Frontier's rule as a property."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import (
+    T_SQUARE_LINKS,
+    T_SQUARE_XY,
+    edge,
+    make_graph,
+    make_world,
+    ref_dijkstra,
+    ref_phi,
+    ref_probability,
+    stub_context,
+)
+from dronerange.belief import make_belief
+from dronerange.configuration import Configuration
+from dronerange.errors import ParameterError, UnknownNameError
+from dronerange.maps import load_world
+from dronerange.sim import draw_requests
+from dronerange.strategies import (
+    STRATEGIES,
+    Decision,
+    Frontier,
+    Optimal,
+    PlanningContext,
+    RandomTrip,
+    Request,
+    ShortestPath,
+    StrategyParams,
+    make_strategy,
+)
+
+G = make_graph(T_SQUARE_XY, T_SQUARE_LINKS)
+CFG = Configuration(1.0, 0.0, 0.0)
+
+
+def moments() -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """Loaded: 100 J per edge (0->2: 120, 4<->5: 150), var 400 except 0->1 (known).
+    Empty: 50 J per edge (3->1: 60), var 0 except 3->2 (100)."""
+    lm, lv = np.full(G.n_edges, 100.0), np.full(G.n_edges, 400.0)
+    lm[edge(G, 0, 2)] = 120.0
+    lm[edge(G, 4, 5)] = lm[edge(G, 5, 4)] = 150.0
+    lv[edge(G, 0, 1)] = 0.0
+    em, ev = np.full(G.n_edges, 50.0), np.zeros(G.n_edges)
+    em[edge(G, 3, 1)] = 60.0
+    ev[edge(G, 3, 2)] = 100.0
+    return (lm, lv), (em, ev)
+
+
+def ctx(budget: float, **params: float) -> PlanningContext:
+    loaded, empty = moments()
+    return stub_context(make_world(G, budget), CFG, loaded, empty, StrategyParams(**params))
+
+
+def test_shortest_path_rejects_by_hand() -> None:
+    # Trip to 3: out 0-1-3 (200 J, var 400), back 3-2-0 (100 J, var 100): Phi(30/22.36).
+    d = ShortestPath().decide(Request(3, CFG), ctx(330.0), np.random.default_rng(0))
+    assert not d.accepted and d.trip is None
+    assert d.predicted_energy_j == pytest.approx(300.0)
+    assert d.decision_probability == pytest.approx(ref_phi(30 / np.sqrt(500)))
+    assert d.decision_probability == pytest.approx(0.9101, abs=1e-4)
+    assert d.success_probability == d.decision_probability
+    assert d.reason == "P(trip) = 0.9101 < phi = 0.95"
+
+
+def test_shortest_path_accepts_with_alpha_by_hand() -> None:
+    d = ShortestPath().decide(Request(3, CFG), ctx(330.0, alpha=0.1), np.random.default_rng(0))
+    assert d.accepted and d.trip is not None
+    assert d.trip.kind == "direct"
+    assert d.trip.outbound_nodes == (0, 1, 3)
+    assert d.trip.return_nodes == (3, 2, 0)
+    assert d.trip.outbound_edges == (edge(G, 0, 1), edge(G, 1, 3))
+    assert d.trip.return_edges == (edge(G, 3, 2), edge(G, 2, 0))
+    assert d.decision_probability == pytest.approx(ref_probability(300, 500, 363))  # 1.1 B
+    assert d.success_probability == pytest.approx(ref_probability(300, 500, 330))  # B
+
+
+def test_zero_variance_trip_by_hand() -> None:
+    # Trip to 1: 100 + 50 = 150 J, variance 0: P = 1 iff 150 <= B.
+    assert ShortestPath().decide(Request(1, CFG), ctx(150.0), np.random.default_rng(0)
+                                 ).decision_probability == 1.0
+    d = ShortestPath().decide(Request(1, CFG), ctx(149.0), np.random.default_rng(0))
+    assert not d.accepted and d.decision_probability == 0.0
+
+
+def frontier_outcomes(request: Request, context: PlanningContext, seeds: int = 60
+                      ) -> dict[tuple[int, int], Decision]:
+    """Decisions by (v_a, v_b), collected over many seeds (the rng picks the neighbours)."""
+    seen: dict[tuple[int, int], Decision] = {}
+    for seed in range(seeds):
+        d = Frontier().decide(request, context, np.random.default_rng(seed))
+        if d.accepted:
+            assert d.trip is not None
+            key = (d.trip.outbound_nodes[-2], d.trip.return_nodes[1])
+        else:
+            via = d.reason.split("via ")[1].split(":")[0].split(" and ")
+            key = (int(via[0]), int(via[1]))
+        if key in seen:
+            assert seen[key] == d  # the same neighbours give the same decision
+        seen[key] = d
+    return seen
+
+
+def test_frontier_expansion_by_hand() -> None:
+    """beta = 1: always expand. To 3 via v_a in {1, 2} and v_b in {1, 2}; B = 330."""
+    seen = frontier_outcomes(Request(3, CFG), ctx(330.0, beta=1.0))
+    assert set(seen) == {(1, 1), (1, 2), (2, 1), (2, 2)}
+    expected = {  # P(rho1' + rho2'), predicted energy, whole-trip mean and variance
+        (1, 1): (1.0, 310.0, 400.0),  # 0->1 known + 1->0 known: P = 1 (variance 0)
+        (1, 2): (1.0, 300.0, 500.0),
+        (2, 1): (ref_phi(160 / 20), 330.0, 800.0),  # 0->2 is 120 J, sd 20
+        (2, 2): (ref_phi(160 / 20), 320.0, 900.0),
+    }
+    for (va, vb), (p, mean, var) in expected.items():
+        d = seen[(va, vb)]
+        assert d.accepted and d.trip is not None and d.trip.kind == "frontier"
+        assert d.trip.outbound_nodes == (0, va, 3)
+        assert d.trip.return_nodes == (3, vb, 0)
+        assert d.trip.outbound_edges == (edge(G, 0, va), edge(G, va, 3))
+        assert d.trip.return_edges == (edge(G, 3, vb), edge(G, vb, 0))
+        assert d.decision_probability == pytest.approx(p)
+        assert d.predicted_energy_j == pytest.approx(mean)
+        assert d.success_probability == pytest.approx(ref_probability(mean, var, 330.0))
+
+
+def test_frontier_rejects_even_when_the_shortest_trip_passes() -> None:
+    """Algorithm 1: once r < beta, only the expansion test decides (B = 160, to node 1)."""
+    direct = ShortestPath().decide(Request(1, CFG), ctx(160.0), np.random.default_rng(0))
+    assert direct.accepted  # 150 J, variance 0
+    seen = frontier_outcomes(Request(1, CFG), ctx(160.0, beta=1.0))
+    assert set(seen) == {(0, 0), (0, 3), (3, 0), (3, 3)}
+    # v_a = v_b = base: both walks empty, P = 1; the trip is the direct one, kind frontier.
+    d = seen[(0, 0)]
+    assert d.accepted and d.trip is not None and d.trip.kind == "frontier"
+    assert d.trip.outbound_nodes == (0, 1) and d.trip.return_nodes == (1, 0)
+    assert d.decision_probability == 1.0
+    # v_b = 3: rho2' = 3-2-0, 100 J with variance 100: Phi(6).
+    d = seen[(0, 3)]
+    assert d.accepted and d.trip is not None
+    assert d.trip.return_nodes == (1, 3, 2, 0)
+    assert d.decision_probability == pytest.approx(ref_phi(6.0))
+    # v_a = 3: rho1' = 0-1-3, 200 J with variance 400: Phi(-2) fails.
+    d = seen[(3, 0)]
+    assert not d.accepted
+    assert d.decision_probability == pytest.approx(ref_phi(-2.0))
+    assert "frontier expansion via 3 and 0" in d.reason and "< phi = 0.95" in d.reason
+    assert not seen[(3, 3)].accepted
+
+
+def test_frontier_flies_the_direct_trip_when_not_exploring() -> None:
+    d = Frontier().decide(Request(3, CFG), ctx(330.0, alpha=0.1, beta=0.0),
+                          np.random.default_rng(0))
+    sp = ShortestPath().decide(Request(3, CFG), ctx(330.0, alpha=0.1), np.random.default_rng(0))
+    assert d == sp
+    # beta = 0 but the direct trip fails: the expansion is tried.
+    seen = frontier_outcomes(Request(3, CFG), ctx(330.0, beta=0.0))
+    assert all(dec.trip is not None and dec.trip.kind == "frontier" for dec in seen.values())
+
+
+def test_optimal_uses_the_truth() -> None:
+    world = make_world(G, 3000.0)  # calm: one hop out and back is 2664 J, two hops 5328 J
+    context = PlanningContext(G, world.kernel, make_belief("paper", G, np.random.default_rng(0)),
+                              3000.0, StrategyParams(), truth=world.true_energy)
+    d = Optimal().decide(Request(1, CFG), context, np.random.default_rng(0))
+    assert d.accepted and d.trip is not None
+    assert d.trip.outbound_nodes == (0, 1) and d.trip.return_nodes == (1, 0)
+    assert d.predicted_energy_j == pytest.approx(2664.0)
+    assert (d.decision_probability, d.success_probability) == (1.0, 1.0)
+    d = Optimal().decide(Request(3, CFG), context, np.random.default_rng(0))
+    assert not d.accepted and "not truly reachable: 5328 J > budget 3000 J" in d.reason
+    context.truth = None
+    with pytest.raises(ParameterError, match="needs the true energies"):
+        Optimal().decide(Request(1, CFG), context, np.random.default_rng(0))
+
+
+def test_random_strategy_uses_the_common_test() -> None:
+    context = ctx(1000.0)
+    (lm, lv), (em, ev) = moments()
+    for seed in range(10):
+        d = RandomTrip().decide(Request(3, CFG), context, np.random.default_rng(seed))
+        assert d.trip is not None
+        out, back = list(d.trip.outbound_edges), list(d.trip.return_edges)
+        mean = lm[out].sum() + em[back].sum()
+        var = lv[out].sum() + ev[back].sum()
+        assert d.predicted_energy_j == pytest.approx(mean)
+        assert d.decision_probability == pytest.approx(ref_probability(mean, var, 1000.0))
+
+
+def test_registry_and_parameters() -> None:
+    assert {"shortest-path", "frontier", "optimal", "random"} <= set(STRATEGIES)
+    assert isinstance(make_strategy("frontier"), Frontier)
+    with pytest.raises(UnknownNameError, match="unknown strategy 'greedy'"):
+        make_strategy("greedy")
+    for bad, message in [({"phi": 1.5}, "phi must be in"), ({"phi": -0.1}, "phi must be in"),
+                         ({"alpha": -0.1}, "alpha must be >= 0"),
+                         ({"beta": 1.1}, "beta must be in"),
+                         ({"phi": float("nan")}, "phi must be a finite number")]:
+        with pytest.raises(ParameterError, match=message):
+            StrategyParams(**bad)
+
+
+# --- Frontier's acceptance rule as a property on real maps -----------------------------
+
+SPECS = ("random:n=40,k=4,seed=3", "grid:n=5,seed=1")
+
+
+@settings(max_examples=25, deadline=None)
+@given(spec=st.sampled_from(SPECS), seed=st.integers(0, 10_000), phi=st.floats(0.5, 0.99),
+       beta=st.floats(0.0, 1.0), alpha=st.floats(0.0, 0.3))
+def test_frontier_never_accepts_a_failing_expansion(spec: str, seed: int, phi: float,
+                                                    beta: float, alpha: float) -> None:
+    """Recompute P(rho1' + rho2') independently for every frontier trip of a short run."""
+    world = load_world(spec)
+    g = world.graph
+    rng = np.random.default_rng(seed)
+    belief = make_belief("paper", g, rng)
+    params = StrategyParams(phi=phi, alpha=alpha, beta=beta)
+    context = PlanningContext(g, world.kernel, belief, world.budget_j, params)
+    frontier_trips = 0
+    for request in draw_requests(world, rng, 40):
+        d = Frontier().decide(request, context, rng)
+        if d.accepted and d.trip is not None and d.trip.kind == "frontier":
+            frontier_trips += 1
+            lm, lv = belief.moments_for(request.config)
+            em, ev = belief.moments_for(request.config.empty())
+            rho1, rho2 = list(d.trip.outbound_edges[:-1]), list(d.trip.return_edges[1:])
+            v_a, v_b = d.trip.outbound_nodes[-2], d.trip.return_nodes[1]
+            assert v_a in g.predecessors(request.destination)
+            assert v_b in g.successors(request.destination)
+            # rho1' and rho2' are mean-shortest walks to v_a and from v_b.
+            to_va = ref_dijkstra(g.n_nodes, g.tail, g.head, lm, g.base)[v_a]
+            from_vb = ref_dijkstra(g.n_nodes, g.tail, g.head, em, g.base, reverse=True)[v_b]
+            assert lm[rho1].sum() == pytest.approx(to_va, rel=1e-9, abs=1e-9)
+            assert em[rho2].sum() == pytest.approx(from_vb, rel=1e-9, abs=1e-9)
+            p = ref_probability(float(lm[rho1].sum() + em[rho2].sum()),
+                                float(lv[rho1].sum() + ev[rho2].sum()),
+                                world.budget_j, alpha)
+            assert p >= phi - 1e-12
+            assert d.decision_probability == pytest.approx(p, abs=1e-12)
+        elif d.accepted:
+            assert d.decision_probability >= phi
+        if d.accepted and d.trip is not None:
+            out, back = list(d.trip.outbound_edges), list(d.trip.return_edges)
+            belief.update(request.config, out, world.true_energy(request.config)[out])
+            empty = request.config.empty()
+            belief.update(empty, back, world.true_energy(empty)[back])
