@@ -7,6 +7,7 @@ once per graph, whose ``data`` arrays are overwritten with each call's weights.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,17 +38,28 @@ class Tree:
     def edges_to(self, node: int) -> list[int]:
         """Edge ids of the tree path, in flight order (base -> node or node -> base)."""
         edges: list[int] = []
-        v = node
-        while self.parent[v] >= 0:
-            edges.append(int(self.parent_edge[v]))
-            v = int(self.parent[v])
+        parent, parent_edge = self.parent, self.parent_edge
+        v = int(node)
+        u = int(parent[v])
+        while u >= 0:  # Python ints from .item(): a path is a few dozen steps
+            edges.append(parent_edge.item(v))
+            v = u
+            u = parent.item(v)
         if self.outbound:
             edges.reverse()
         return edges
 
 
 class TreeKernel:
-    """Shortest-path trees on one graph with per-call edge weights."""
+    """Shortest-path trees on one graph with per-call edge weights.
+
+    Weight vectors that are read-only (the belief's cached moments) are taken
+    as immutable: the last few trees built from them are kept, so an
+    evaluation that asks again for a planning tree of an unchanged belief
+    costs no second Dijkstra.
+    """
+
+    MEMO_SIZE = 4  # trees kept per direction
 
     def __init__(self, graph: Graph) -> None:
         self.graph = graph
@@ -62,46 +74,99 @@ class TreeKernel:
             shape=(n, n),
         )
         self._keys = graph.tail * n + graph.head
+        self._memo: dict[bool, list[_Memo]] = {True: [], False: []}
 
     def _edge_of(self, tails: IntArray, heads: IntArray) -> IntArray:
         return np.searchsorted(self._keys, tails * self.graph.n_nodes + heads)
 
+    def predecessors(self, node: int) -> IntArray:
+        """Tails of the edges into ``node``, ascending (as ``Graph.predecessors``)."""
+        r = self._reverse
+        return r.indices[r.indptr[node]: r.indptr[node + 1]].astype(np.int64)
+
+    def _load(self, weights: FloatArray, forward: bool) -> csr_matrix:
+        """The CSR matrix of one direction carrying ``weights`` (indexed by edge id)."""
+        if forward:
+            self._forward.data[:] = weights
+            return self._forward
+        np.take(np.asarray(weights, dtype=np.float64), self._reverse_order,
+                out=self._reverse.data, mode="clip")
+        return self._reverse
+
+    def _lookup(self, weights: FloatArray, outbound: bool) -> _Memo | None:
+        for memo in self._memo[outbound]:
+            if memo.weights is weights:
+                return memo
+        return None
+
+    def _solve(self, weights: FloatArray, outbound: bool) -> _Memo:
+        """Dijkstra from the base plus the tree's parent edges, memoised if read-only."""
+        cacheable = isinstance(weights, np.ndarray) and not weights.flags.writeable
+        if cacheable:
+            memo = self._lookup(weights, outbound)
+            if memo is not None:
+                return memo
+        matrix = self._load(weights, outbound)
+        dist, pred32 = dijkstra(matrix, directed=True, indices=self.graph.base,
+                                return_predecessors=True)
+        pred = pred32.astype(np.int64)
+        g = self.graph
+        # The tree edge at v: (pred[v], v) outbound, (v, pred[v]) on the return tree.
+        ends, starts = (g.head, g.tail) if outbound else (g.tail, g.head)
+        hit = np.flatnonzero(pred32[ends] == starts)
+        parent_edge = np.full(g.n_nodes, -1, dtype=np.int64)
+        parent_edge[ends[hit]] = hit
+        memo = _Memo(weights, dist, pred, parent_edge)
+        if cacheable:
+            for array in (dist, pred, parent_edge):
+                array.setflags(write=False)
+            cache = self._memo[outbound]
+            cache.insert(0, memo)
+            del cache[self.MEMO_SIZE:]
+        return memo
+
     def distances(self, weights: FloatArray, *, outbound: bool, source: int | None = None
                   ) -> tuple[FloatArray, IntArray]:
         """Distances and predecessors from ``source`` (base by default) in one direction."""
-        matrix = self._forward if outbound else self._reverse
-        matrix.data[:] = weights if outbound else weights[self._reverse_order]
-        root = self.graph.base if source is None else source
-        dist, pred = dijkstra(matrix, directed=True, indices=root, return_predecessors=True)
+        if source is None or source == self.graph.base:
+            memo = self._solve(weights, outbound)
+            return memo.dist, memo.pred
+        matrix = self._load(weights, outbound)
+        dist, pred = dijkstra(matrix, directed=True, indices=source, return_predecessors=True)
         return dist, pred.astype(np.int64)
 
     def tree(self, weights: FloatArray, variance: FloatArray | None = None, *,
              outbound: bool) -> Tree:
         """The tree of ``weights`` rooted at the base, with ``variance`` summed along it."""
-        dist, pred = self.distances(weights, outbound=outbound)
-        has = pred >= 0
-        nodes = np.flatnonzero(has)
-        parent_edge = np.full(self.graph.n_nodes, -1, dtype=np.int64)
-        if outbound:
-            parent_edge[nodes] = self._edge_of(pred[nodes], nodes)
+        memo = self._solve(weights, outbound)
+        if variance is None:
+            acc = np.zeros(self.graph.n_nodes)
+        elif memo.variance is not None and memo.variance[0] is variance:
+            acc = memo.variance[1]
         else:
-            parent_edge[nodes] = self._edge_of(nodes, pred[nodes])
-        acc = np.zeros(self.graph.n_nodes)
-        if variance is not None and len(nodes):
-            acc[nodes] = variance[parent_edge[nodes]]
-            anc = pred.copy()
-            # Pointer jumping: after each round acc[v] sums the path up to anc[v].
-            while True:
-                live = np.flatnonzero(anc >= 0)
-                if not len(live):
-                    break
-                new_acc = acc.copy()
-                new_acc[live] += acc[anc[live]]
-                new_anc = anc.copy()
-                new_anc[live] = anc[anc[live]]
-                acc, anc = new_acc, new_anc
-        return Tree(outbound=outbound, dist=dist, parent=pred, parent_edge=parent_edge,
-                    variance=acc)
+            acc = self._path_sums(memo, np.asarray(variance, dtype=np.float64))
+            if (isinstance(variance, np.ndarray) and not variance.flags.writeable
+                    and not memo.dist.flags.writeable):
+                acc.setflags(write=False)
+                memo.variance = (variance, acc)
+        return Tree(outbound=outbound, dist=memo.dist, parent=memo.pred,
+                    parent_edge=memo.parent_edge, variance=acc)
+
+    def _path_sums(self, memo: _Memo, variance: FloatArray) -> FloatArray:
+        """``variance`` summed along every tree path, by pointer jumping.
+
+        Each round doubles the stretch ``acc[v]`` covers (``v`` up to ``anc[v]``);
+        nodes that reached the root point at it, whose ``acc`` is 0, so a round
+        is three whole-array operations and there are ``log2(depth)`` rounds.
+        """
+        has = memo.parent_edge >= 0
+        acc = np.where(has, variance[memo.parent_edge], 0.0)
+        root = self.graph.base
+        anc = np.where(memo.pred >= 0, memo.pred, root)
+        while not (anc == root).all():
+            acc += acc[anc]
+            anc = anc[anc]
+        return acc
 
     def reach_within(self, mask: np.ndarray, sources: IntArray, *, forward: bool
                      ) -> np.ndarray:
@@ -112,15 +177,43 @@ class TreeKernel:
         if not len(sources):
             return np.zeros(self.graph.n_nodes, dtype=bool)
         weights = np.where(mask, 1.0, np.inf)
-        matrix = self._forward if forward else self._reverse
-        matrix.data[:] = weights if forward else weights[self._reverse_order]
+        matrix = self._load(weights, forward)
         dist = dijkstra(matrix, directed=True, indices=sources, min_only=True)
         return np.isfinite(dist)
+
+
+@dataclass(eq=False)
+class _Memo:
+    """One solved tree: the weights it was built from and its arrays."""
+
+    weights: FloatArray
+    dist: FloatArray
+    pred: IntArray
+    parent_edge: IntArray
+    variance: tuple[FloatArray, FloatArray] | None = None
+
+
+_SQRT1_2 = math.sqrt(0.5)
+
+
+def _ndtr(z: float) -> float:
+    """``Phi(z)`` for one Python float, as scipy's (cephes) ``ndtr`` computes it."""
+    x = z * _SQRT1_2
+    ax = abs(x)
+    if ax < _SQRT1_2:
+        return 0.5 + 0.5 * math.erf(x)
+    y = 0.5 * math.erfc(ax)
+    return 1.0 - y if x > 0 else y
 
 
 def success_probability(mean: FloatArray | float, variance: FloatArray | float,
                         budget_j: float, alpha: float = 0.0) -> FloatArray:
     """``Phi(((1+alpha) B - mean) / sqrt(variance))``, with the zero-variance rule."""
+    if isinstance(mean, float) and isinstance(variance, float):  # one trip: skip numpy
+        bound = (1.0 + alpha) * budget_j
+        if variance > 0:
+            return np.asarray(_ndtr((bound - mean) / math.sqrt(variance)))
+        return np.asarray(1.0 if mean <= bound else 0.0)
     mean = np.asarray(mean, dtype=np.float64)
     variance = np.asarray(variance, dtype=np.float64)
     limit = (1.0 + alpha) * budget_j
