@@ -507,9 +507,10 @@ def _to_graph(graph: nx.MultiDiGraph, path: Path, options: LoadOptions) -> Graph
     length = np.array([np.nan if d is None else float(d) for _, _, d in edges])
     straight = np.hypot(x[head] - x[tail], y[head] - y[tail])
     length = np.where(np.isfinite(length), length, straight)
-    if options.oneway == "ignore":
-        tail, head = np.concatenate([tail, head]), np.concatenate([head, tail])
-        length = np.concatenate([length, length])
+    if options.oneway == "ignore":  # fly every segment both ways: add missing reverses
+        missing = np.array([not graph.has_edge(v, u) for u, v, _ in edges], dtype=bool)
+        tail, head = np.concatenate([tail, head[missing]]), np.concatenate([head, tail[missing]])
+        length = np.concatenate([length, length[missing]])
     try:
         osm_id: np.ndarray | None = np.array([int(n) for n in ids], dtype=np.int64)
     except (TypeError, ValueError):
@@ -529,11 +530,23 @@ def _file_hash(path: Path) -> str:
     return digest.hexdigest()
 
 
-def _cache_path(path: Path, options: LoadOptions) -> Path:
-    import osmnx as ox
+def _library_versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
 
+    found = {}
+    for package in ("osmnx", "osmium"):
+        try:
+            found[package] = version(package)
+        except PackageNotFoundError:
+            found[package] = "absent"
+    return found
+
+
+def _cache_path(path: Path, options: LoadOptions) -> Path:
+    """Cache file of ``path`` under ``options`` (content hash, options, library versions)."""
     key = json.dumps({"format": CACHE_FORMAT, "sha256": _file_hash(path),
-                      "options": asdict(options), "osmnx": ox.__version__}, sort_keys=True)
+                      "options": asdict(options), "libraries": _library_versions()},
+                     sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:24]
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name)
     return cache_dir() / "osm" / f"{stem}-{digest}.npz"

@@ -1,0 +1,291 @@
+"""``dronerange map``: a picture of a map, its base and what is reachable.
+
+Draws the flight graph, the base, and the truly reachable set at one
+configuration; given a belief saved by ``simulate --save-belief FILE``, also
+the learned reachable set ``D^t`` and the frontier set (DESIGN §6). Every
+picture has a legend with counts, a scale bar, a north arrow and a wind arrow.
+
+``register(app)`` also adds the global ``dronerange --data-dir DIR`` option
+(the folder holding ``osm/`` with the city extracts), unless the app already
+has a callback.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from dronerange import constants as k
+from dronerange.configuration import Configuration
+from dronerange.errors import ParameterError
+
+# Colours (colour-blind friendly: Okabe-Ito) and the order they appear in the legend.
+COLOURS = {
+    "edge": "#c4c4c4",
+    "reachable_edge": "#8fd1bd",
+    "reachable": "#009E73",  # truly reachable (and learned, when a belief is given)
+    "missed": "#E69F00",  # truly reachable, not (yet) in the learned set
+    "overreach": "#D55E00",  # in the learned set, not truly reachable
+    "unreachable": "#8c8c8c",
+    "frontier": "#000000",
+    "base": "#0072B2",
+}
+
+
+@dataclass(frozen=True)
+class MapPicture:
+    """What a picture shows, as counts (also printed by the command)."""
+
+    spec: str
+    n_nodes: int
+    n_edges: int
+    base: int
+    budget_j: float
+    truly_reachable: int
+    learned_reachable: int | None = None
+    frontier: int | None = None
+    recall: float | None = None
+    precision: float | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {key: value for key, value in self.__dict__.items() if value is not None}
+
+
+def _nice_length(span_m: float) -> float:
+    """A round scale-bar length near a fifth of ``span_m``."""
+    target = max(span_m / 5.0, 1.0)
+    exponent = 10 ** math.floor(math.log10(target))
+    for step in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if step * exponent >= target:
+            return step * exponent
+    return 10.0 * exponent  # pragma: no cover
+
+
+def _length_label(metres: float) -> str:
+    return f"{metres / 1000:g} km" if metres >= 1000 else f"{metres:g} m"
+
+
+def _pairs(graph: Any) -> np.ndarray:
+    """One ``(u, v)`` row per road segment (a two-way pair appears once)."""
+    pairs = np.column_stack([np.minimum(graph.tail, graph.head),
+                             np.maximum(graph.tail, graph.head)])
+    return np.unique(pairs, axis=0)
+
+
+def _segments(graph: Any, pairs: np.ndarray) -> np.ndarray:
+    """Line segments ``[[x0, y0], [x1, y1]]`` of ``pairs``."""
+    return np.stack([np.column_stack([graph.x[pairs[:, 0]], graph.y[pairs[:, 0]]]),
+                     np.column_stack([graph.x[pairs[:, 1]], graph.y[pairs[:, 1]]])], axis=1)
+
+
+def plot_map(world: Any, config: Configuration, path: str | Path, *,
+             belief: Any | None = None, phi: float = k.PHI, title: str | None = None
+             ) -> MapPicture:
+    """Draw ``world`` at ``config`` into ``path`` (PNG); returns what it shows.
+
+    ``title`` names the map (the spec as the user wrote it; the normalised spec
+    by default).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    g = world.graph
+    truth, learned, frontier = node_sets(world, config, belief=belief, phi=phi)
+
+    fig, ax = plt.subplots(figsize=(9.0, 9.6), constrained_layout=True)
+    inside = truth.copy()
+    inside[g.base] = True
+    pairs = _pairs(g)
+    covered = inside[pairs[:, 0]] & inside[pairs[:, 1]]
+    for mask, colour, width in ((~covered, COLOURS["edge"], 0.9),
+                                (covered, COLOURS["reachable_edge"], 1.3)):
+        ax.add_collection(LineCollection(list(_segments(g, pairs[mask])), colors=colour,
+                                         linewidths=width, zorder=1))
+    size = float(np.clip(6000.0 / max(g.n_nodes, 1), 9.0, 60.0))
+    dest = np.ones(g.n_nodes, dtype=bool)
+    dest[g.base] = False
+    groups: list[tuple[str, np.ndarray, str, str]] = []
+    if learned is None:
+        groups.append(("truly reachable", truth & dest, COLOURS["reachable"], "o"))
+        groups.append(("not reachable", ~truth & dest, COLOURS["unreachable"], "o"))
+    else:
+        groups.append(("reachable, learned", truth & learned, COLOURS["reachable"], "o"))
+        groups.append(("reachable, not yet learned", truth & ~learned, COLOURS["missed"], "o"))
+        groups.append(("learned, truly out of range", ~truth & learned, COLOURS["overreach"],
+                       "X"))
+        groups.append(("not reachable", ~truth & ~learned & dest, COLOURS["unreachable"], "o"))
+    for label, mask, colour, marker in groups:
+        ax.scatter(g.x[mask], g.y[mask], s=size * (1.6 if marker == "X" else 1.0), c=colour,
+                   marker=marker, linewidths=0, zorder=3,
+                   label=f"{label} ({int(mask.sum())})")
+    if frontier is not None:
+        ax.scatter(g.x[frontier], g.y[frontier], s=size * 3.2, facecolors="none",
+                   edgecolors=COLOURS["frontier"], linewidths=1.0, zorder=4,
+                   label=f"frontier set ({int(frontier.sum())})")
+    ax.scatter([g.x[g.base]], [g.y[g.base]], s=320, marker="*", c=COLOURS["base"],
+               edgecolors="white", linewidths=1.2, zorder=5, label=f"base (node {g.base})")
+
+    width = float(g.x.max() - g.x.min())
+    height = float(g.y.max() - g.y.min())
+    pad = 0.06 * max(width, height, 1.0)
+    ax.set_xlim(g.x.min() - pad, g.x.max() + pad)
+    ax.set_ylim(g.y.min() - pad, g.y.max() + pad)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+    bar = _nice_length(width)
+    ax.add_artist(AnchoredSizeBar(ax.transData, bar, _length_label(bar), loc="lower left",
+                                  pad=0.6, borderpad=0.8, sep=5, frameon=True,
+                                  size_vertical=max(height, width) / 250))
+    ax.annotate("N", xy=(0.95, 0.97), xytext=(0.95, 0.87), xycoords="axes fraction",
+                textcoords="axes fraction", ha="center", va="center", fontsize=15,
+                fontweight="bold",
+                arrowprops={"facecolor": "black", "width": 4, "headwidth": 13,
+                            "headlength": 10})
+    if config.wind_speed > 0:
+        toward = math.radians(config.wind_direction_deg + 180.0)
+        dx, dy = 0.05 * math.sin(toward), 0.05 * math.cos(toward)
+        cx, cy = 0.87, 0.92
+        ax.annotate("", xy=(cx + dx, cy + dy), xytext=(cx - dx, cy - dy),
+                    xycoords="axes fraction", textcoords="axes fraction",
+                    arrowprops={"arrowstyle": "-|>", "color": COLOURS["base"], "lw": 2.2})
+        ax.text(cx, cy - 0.075, f"wind {config.wind_speed:g} m/s", transform=ax.transAxes,
+                ha="center", va="top", fontsize=9, color=COLOURS["base"],
+                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1.5})
+
+    legend = ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.01), ncol=3,
+                       frameon=False, fontsize=10)
+    for handle in legend.legend_handles:
+        if handle is not None and hasattr(handle, "set_sizes"):
+            handle.set_sizes([150.0 if str(handle.get_label()).startswith("base") else 50.0])
+    config_text = (f"payload {config.payload_kg:g} kg, wind {config.wind_speed:g} m/s from "
+                   f"{config.wind_direction_deg:g}°")
+    subtitle = f"{g.n_nodes} nodes, {g.n_edges} edges, budget {world.budget_j:,.0f} J"
+    if learned is not None:
+        subtitle += f", learned set at phi = {phi:g}"
+    ax.set_title(f"{title or world.spec}\n{subtitle}\n{config_text}", fontsize=11)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+    return _picture(world, truth, learned, frontier)
+
+
+def node_sets(world: Any, config: Configuration, *, belief: Any | None = None,
+              phi: float = k.PHI) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Masks of the truly reachable set and, given a belief, the learned and frontier sets."""
+    from dronerange.evaluation import frontier_set, learned_reachable
+    from dronerange.planning import truly_reachable
+
+    truth, _, _ = truly_reachable(world.kernel, world.true_energy(config),
+                                  world.true_energy(config.empty()), world.budget_j)
+    if belief is None:
+        return truth, None, None
+    learned = learned_reachable(world, belief, config, phi)
+    return truth, learned, frontier_set(world, learned)
+
+
+def _picture(world: Any, truth: np.ndarray, learned: np.ndarray | None,
+             frontier: np.ndarray | None) -> MapPicture:
+    g = world.graph
+    picture = MapPicture(spec=world.spec, n_nodes=g.n_nodes, n_edges=g.n_edges, base=g.base,
+                         budget_j=float(world.budget_j), truly_reachable=int(truth.sum()))
+    if learned is None or frontier is None:
+        return picture
+    hit = int((learned & truth).sum())
+    n_true, n_learned = int(truth.sum()), int(learned.sum())
+    return MapPicture(**{**picture.__dict__, "learned_reachable": n_learned,
+                         "frontier": int(frontier.sum()),
+                         "recall": hit / n_true if n_true else 1.0,
+                         "precision": hit / n_learned if n_learned else 1.0})
+
+
+def summarise(world: Any, config: Configuration, *, belief: Any | None = None,
+              phi: float = k.PHI) -> MapPicture:
+    """The counts a picture would show, without drawing it."""
+    return _picture(world, *node_sets(world, config, belief=belief, phi=phi))
+
+
+def map_command(
+    map_spec: Annotated[str, typer.Option("--map", help="Map spec, e.g. city:berlin, "
+                                                        "osm:FILE.osm.pbf, grid:n=15.")
+                        ] = "random:seed=1",
+    plot: Annotated[Path | None, typer.Option(help="Write the picture to this PNG file.")
+                    ] = None,
+    payload_kg: Annotated[float, typer.Option(help="Payload in kg, [0, 1].")] = 0.0,
+    wind_speed: Annotated[float, typer.Option(help="Wind speed in m/s, [0, 10].")] = 0.0,
+    wind_dir_deg: Annotated[float, typer.Option(
+        help="Direction the wind blows from, degrees clockwise from north.")] = 0.0,
+    belief_file: Annotated[Path | None, typer.Option(
+        help="A belief saved by `simulate --save-belief FILE` on the same map: adds the "
+             "learned reachable set and the frontier set.")] = None,
+    phi: Annotated[float, typer.Option(help="Success-probability threshold of the learned "
+                                            "set.")] = k.PHI,
+    data_dir: Annotated[Path | None, typer.Option(
+        help="Folder holding osm/ with the city extracts (default: $DRONERANGE_DATA_DIR, "
+             "else ../shared/data).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the counts as JSON.")
+                       ] = False,
+) -> None:
+    """Draw a map: graph, base, truly reachable set (and learned / frontier sets)."""
+    from dronerange.belief import load_belief
+    from dronerange.maps import load_world
+
+    if not 0.0 <= phi <= 1.0:
+        raise ParameterError(f"--phi must be in [0, 1], got {phi}")
+    if plot is not None and plot.suffix.lower() != ".png":
+        raise ParameterError(f"--plot must end in .png, got {plot}")
+    if data_dir is not None:
+        os.environ["DRONERANGE_DATA_DIR"] = str(data_dir)
+    config = Configuration(payload_kg, wind_speed, wind_dir_deg)
+    world = load_world(map_spec)
+    belief = None
+    if belief_file is not None:
+        belief = load_belief(belief_file, world.graph, map_fingerprint=world.fingerprint)
+    if plot is not None:
+        plot.parent.mkdir(parents=True, exist_ok=True)
+        picture = plot_map(world, config, plot, belief=belief, phi=phi, title=map_spec)
+    else:
+        picture = summarise(world, config, belief=belief, phi=phi)
+    if as_json:
+        typer.echo(json.dumps(picture.as_dict()))
+        return
+    report = world.graph.report
+    typer.echo(f"map {picture.spec}: {picture.n_nodes} nodes, {picture.n_edges} edges, base "
+               f"{picture.base}, budget {picture.budget_j:.0f} J ({report.describe()})")
+    typer.echo(f"truly reachable: {picture.truly_reachable} of {picture.n_nodes - 1} "
+               f"destinations")
+    if picture.learned_reachable is not None:
+        typer.echo(f"learned reachable: {picture.learned_reachable} (recall "
+                   f"{picture.recall:.3f}, precision {picture.precision:.3f}); frontier set: "
+                   f"{picture.frontier}")
+    if plot is not None:
+        typer.echo(f"wrote {plot}")
+
+
+def _root(
+    data_dir: Annotated[Path | None, typer.Option(
+        "--data-dir", help="Folder holding osm/ with the city extracts (sets "
+                           "$DRONERANGE_DATA_DIR; default ../shared/data).")] = None,
+) -> None:
+    """Learn the range of delivery drones by exploration (simulate, plan, serve)."""
+    if data_dir is not None:
+        os.environ["DRONERANGE_DATA_DIR"] = str(data_dir)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``dronerange map`` and the global ``--data-dir`` option."""
+    app.command("map")(map_command)
+    if app.registered_callback is None:
+        app.callback()(_root)
