@@ -1,0 +1,246 @@
+"""``dronerange reproduce figure|table|report|sweep``: the paper's experiments in one command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+if TYPE_CHECKING:
+    from dronerange.experiments.sweep import Executor, Job, SweepResult
+
+reproduce = typer.Typer(help="Reproduce the paper's figure and table; run sweeps (Dask too).",
+                        no_args_is_help=True)
+
+ProfileOpt = Annotated[str, typer.Option(
+    help="smoke (seconds), quick (< 15 min on 2 cores) or paper (the paper's size).")]
+MapsOpt = Annotated[str | None, typer.Option(
+    "--maps", help="Map set: paper, synthetic, smoke, or specs separated by ';'.")]
+PerKindOpt = Annotated[int | None, typer.Option(
+    help="Use only the first N maps of each kind (random, grid, city...).")]
+SeedsOpt = Annotated[str | None, typer.Option(
+    help="Run seeds: a count (5 = 1..5), a range (3-7) or a list (1,4,9).")]
+EvalOpt = Annotated[int | None, typer.Option(
+    help="Evaluate on the panel every N requests (and after the last).")]
+PanelOpt = Annotated[int | None, typer.Option(help="Configurations in the evaluation panel.")]
+PhiOpt = Annotated[float | None, typer.Option(help="Success-probability threshold.")]
+BetaOpt = Annotated[float | None, typer.Option(help="Frontier-expansion probability.")]
+BeliefOpt = Annotated[str | None, typer.Option(
+    "--belief", help="paper, residual, or paper,residual for both.")]
+StrategiesOpt = Annotated[str | None, typer.Option(
+    help="Comma-separated strategies (shortest-path, frontier, optimal, random).")]
+OutOpt = Annotated[Path | None, typer.Option(
+    help="Results folder (job files, figure, table); default out/experiments/PROFILE.")]
+WorkersOpt = Annotated[int | None, typer.Option(
+    help="Local worker processes (default: every core).")]
+SchedulerOpt = Annotated[str | None, typer.Option(
+    help="Run on an existing Dask cluster: tcp://HOST:PORT.")]
+DaskLocalOpt = Annotated[int | None, typer.Option(
+    help="Start a local Dask cluster with N worker processes.")]
+EstimateOpt = Annotated[bool, typer.Option(
+    "--estimate", help="Print the expected wall time (from a measured sample) and stop.")]
+ProgressOpt = Annotated[bool, typer.Option("--progress/--no-progress",
+                                           help="Show a progress bar with an ETA.")]
+DataDirOpt = Annotated[Path | None, typer.Option(
+    help="OSM data folder for the paper map set (default: the osm module's).")]
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(reproduce, name="reproduce")
+
+
+def _executor(workers: int | None, scheduler: str | None, dask_local: int | None
+              ) -> Executor:
+    from dronerange.experiments.sweep import Executor
+
+    return Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
+
+
+def _out(out: Path | None, profile: str) -> Path:
+    return out if out is not None else Path("out") / "experiments" / profile
+
+
+def _run(jobs: list[Job], out: Path, executor: Executor, *, profile: str,
+         estimate_only: bool, progress: bool, description: str) -> SweepResult:
+    """Estimate when asked (always for the paper profile), then run the sweep."""
+    from dronerange.experiments.sweep import Store, estimate, run_sweep
+    store = Store(out)
+    if estimate_only or profile == "paper":
+        todo = [j for j in jobs if not store.done(j)]
+        typer.echo(f"estimating the wall time of {len(todo)} jobs from a measured sample...",
+                   err=True)
+        est = estimate(todo, workers=executor.n_workers)
+        typer.echo(f"expected: {est.describe()}", err=True)
+        if estimate_only:
+            typer.echo(est.sample.to_string(index=False))
+            raise typer.Exit(0)
+    return run_sweep(jobs, out, executor=executor, progress=progress, description=description)
+
+
+@reproduce.command()
+def figure(
+    profile: ProfileOpt = "quick", maps: MapsOpt = None, maps_per_kind: PerKindOpt = None,
+    seeds: SeedsOpt = None,
+    requests: Annotated[int | None, typer.Option(help="Requests per run (paper: 5000).")
+                        ] = None,
+    eval_every: EvalOpt = None, panel_size: PanelOpt = None, phi: PhiOpt = None,
+    beta: BetaOpt = None, belief: BeliefOpt = None, strategies: StrategiesOpt = None,
+    out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
+    dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
+    progress: ProgressOpt = True, data_dir: DataDirOpt = None,
+) -> None:
+    """Experiment 1: recall, precision, edge coverage vs requests (figure.png + tidy data)."""
+    from dronerange.experiments.figure import figure_note, write_figure
+    from dronerange.experiments.profiles import make_plan
+
+    plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
+                     figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
+                     phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
+                     data_dir=data_dir)
+    folder = _out(out, profile)
+    typer.echo(plan.describe(), err=True)
+    result = _run(plan.figure_jobs(), folder, _executor(workers, scheduler, dask_local),
+                  profile=profile, estimate_only=estimate_only, progress=progress,
+                  description="figure")
+    paths = write_figure(result.points, folder, note=figure_note(plan))
+    typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
+    for path in paths.values():
+        typer.echo(f"wrote {path}")
+
+
+@reproduce.command()
+def table(
+    profile: ProfileOpt = "quick", maps: MapsOpt = None, maps_per_kind: PerKindOpt = None,
+    seeds: SeedsOpt = None,
+    requests: Annotated[int | None, typer.Option(help="Requests per run (paper: 2000).")
+                        ] = None,
+    alphas: Annotated[str | None, typer.Option(
+        help="Comma-separated alphas as fractions (default 0,0.1,...,0.5).")] = None,
+    eval_every: EvalOpt = None, panel_size: PanelOpt = None, phi: PhiOpt = None,
+    beta: BetaOpt = None, belief: BeliefOpt = None, strategies: StrategiesOpt = None,
+    out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
+    dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
+    progress: ProgressOpt = True, data_dir: DataDirOpt = None,
+) -> None:
+    """Experiment 2 (Table I): rates, recall, precision per alpha, beside the paper's."""
+    from dronerange.experiments.profiles import make_plan
+    from dronerange.experiments.sweep import Store
+    from dronerange.experiments.table import print_table, table_values, write_table
+
+    plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
+                     table_requests=requests, eval_every=eval_every, panel_size=panel_size,
+                     phi=phi, beta=beta, alphas=alphas, table_strategies=strategies,
+                     beliefs=belief, data_dir=data_dir)
+    folder = _out(out, profile)
+    store = Store(folder)
+    # Reuse the figure's alpha = 0 runs when they are already on disk.
+    reusable = plan.table_jobs(reuse_figure=True)
+    reuse = plan.can_reuse_figure and all(
+        store.done(j) for j in reusable if j.alpha == 0.0)
+    jobs = reusable if reuse else plan.table_jobs(reuse_figure=False)
+    typer.echo(plan.describe() + ("; alpha 0 read from the figure's runs" if reuse else ""),
+               err=True)
+    result = _run(jobs, folder, _executor(workers, scheduler, dask_local), profile=profile,
+                  estimate_only=estimate_only, progress=progress, description="table")
+    values = table_values(result.points, plan.table_requests)
+    print_table(values)
+    paths = write_table(values, folder, requests=plan.table_requests,
+                        note=plan.describe(), points=result.points)
+    typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
+    for path in paths.values():
+        typer.echo(f"wrote {path}")
+
+
+@reproduce.command()
+def report(
+    profile: ProfileOpt = "quick", maps: MapsOpt = None, maps_per_kind: PerKindOpt = None,
+    seeds: SeedsOpt = None, eval_every: EvalOpt = None, panel_size: PanelOpt = None,
+    belief: Annotated[str, typer.Option(
+        "--belief", help="Beliefs to compare (the figure and the table).")
+                      ] = "paper,residual",
+    table_belief: Annotated[str, typer.Option(
+        help="Beliefs for the alpha > 0 rows of the table (alpha 0 comes from the figure).")
+                            ] = "paper",
+    out: OutOpt = None,
+    report_path: Annotated[Path, typer.Option("--report", help="The Markdown report.")
+                           ] = Path("REPORT.md"),
+    assets: Annotated[Path, typer.Option(help="Folder for the report's PNGs.")
+                      ] = Path("docs/report"),
+    workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
+    dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
+    progress: ProgressOpt = True, data_dir: DataDirOpt = None,
+) -> None:
+    """Run the figure and the table (one sweep), then write REPORT.md with the comparison."""
+    from dronerange.experiments.profiles import make_plan
+    from dronerange.experiments.report import write_report
+
+    plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
+                     eval_every=eval_every, panel_size=panel_size, beliefs=belief,
+                     table_beliefs=table_belief, data_dir=data_dir)
+    folder = _out(out, profile)
+    typer.echo(plan.describe(), err=True)
+    figure_jobs = plan.figure_jobs()
+    table_jobs = plan.table_jobs(reuse_figure=True)
+    result = _run(figure_jobs + table_jobs, folder, _executor(workers, scheduler, dask_local),
+                  profile=profile, estimate_only=estimate_only, progress=progress,
+                  description="report")
+    path = write_report(plan, folder, report_path=report_path, assets=assets)
+    typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
+    typer.echo(f"wrote {path}")
+
+
+@reproduce.command()
+def sweep(
+    maps: Annotated[str, typer.Option("--maps", help="Map set or specs separated by ';'.")],
+    out: Annotated[Path, typer.Option(help="Results folder (resumable).")],
+    seeds: Annotated[str, typer.Option(help="Count, range (3-7) or list (1,4,9).")] = "5",
+    strategies: Annotated[str, typer.Option(help="Comma-separated strategies.")
+                          ] = "shortest-path,frontier",
+    belief: BeliefOpt = None,
+    alphas: Annotated[str, typer.Option(help="Comma-separated alphas.")] = "0",
+    betas: Annotated[str, typer.Option(help="Comma-separated betas.")] = "0.05",
+    phis: Annotated[str, typer.Option(help="Comma-separated phis.")] = "0.95",
+    requests: Annotated[int, typer.Option(help="Requests per run.")] = 1000,
+    eval_every: Annotated[int, typer.Option(help="Panel evaluation every N requests.")
+                          ] = 100,
+    panel_size: Annotated[int, typer.Option(help="Evaluation panel size.")] = 8,
+    keep_rows: Annotated[bool, typer.Option(help="Also save every result row per job.")
+                         ] = False,
+    workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
+    dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
+    progress: ProgressOpt = True, data_dir: DataDirOpt = None,
+) -> None:
+    """Your own study: a grid of maps x seeds x strategies x beliefs x alphas x betas x phis.
+
+    Writes OUT/points.parquet (every evaluated point of every run) and OUT/summary.csv
+    (the state after the last request: mean and 95% CI over runs per setting).
+    """
+    from dronerange.experiments.aggregate import METRIC_COLUMNS, RATE_COLUMNS, summarise, with_rates
+    from dronerange.experiments.profiles import map_set, parse_floats, parse_list, parse_seeds
+    from dronerange.experiments.sweep import Executor, estimate, job_grid, run_sweep
+
+    specs, note = map_set(maps, data_dir)
+    jobs = job_grid(maps=specs, seeds=parse_seeds(seeds),
+                    strategies=parse_list(strategies, "--strategies"),
+                    beliefs=parse_list(belief or "paper", "--belief"),
+                    alphas=parse_floats(alphas, "--alphas"),
+                    betas=parse_floats(betas, "--betas"), phis=parse_floats(phis, "--phis"),
+                    requests=requests, eval_every=eval_every, panel_size=panel_size)
+    executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
+    typer.echo(f"{len(jobs)} jobs on {len(specs)} maps ({note}), {executor.kind}", err=True)
+    if estimate_only:
+        est = estimate(jobs, workers=executor.n_workers)
+        typer.echo(f"expected: {est.describe()}")
+        return
+    result = run_sweep(jobs, out, executor=executor, keep_rows=keep_rows, progress=progress)
+    points = result.points
+    points.to_parquet(out / "points.parquet", index=False)
+    last = with_rates(points[points["requests_done"] == points["requests"]])
+    by = ["strategy", "belief", "alpha", "beta", "phi", "requests"]
+    summary = summarise(last, by=by, values=[*RATE_COLUMNS, *METRIC_COLUMNS])
+    summary.to_csv(out / "summary.csv", index=False, float_format="%.6g")
+    typer.echo(summary[[*by, "runs", "acceptance_rate", "delivery_rate", "recall",
+                        "precision", "edge_coverage"]].to_string(index=False))
+    typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s; "
+               f"wrote {out / 'points.parquet'} and {out / 'summary.csv'}")

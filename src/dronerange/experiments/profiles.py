@@ -1,0 +1,283 @@
+"""Map sets, profiles, and the plan (maps x seeds x settings) of an experiment.
+
+Map sets:
+
+* ``synthetic`` — the paper's 10 random graphs (``random:seed=1..10``: 200 nodes,
+  5 nearest neighbours, 1 km square) and 10 grids (``grid:n=15,seed=1..10``);
+* ``paper`` — ``synthetic`` plus the OSM cities whose data files are present
+  (:func:`dronerange.osm.city_specs`); synthetic only, with a note, when the OSM
+  support or its data is absent;
+* ``smoke`` — two tiny maps for tests.
+
+A profile fixes maps x seeds x requests and the evaluation cadence; every field
+can be overridden from the command line (:func:`make_plan`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dronerange import constants as k
+from dronerange.errors import ParameterError
+from dronerange.experiments.sweep import Job
+
+PAPER_ALPHAS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
+FIGURE_STRATEGIES = ("shortest-path", "frontier", "optimal", "random")
+TABLE_STRATEGIES = ("shortest-path", "frontier")
+
+SYNTHETIC_MAPS = (tuple(f"random:seed={s}" for s in range(1, 11))
+                  + tuple(f"grid:n=15,seed={s}" for s in range(1, 11)))
+SMOKE_MAPS = ("random:n=40,k=4,seed=1", "grid:n=7,seed=1")
+
+
+def city_maps(data_dir: str | Path | None = None) -> tuple[list[str], str]:
+    """The OSM city specs at hand, and a note saying what was (not) found."""
+    try:
+        from dronerange import osm
+    except ModuleNotFoundError as exc:
+        if exc.name != "dronerange.osm":
+            return [], f"OSM cities left out: {exc.name} is not installed (pip install " \
+                       "'dronerange[osm]')"
+        return [], "OSM cities left out: this installation has no dronerange.osm module"
+    finder = getattr(osm, "city_specs", None)
+    if finder is None:
+        return [], "OSM cities left out: dronerange.osm has no city_specs()"
+    specs = list(finder(data_dir))
+    if not specs:
+        return [], "OSM cities left out: no city data files were found"
+    return specs, f"{len(specs)} OSM cities"
+
+
+def map_set(name: str, data_dir: str | Path | None = None) -> tuple[list[str], str]:
+    """The specs of a named map set (or of ``SPEC;SPEC;...``) and a note about it."""
+    if name == "synthetic":
+        return list(SYNTHETIC_MAPS), "10 random graphs + 10 grids"
+    if name == "smoke":
+        return list(SMOKE_MAPS), "2 tiny maps (tests)"
+    if name == "paper":
+        cities, note = city_maps(data_dir)
+        return list(SYNTHETIC_MAPS) + cities, f"10 random graphs + 10 grids; {note}"
+    specs = [s.strip() for s in name.split(";") if s.strip()]
+    if not specs or not all(":" in s for s in specs):
+        raise ParameterError(f"--maps {name!r}: give paper, synthetic, smoke or map specs "
+                             "separated by ';' (e.g. 'grid:n=15,seed=1;random:seed=2')")
+    return specs, f"{len(specs)} maps given"
+
+
+def first_of_each_kind(specs: Sequence[str], per_kind: int | None) -> list[str]:
+    """The first ``per_kind`` specs of each map kind (all when ``None``), in order."""
+    if per_kind is None:
+        return list(specs)
+    counts: dict[str, int] = {}
+    chosen = []
+    for spec in specs:
+        kind = spec.split(":", 1)[0]
+        if counts.get(kind, 0) < per_kind:
+            counts[kind] = counts.get(kind, 0) + 1
+            chosen.append(spec)
+    return chosen
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Maps x seeds x requests and the evaluation cadence of one experiment size."""
+
+    name: str
+    maps: str
+    maps_per_kind: int | None
+    seeds: tuple[int, ...]
+    figure_requests: int
+    table_requests: int
+    eval_every: int
+    panel_size: int
+    about: str
+
+
+PROFILES = {
+    "smoke": Profile("smoke", "smoke", None, (1, 2), 200, 100, 50, 4,
+                     "two tiny maps x 2 seeds, a few hundred requests (tests; seconds)"),
+    "quick": Profile("quick", "synthetic", 3, (1, 2, 3, 4), 5000, 2000, 100, 8,
+                     "3 random graphs + 3 grids x 4 seeds, the paper's request counts "
+                     "(under 15 minutes on 2 cores)"),
+    "paper": Profile("paper", "paper", None, tuple(range(1, 21)), 5000, 2000, 250, 8,
+                     "every map of the set x 20 seeds, the paper's request counts"),
+}
+
+
+def get_profile(name: str) -> Profile:
+    try:
+        return PROFILES[name]
+    except KeyError:
+        raise ParameterError(f"unknown profile {name!r}; known profiles: "
+                             f"{', '.join(PROFILES)}") from None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything an experiment runs: maps x seeds x strategies x settings."""
+
+    profile: str
+    maps: tuple[str, ...]
+    maps_note: str
+    seeds: tuple[int, ...]
+    figure_requests: int
+    table_requests: int
+    eval_every: int
+    panel_size: int
+    phi: float = k.PHI
+    beta: float = k.BETA
+    alphas: tuple[float, ...] = PAPER_ALPHAS
+    figure_strategies: tuple[str, ...] = FIGURE_STRATEGIES
+    table_strategies: tuple[str, ...] = TABLE_STRATEGIES
+    beliefs: tuple[str, ...] = ("paper",)
+    table_beliefs: tuple[str, ...] | None = None  # None: the same as ``beliefs``
+
+    def __post_init__(self) -> None:
+        if not self.maps:
+            raise ParameterError("the plan has no maps; check --maps")
+        if not self.seeds:
+            raise ParameterError("the plan has no seeds; check --seeds")
+        for name in ("figure_requests", "table_requests", "eval_every", "panel_size"):
+            if getattr(self, name) < 1:
+                raise ParameterError(f"{name.replace('_', '-')} must be >= 1, "
+                                     f"got {getattr(self, name)}")
+
+    def _job(self, spec: str, seed: int, strategy: str, belief: str, requests: int,
+             alpha: float) -> Job:
+        return Job(map_spec=spec, seed=seed, strategy=strategy, belief=belief,
+                   requests=requests, alpha=alpha, beta=self.beta, phi=self.phi,
+                   eval_every=self.eval_every, panel_size=self.panel_size)
+
+    def figure_jobs(self) -> list[Job]:
+        """Experiment 1: every strategy and belief at alpha 0, ``figure_requests`` each."""
+        from dronerange.maps import normalise_spec
+
+        return [self._job(normalise_spec(m), s, st, b, self.figure_requests, 0.0)
+                for b in self.beliefs for st in self.figure_strategies
+                for m in self.maps for s in self.seeds]
+
+    @property
+    def can_reuse_figure(self) -> bool:
+        """Whether the table's alpha = 0 runs can be read off the figure's runs.
+
+        Rows never depend on later requests, so the state after ``table_requests``
+        of a ``figure_requests`` run is the end state of a ``table_requests`` run,
+        provided the figure's run is evaluated there.
+        """
+        return (self.figure_requests >= self.table_requests
+                and self.table_requests % self.eval_every == 0)
+
+    def table_jobs(self, *, reuse_figure: bool) -> list[Job]:
+        """Experiment 2: each alpha, ``table_requests`` each (alpha 0 from the figure's runs
+        when ``reuse_figure`` and :attr:`can_reuse_figure`)."""
+        from dronerange.maps import normalise_spec
+
+        jobs: list[Job] = []
+        for b in self.table_beliefs or self.beliefs:
+            for st in self.table_strategies:
+                for a in self.alphas:
+                    n = self.table_requests
+                    if a == 0.0 and reuse_figure and self.can_reuse_figure \
+                            and st in self.figure_strategies:
+                        n = self.figure_requests
+                    jobs.extend(self._job(normalise_spec(m), s, st, b, n, a)
+                                for m in self.maps for s in self.seeds)
+        return jobs
+
+    def describe(self) -> str:
+        return (f"profile {self.profile}: {len(self.maps)} maps ({self.maps_note}) x "
+                f"{len(self.seeds)} seeds ({_seed_text(self.seeds)}); figure "
+                f"{self.figure_requests} requests, table {self.table_requests}; evaluated every "
+                f"{self.eval_every} requests on a panel of {self.panel_size} configurations; "
+                f"phi {self.phi}, beta {self.beta}; beliefs {', '.join(self.beliefs)}"
+                + (f" (table: {', '.join(self.table_beliefs)})"
+                   if self.table_beliefs and self.table_beliefs != self.beliefs else ""))
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    s = list(seeds)
+    if s == list(range(s[0], s[0] + len(s))):
+        return f"{s[0]}..{s[-1]}" if len(s) > 1 else str(s[0])
+    return ",".join(map(str, s))
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``"5"`` = 1..5, ``"3-7"`` = 3..7, ``"1,4,9"`` = those seeds.
+
+    >>> parse_seeds("3"), parse_seeds("2-4"), parse_seeds("7,1")
+    ((1, 2, 3), (2, 3, 4), (7, 1))
+    """
+    text = text.strip()
+    try:
+        if "," in text:
+            return tuple(int(p) for p in text.split(",") if p.strip())
+        if "-" in text[1:]:
+            lo, hi = text.split("-", 1)
+            seeds = tuple(range(int(lo), int(hi) + 1))
+        else:
+            seeds = tuple(range(1, int(text) + 1))
+    except ValueError:
+        raise ParameterError(f"--seeds {text!r}: give a count (5), a range (3-7) or a list "
+                             "(1,4,9)") from None
+    if not seeds:
+        raise ParameterError(f"--seeds {text!r} names no seed")
+    return seeds
+
+
+def parse_list(text: str, option: str) -> tuple[str, ...]:
+    items = tuple(p.strip() for p in text.split(",") if p.strip())
+    if not items:
+        raise ParameterError(f"{option} needs at least one value")
+    return items
+
+
+def parse_floats(text: str, option: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(p) for p in parse_list(text, option))
+    except ValueError:
+        raise ParameterError(f"{option} {text!r}: give numbers separated by commas "
+                             "(fractions: 0.1 = 10%)") from None
+    return values
+
+
+def make_plan(profile: str, *, maps: str | None = None, maps_per_kind: int | None = None,
+              seeds: str | None = None, figure_requests: int | None = None,
+              table_requests: int | None = None, eval_every: int | None = None,
+              panel_size: int | None = None, phi: float | None = None,
+              beta: float | None = None, alphas: str | None = None,
+              figure_strategies: str | None = None, table_strategies: str | None = None,
+              beliefs: str | None = None, table_beliefs: str | None = None,
+              data_dir: str | Path | None = None) -> Plan:
+    """A profile's plan with any field overridden (``None`` keeps the profile's)."""
+    p = get_profile(profile)
+    specs, note = map_set(maps or p.maps, data_dir)
+    per_kind = maps_per_kind if maps_per_kind is not None else (
+        p.maps_per_kind if maps is None else None)
+    chosen = first_of_each_kind(specs, per_kind)
+    if len(chosen) < len(specs):
+        note += f"; the first {per_kind} of each kind"
+    plan = Plan(profile=p.name, maps=tuple(chosen), maps_note=note,
+                seeds=parse_seeds(seeds) if seeds else p.seeds,
+                figure_requests=figure_requests or p.figure_requests,
+                table_requests=table_requests or p.table_requests,
+                eval_every=eval_every or p.eval_every, panel_size=panel_size or p.panel_size)
+    changes: dict[str, Any] = {}
+    if phi is not None:
+        changes["phi"] = phi
+    if beta is not None:
+        changes["beta"] = beta
+    if alphas is not None:
+        changes["alphas"] = parse_floats(alphas, "--alphas")
+    if figure_strategies is not None:
+        changes["figure_strategies"] = parse_list(figure_strategies, "--strategies")
+    if table_strategies is not None:
+        changes["table_strategies"] = parse_list(table_strategies, "--strategies")
+    if beliefs is not None:
+        changes["beliefs"] = parse_list(beliefs, "--belief")
+    if table_beliefs is not None:
+        changes["table_beliefs"] = parse_list(table_beliefs, "--table-belief")
+    return dataclasses.replace(plan, **changes) if changes else plan

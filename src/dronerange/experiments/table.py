@@ -1,0 +1,148 @@
+"""The paper's Experiment 2 (its Table I): the effect of the virtual budget increase alpha.
+
+For each strategy and alpha: acceptance, success (of accepted), delivery (=
+acceptance x success), recall and precision after the last request, each the
+mean over runs (map x seed) with a 95% Student-t interval. The rates count the
+first ``requests`` requests of a run; recall and precision are the run's panel
+means after them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from dronerange.errors import ParameterError
+from dronerange.experiments.aggregate import RATE_COLUMNS, summarise, with_rates
+from dronerange.experiments.figure import label
+
+TABLE_COLUMNS = (*RATE_COLUMNS, "recall", "precision")
+HEADERS = {"acceptance_rate": "Accept", "success_rate": "Success", "delivery_rate": "Delivery",
+           "recall": "Recall", "precision": "Precision"}
+
+# The paper's Table I: (acceptance, success, delivery, recall, precision) per alpha.
+PAPER_TABLE: dict[str, dict[float, tuple[float, float, float, float, float]]] = {
+    "shortest-path": {
+        0.0: (0.534, 0.857, 0.458, 0.836, 0.946),
+        0.1: (0.645, 0.752, 0.458, 0.849, 0.958),
+        0.2: (0.755, 0.654, 0.494, 0.850, 0.969),
+        0.3: (0.843, 0.585, 0.493, 0.845, 0.976),
+        0.4: (0.909, 0.542, 0.492, 0.838, 0.981),
+        0.5: (0.950, 0.518, 0.492, 0.834, 0.983),
+    },
+    "frontier": {
+        0.0: (0.724, 0.658, 0.477, 0.846, 0.965),
+        0.1: (0.965, 0.588, 0.487, 0.842, 0.974),
+        0.2: (0.903, 0.543, 0.490, 0.836, 0.980),
+        0.3: (0.950, 0.518, 0.492, 0.831, 0.983),
+        0.4: (0.975, 0.504, 0.491, 0.829, 0.984),
+        0.5: (0.989, 0.498, 0.492, 0.827, 0.985),
+    },
+}
+# The two printed rows where delivery != acceptance x success (DESIGN §6).
+PAPER_INCONSISTENT: dict[tuple[str, float, str], str] = {
+    ("shortest-path", 0.1, "delivery_rate"):
+        "ShortestPath 10%: 0.645 x 0.752 = 0.485, but the paper prints delivery 0.458 "
+        "(the same value as the 0% row)",
+    ("frontier", 0.1, "acceptance_rate"):
+        "Frontier 10%: delivery / success = 0.487 / 0.588 = 0.83, but the paper prints "
+        "acceptance 0.965 (also above the 20% row's 0.903, against the trend)",
+}
+
+
+def alpha_label(alpha: float) -> str:
+    return f"{round(100 * alpha)}%"
+
+
+def table_values(points: pd.DataFrame, requests: int) -> pd.DataFrame:
+    """Mean and 95% CI per (belief, strategy, alpha) of the state after ``requests``."""
+    at = points[points["requests_done"] == requests]
+    if at.empty:
+        raise ParameterError(f"no run was evaluated after {requests} requests; the table "
+                             "needs eval-every to divide the table's request count")
+    return summarise(with_rates(at), by=["belief", "strategy", "alpha"],
+                     values=list(TABLE_COLUMNS))
+
+
+def _cell(row: pd.Series, name: str) -> str:
+    mean, half = row[name], row[f"{name}_ci"]
+    if pd.isna(mean):
+        return "—"
+    if pd.isna(half):
+        return f"{mean:.3f}"
+    return f"{mean:.3f} ± {half:.3f}"
+
+
+def print_table(values: pd.DataFrame) -> None:
+    """The table on the terminal (rich), one block per belief and strategy."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    for (belief, strategy), group in values.groupby(["belief", "strategy"], sort=False):
+        runs = int(group["runs"].min())
+        table = Table(title=f"{label(str(strategy))} ({belief} belief, {runs} runs, "
+                            "mean ± 95% CI)")
+        table.add_column("alpha", justify="right")
+        for name in TABLE_COLUMNS:
+            table.add_column(HEADERS[name], justify="right")
+        for _, row in group.sort_values("alpha").iterrows():
+            table.add_row(alpha_label(float(row["alpha"])),
+                          *(_cell(row, name) for name in TABLE_COLUMNS))
+        console.print(table)
+
+
+def markdown_table(values: pd.DataFrame, *, requests: int) -> str:
+    """Markdown: ours (mean ± 95% CI) beside the paper's Table I, with its two bad rows noted."""
+    lines: list[str] = []
+    notes: dict[tuple[str, float, str], int] = {}
+    for (belief, strategy), group in values.groupby(["belief", "strategy"], sort=False):
+        strategy = str(strategy)
+        paper = PAPER_TABLE.get(strategy, {}) if belief == "paper" else {}
+        runs = int(group["runs"].min())
+        lines.append(f"**{label(strategy)}**, `{belief}` belief, after {requests} requests, "
+                     f"{runs} runs (map x seed); ours: mean ± 95% CI"
+                     + ("; paper: its Table I" if paper else "") + "\n")
+        header = ["alpha"]
+        for name in TABLE_COLUMNS:
+            header += [HEADERS[name]] + ([f"paper {HEADERS[name]}"] if paper else [])
+        lines.append("| " + " | ".join(header) + " |")
+        lines.append("|" + "|".join("---:" for _ in header) + "|")
+        for _, row in group.sort_values("alpha").iterrows():
+            alpha = round(float(row["alpha"]), 6)
+            cells = [alpha_label(alpha)]
+            printed = paper.get(alpha)
+            for i, name in enumerate(TABLE_COLUMNS):
+                cells.append(_cell(row, name))
+                if paper:
+                    text = "" if printed is None else f"{printed[i]:.3f}"
+                    key = (strategy, alpha, name)
+                    if printed is not None and key in PAPER_INCONSISTENT:
+                        notes.setdefault(key, len(notes) + 1)
+                        text += f" [{notes[key]}]"
+                    cells.append(text)
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    if notes:
+        lines.append("The paper's Table I has two rows where delivery != acceptance x "
+                     "success:\n")
+        for key, number in notes.items():
+            lines.append(f"* [{number}] {PAPER_INCONSISTENT[key]}.")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_table(values: pd.DataFrame, out_dir: str | Path, *, requests: int, note: str,
+                points: pd.DataFrame | None = None, name: str = "table") -> dict[str, Path]:
+    """``table.md`` (ours beside the paper's), ``table.csv`` and the tidy per-run points."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"markdown": out / f"{name}.md", "csv": out / f"{name}.csv"}
+    paths["markdown"].write_text(f"# Table I, reproduced\n\n{note}\n\n"
+                                 + markdown_table(values, requests=requests))
+    values.to_csv(paths["csv"], index=False, float_format="%.6g")
+    if points is not None:
+        paths["points"] = out / f"{name}_points.parquet"
+        points.to_parquet(paths["points"], index=False)
+    return paths
