@@ -47,6 +47,9 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
+# Documents the bearer scheme in OpenAPI; the check itself is in :class:`Guard`.
+BEARER = HTTPBearer(auto_error=False, description="the service token")
+Auth = Annotated[HTTPAuthorizationCredentials | None, Security(BEARER)]
 
 
 class DeliveryRequest(BaseModel):
@@ -169,8 +172,6 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str) -> FastAPI:
                               "Writes need a bearer token.",
                   version="1", lifespan=lifespan)
     app.state.service = state
-    bearer = HTTPBearer(auto_error=False, description="the service token")
-    Auth = Annotated[HTTPAuthorizationCredentials | None, Security(bearer)]
 
     base_layout = layout(state.world, Configuration(0.0, 0.0, 0.0))
     map_doc: dict[str, Any] = {

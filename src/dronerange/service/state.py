@@ -35,7 +35,7 @@ import numpy as np
 from dronerange import constants as k
 from dronerange.belief import Belief, make_belief
 from dronerange.configuration import Configuration
-from dronerange.errors import ParameterError
+from dronerange.errors import DroneRangeError, ParameterError
 from dronerange.evaluation import frontier_set
 from dronerange.maps import World, fingerprint, load_world, parse_spec
 from dronerange.planning import TreeKernel, probabilistic_reachable, success_probability
@@ -121,15 +121,22 @@ class TelemetryReport:
 
 def check_db_location(db: Path, spec: str) -> None:
     """Refuse a log inside the folder of a map file the spec reads (read-only data)."""
-    _, params = parse_spec(spec)
+    kind, params = parse_spec(spec)
     target = db.resolve().parent
-    for value in params.values():
-        if isinstance(value, str) and value and Path(value).is_file():
-            data_dir = Path(value).resolve().parent
-            if target == data_dir or data_dir in target.parents:
-                raise ServiceError(
-                    f"the log {db} would be written inside the map data folder {data_dir}; "
-                    "choose a --db outside it (the default is ./state/)")
+    folders = [Path(v).resolve().parent for v in params.values()
+               if isinstance(v, str) and v and Path(v).is_file()]
+    if kind == "city":
+        try:
+            from dronerange.osm import resolve_data_dir
+
+            folders.append(resolve_data_dir(params.get("data_dir") or None))
+        except (ImportError, DroneRangeError):
+            pass
+    for data_dir in folders:
+        if target == data_dir or data_dir in target.parents:
+            raise ServiceError(
+                f"the log {db} would be written inside the map data folder {data_dir}; "
+                "choose a --db outside it (the default is ./state/)")
 
 
 def resolve_token(explicit: str | None, db: Path) -> tuple[str, str]:
