@@ -85,6 +85,15 @@ class Belief(ABC):
         self._fit_version = -1
         self._coef = np.zeros(N_FEATURES)
         self._sigma_per_m = 0.0
+        # Per-graph and per-flight caches of the bucket vectors' ingredients.
+        scale = k.PRIOR_K_J_PER_M * graph.length_m
+        self._prior_scale = scale
+        self._prior_sigma = np.full(e, k.PRIOR_SIGMA_FACTOR) * scale
+        self._min_mu = k.MIN_WEIGHT_PER_M * graph.length_m
+        self._cos_by_direction: dict[float, FloatArray] = {}
+        self._flown_version = 0
+        self._blend_key: tuple[int, float, float] | None = None
+        self._blend = (np.zeros(e), np.ones(e))
 
     # --- learning ---------------------------------------------------------------
 
@@ -107,10 +116,7 @@ class Belief(ABC):
         new = np.unique(edges[~self.flown[edges]])
         if len(new):
             self.flown[new] = True
-            g = self.graph
-            dist = np.hypot(g.mid_x[:, None] - g.mid_x[new][None, :],
-                            g.mid_y[:, None] - g.mid_y[new][None, :]).min(axis=1)
-            np.minimum(self.nearest_flown_m, dist, out=self.nearest_flown_m)
+            self._note_flown(new)
         x = features(config, self.graph.heading_deg[edges])
         y = energy / self.graph.length_m[edges]
         self.xtx += x.T @ x
@@ -119,6 +125,36 @@ class Belief(ABC):
         self.n_measurements += len(edges)
         self._learn_extra(x, y, edges)
         self.version += 1
+
+    def _note_flown(self, new: IntArray) -> None:
+        """Lower ``nearest_flown_m`` with newly flown edges: O(edges) per new edge.
+
+        Squared distances in blocks of new edges, one square root per edge at
+        the end (rows of ``(block, edges)``, so the minimum runs along memory).
+        """
+        g = self.graph
+        best: FloatArray | None = None
+        for start in range(0, len(new), 8):
+            block = new[start:start + 8]
+            dx = g.mid_x - g.mid_x[block][:, None]
+            dx *= dx
+            dy = g.mid_y - g.mid_y[block][:, None]
+            dy *= dy
+            dx += dy
+            d2 = dx.min(axis=0)
+            best = d2 if best is None else np.minimum(best, d2, out=best)
+        assert best is not None
+        np.minimum(self.nearest_flown_m, np.sqrt(best), out=self.nearest_flown_m)
+        self._flown_version += 1
+
+    def _blend_weights(self) -> tuple[FloatArray, FloatArray]:
+        """``w = min(1, C1 exp(-C2 d))`` of every edge and ``1 - w``; cached per flight."""
+        key = (self._flown_version, self.c1, self.c2)
+        if key != self._blend_key:
+            w = np.minimum(1.0, self.c1 * np.exp(-self.c2 * self.nearest_flown_m))
+            self._blend = (w, 1 - w)
+            self._blend_key = key
+        return self._blend
 
     def _learn_extra(self, x: FloatArray, y: FloatArray, edges: IntArray) -> None:  # noqa: B027
         """Hook for subclasses that keep more statistics per measurement (default: none)."""
@@ -145,20 +181,21 @@ class Belief(ABC):
         cached = self._cache.get(bucket)
         if cached is not None and cached[0] == self.version:
             return cached[1], cached[2]
-        g = self.graph
-        scale = k.PRIOR_K_J_PER_M * g.length_m
-        mu = self.prior_ratio[bucket] * scale
-        sigma = np.full(g.n_edges, k.PRIOR_SIGMA_FACTOR) * scale
+        mu = self.prior_ratio[bucket] * self._prior_scale
+        sigma = self._prior_sigma
         if self.regression_active:
-            w = np.minimum(1.0, self.c1 * np.exp(-self.c2 * self.nearest_flown_m))
+            w, one_minus_w = self._blend_weights()
             model_mu, model_sigma = self._model(bucket)
-            mu = (1 - w) * mu + w * model_mu
-            sigma = (1 - w) * sigma + w * model_sigma
+            mu = one_minus_w * mu + w * model_mu
+            sigma = one_minus_w * sigma + w * model_sigma
         count = self.known_count[bucket]
         known = count > 0
-        mu = np.where(known, self.known_sum[bucket] / np.maximum(count, 1), mu)
-        var = np.where(known, 0.0, sigma * sigma)
-        mu = np.maximum(mu, k.MIN_WEIGHT_PER_M * g.length_m)
+        if known.any():
+            mu = np.where(known, self.known_sum[bucket] / np.maximum(count, 1), mu)
+            var = np.where(known, 0.0, sigma * sigma)
+        else:
+            var = sigma * sigma
+        mu = np.maximum(mu, self._min_mu)
         mu.setflags(write=False)
         var.setflags(write=False)
         self._cache[bucket] = (self.version, mu, var)
@@ -173,7 +210,18 @@ class Belief(ABC):
 
     def _regression(self, bucket: int) -> tuple[FloatArray, FloatArray, float]:
         coef, sigma_per_m = self._fit()
-        per_m = features(bucket_centre(bucket), self.graph.heading_deg) @ coef
+        centre = bucket_centre(bucket)
+        # features(centre, heading) @ coef, as (a + b cos d): the bucket's payload and
+        # speed are scalars, and cos d is cached for each of the five directions.
+        cos_d = self._cos_by_direction.get(centre.wind_direction_deg)
+        if cos_d is None:
+            toward = np.radians(centre.wind_direction_deg + 180.0)
+            cos_d = np.cos(toward - np.radians(self.graph.heading_deg))
+            self._cos_by_direction[centre.wind_direction_deg] = cos_d
+        load, s = centre.payload_kg, centre.wind_speed
+        a = coef[0] + load * coef[1] + s * s * coef[2] + load * s * s * coef[3]
+        b = s * coef[4] + load * s * coef[5]
+        per_m = a + b * cos_d
         return per_m, coef, sigma_per_m
 
     # --- persistence -----------------------------------------------------------------
@@ -197,6 +245,7 @@ class Belief(ABC):
         self.yty = float(state["yty"])
         self.n_measurements = int(state["n_measurements"])
         self.version += 1
+        self._flown_version += 1
 
 
 class PaperBelief(Belief):
