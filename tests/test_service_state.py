@@ -1,0 +1,190 @@
+"""The log is the source of truth: replay, determinism across restarts, concurrency."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from dronerange.belief import Belief, make_belief
+from dronerange.configuration import Configuration, random_configurations
+from dronerange.constants import N_BUCKETS
+from dronerange.maps import load_world
+from dronerange.service.client import telemetry_for
+from dronerange.service.state import (
+    ServiceSettings,
+    ServiceState,
+    TelemetryReport,
+    belief_digest,
+    prior_rng,
+)
+from dronerange.service.store import Measurement
+
+SPEC = "random:n=40,seed=2"
+
+
+def settings(db: Path, **options: Any) -> ServiceSettings:
+    return ServiceSettings(map_spec=SPEC, db_path=db, seed=7, **options)
+
+
+def as_report(body: dict[str, Any]) -> TelemetryReport:
+    return TelemetryReport(tuple(Measurement(**m) for m in body["measurements"]),
+                           body["delivered"], body["energy_used_j"])
+
+
+def drive(state: ServiceState, rng: np.random.Generator, count: int) -> list[dict[str, Any]]:
+    """``count`` requests with random destinations and configurations; fly the accepted."""
+    answers = []
+    for _ in range(count):
+        dest = int(rng.choice(state.graph.destinations))
+        (config,) = random_configurations(rng, 1)
+        answer = state.request_delivery(dest, config)
+        if answer["accepted"]:
+            answer = {**answer, "ack": state.report(answer["id"],
+                                                    as_report(telemetry_for(state.world,
+                                                                            answer)))}
+        answers.append(answer)
+    return answers
+
+
+def rebuild_from_log(db: Path, belief_name: str, seed: int) -> Belief:
+    """An independent replay with plain SQL: reports in commit order, legs in index order."""
+    graph = load_world(SPEC).graph
+    belief = make_belief(belief_name, graph, prior_rng(seed))
+    conn = sqlite3.connect(db)
+    for delivery_id, p, s, d in conn.execute(
+            "SELECT t.delivery_id, payload_kg, wind_speed, wind_direction_deg FROM telemetry t"
+            " JOIN deliveries ON deliveries.id = t.delivery_id ORDER BY t.seq"):
+        config = Configuration(p, s, d)
+        for leg, leg_config in (("outbound", config), ("return", config.empty())):
+            rows = conn.execute("SELECT edge, energy_j FROM measurements WHERE delivery_id = ?"
+                                " AND leg = ? ORDER BY idx", (delivery_id, leg)).fetchall()
+            belief.update(leg_config, [r[0] for r in rows], [r[1] for r in rows])
+    conn.close()
+    return belief
+
+
+def assert_same_belief(a: Belief, b: Belief) -> None:
+    for bucket in range(N_BUCKETS):
+        for x, y in zip(a.moments(bucket), b.moments(bucket), strict=True):
+            assert np.array_equal(x, y), bucket
+    assert belief_digest(a) == belief_digest(b)
+
+
+@pytest.mark.parametrize("belief", ["paper", "residual"])
+def test_restart_rebuilds_the_same_belief_and_decisions(tmp_path: Path, belief: str) -> None:
+    # One service runs 40 requests; another runs 20, restarts, then runs 20 more.
+    steady = ServiceState(settings(tmp_path / "steady.db", belief=belief))
+    first = drive(steady, np.random.default_rng(1), 40)
+    restarted = ServiceState(settings(tmp_path / "restart.db", belief=belief))
+    rng = np.random.default_rng(1)
+    second = drive(restarted, rng, 20)
+    restarted.close()
+    restarted = ServiceState(settings(tmp_path / "restart.db", belief=belief))
+    assert restarted.replayed_reports == sum(a["accepted"] for a in second)
+    second += drive(restarted, rng, 20)
+    assert second == first
+    assert sum(a["accepted"] for a in first) >= 10
+    assert_same_belief(restarted.belief, steady.belief)
+    assert_same_belief(restarted.belief, rebuild_from_log(tmp_path / "restart.db", belief, 7))
+    assert restarted.stats() == steady.stats()
+    # A fresh service on the log, stopped at any point, equals the live one.
+    again = ServiceState(settings(tmp_path / "steady.db", belief=belief))
+    assert_same_belief(again.belief, steady.belief)
+    for s in (steady, restarted, again):
+        s.close()
+
+
+def test_a_failed_commit_changes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                         ) -> None:
+    state = ServiceState(settings(tmp_path / "log.db", strategy="shortest-path"))
+    answers = drive(state, np.random.default_rng(3), 10)
+    answer = next(a for a in answers if a["accepted"])
+    fresh = state.request_delivery(answer["destination"], Configuration(
+        answer["payload_kg"], answer["wind_speed"], answer["wind_direction_deg"]))
+    assert fresh["accepted"]
+    body = as_report(telemetry_for(state.world, fresh))
+    digest, stats = belief_digest(state.belief), state.stats()
+
+    def broken(*_args: Any, **_kwargs: Any) -> int:
+        raise sqlite3.OperationalError("disk I/O error")
+
+    monkeypatch.setattr(state.store, "insert_telemetry", broken)
+    with pytest.raises(sqlite3.OperationalError):
+        state.report(fresh["id"], body)
+    assert belief_digest(state.belief) == digest and state.stats() == stats
+    monkeypatch.undo()
+    ack = state.report(fresh["id"], body)  # the drone retries: now it lands
+    assert ack["measurements"] == len(body.measurements)
+    state.close()
+
+
+def test_concurrent_clients_never_tear_the_belief(tmp_path: Path) -> None:
+    db = tmp_path / "log.db"
+    state = ServiceState(settings(db))
+    errors: list[BaseException] = []
+    coverages: list[dict[str, Any]] = []
+    stop = threading.Event()
+
+    def writer(seed: int) -> None:
+        try:
+            drive(state, np.random.default_rng(seed), 12)
+        except BaseException as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    def reader() -> None:
+        try:
+            config = Configuration(0.3, 4.0, 100.0)
+            while not stop.is_set():
+                coverages.append(state.coverage(config))
+        except BaseException as exc:  # pragma: no cover
+            errors.append(exc)
+
+    readers = [threading.Thread(target=reader) for _ in range(2)]
+    writers = [threading.Thread(target=writer, args=(s,)) for s in range(4)]
+    for t in readers + writers:
+        t.start()
+    for t in writers:
+        t.join()
+    stop.set()
+    for t in readers:
+        t.join()
+    assert not errors
+    stats = state.stats()
+    assert stats["deliveries"] == 48
+    conn = sqlite3.connect(db)
+    ids = [r[0] for r in conn.execute("SELECT id FROM deliveries ORDER BY id")]
+    (n_measurements,) = conn.execute("SELECT COUNT(*) FROM measurements").fetchone()
+    conn.close()
+    assert ids == list(range(1, 49))
+    assert n_measurements == stats["measurements"] == state.belief.n_measurements
+    assert_same_belief(state.belief, rebuild_from_log(db, "paper", 7))
+    # Every read saw a consistent belief: probabilities in [0, 1] with the base certain.
+    assert coverages
+    for cov in coverages:
+        p = np.array(cov["probability"])
+        assert ((p >= 0) & (p <= 1)).all() and p[state.graph.base] == 1.0
+    # The final coverage equals the one a replayed service computes.
+    config = Configuration(0.3, 4.0, 100.0)
+    replayed = ServiceState(settings(db))
+    assert replayed.coverage(config) == state.coverage(config)
+    state.close()
+    replayed.close()
+
+
+def test_stored_answers_are_the_answers_sent(tmp_path: Path) -> None:
+    state = ServiceState(settings(tmp_path / "log.db"))
+    answers = drive(state, np.random.default_rng(5), 8)
+    conn = sqlite3.connect(tmp_path / "log.db")
+    stored = [json.loads(a) for (a,) in conn.execute("SELECT answer FROM deliveries ORDER BY id")]
+    conn.close()
+    assert stored == [{k: v for k, v in a.items() if k != "ack"} for a in answers]
+    for a in answers:
+        got = state.delivery(a["id"])
+        assert got["telemetry"] == a.get("ack")
+    state.close()
