@@ -6,6 +6,9 @@ other strategy learns them from measurements.
 
 from __future__ import annotations
 
+import math
+import weakref
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -46,19 +49,51 @@ def place_shelter(graph: Graph, rng: np.random.Generator) -> FloatArray:
     return np.minimum(1.0 - np.exp(log_open), k.SHELTER_CAP)
 
 
+_HEADING_TRIG: weakref.WeakKeyDictionary[Graph, tuple[FloatArray, FloatArray]] = (
+    weakref.WeakKeyDictionary())
+
+
+def _heading_trig(graph: Graph) -> tuple[FloatArray, FloatArray]:
+    """cos and sin of every edge heading, computed once per graph."""
+    trig = _HEADING_TRIG.get(graph)
+    if trig is None:
+        heading = np.radians(graph.heading_deg)
+        trig = (np.cos(heading), np.sin(heading))
+        _HEADING_TRIG[graph] = trig
+    return trig
+
+
+def _per_kg(graph: Graph, shelter: FloatArray, config: Configuration) -> FloatArray:
+    """Eq. 3 without ``A_c D_c m`` and ``E_c``: the wind's part, shared by both legs.
+
+    ``cos d`` comes from the cached heading trig (``cos(a - h) = cos a cos h +
+    sin a sin h``) and ``|v_a|^2 = along^2 + s^2 sin^2 d``, so no trigonometry
+    runs per edge.
+    """
+    cos_h, sin_h = _heading_trig(graph)
+    toward = math.radians(config.wind_direction_deg + 180.0)
+    cos_d = math.cos(toward) * cos_h + math.sin(toward) * sin_h
+    s_eff = config.wind_speed * (1.0 - shelter)
+    along = k.AIRSPEED_MAX - s_eff * cos_d
+    va2 = along * along + s_eff * s_eff * (1.0 - cos_d * cos_d)
+    cos_beta = along / np.sqrt(va2)
+    return np.asarray((va2 * k.B_C + k.C_C) * graph.length_m / cos_beta, dtype=np.float64)
+
+
 def edge_energy(
     graph: Graph, shelter: FloatArray, config: Configuration
 ) -> FloatArray:
     """True energy in joules of every edge under ``config`` (vectorised over edges)."""
-    toward = np.radians(config.wind_direction_deg + 180.0)
-    d = toward - np.radians(graph.heading_deg)
-    s_eff = config.wind_speed * (1.0 - shelter)
-    along = k.AIRSPEED_MAX - s_eff * np.cos(d)
-    across = s_eff * np.sin(d)
-    va2 = across**2 + along**2
-    cos_beta = along / np.sqrt(va2)
-    return (
-        k.AD_C * (k.MASS_KG + config.payload_kg) * (va2 * k.B_C + k.C_C) * graph.length_m
-        / cos_beta
-        + k.E_C
-    )
+    return k.AD_C * (k.MASS_KG + config.payload_kg) * _per_kg(graph, shelter, config) + k.E_C
+
+
+def edge_energies(
+    graph: Graph, shelter: FloatArray, config: Configuration
+) -> tuple[FloatArray, FloatArray]:
+    """``edge_energy`` under ``config`` and under ``config.empty()``, sharing the wind part.
+
+    Both are equal to what :func:`edge_energy` returns for each configuration.
+    """
+    wind = _per_kg(graph, shelter, config)
+    return (k.AD_C * (k.MASS_KG + config.payload_kg) * wind + k.E_C,
+            k.AD_C * (k.MASS_KG + 0.0) * wind + k.E_C)
