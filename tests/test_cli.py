@@ -1,0 +1,201 @@
+"""The ``dronerange`` command end to end: simulate, reachable, --help, bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import typer
+
+from conftest import ref_dijkstra
+from dronerange import SimulationSettings, load_belief, load_world, simulate
+from dronerange import constants as k
+from dronerange.cli import app, main
+from dronerange.sim import ROW_COLUMNS
+
+MAP = "grid:n=5,seed=2"
+EXE = Path(sys.executable).parent / "dronerange"
+SUMMARY_KEYS = ("recall", "precision", "edge_coverage", "acceptance_rate", "success_rate",
+                "delivery_rate", "run_time_s")
+
+
+def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, *args: str
+        ) -> tuple[int, str, str]:
+    """Run ``main()`` in-process (the console entry point) and capture its output."""
+    monkeypatch.setattr(sys, "argv", ["dronerange", *args])
+    code = 0
+    try:
+        main()
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture
+def run_cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch):  # type: ignore
+    return lambda *args: cli(capsys, monkeypatch, *args)
+
+
+def test_simulate_json_matches_the_library(run_cli) -> None:  # type: ignore[no-untyped-def]
+    args = ("simulate", "--map", MAP, "--strategy", "frontier", "--requests", "60",
+            "--seed", "3", "--json")
+    code, out, err = run_cli(*args)
+    assert code == 0, err
+    summary = json.loads(out)
+    for key in SUMMARY_KEYS:
+        assert isinstance(summary[key], float), key
+    for key in SUMMARY_KEYS[:-1]:
+        assert 0.0 <= summary[key] <= 1.0
+    expected = simulate(load_world(MAP), SimulationSettings(strategy="frontier", requests=60,
+                                                            seed=3)).summary
+    mine = {key: value for key, value in summary.items() if key != "run_time_s"}
+    assert mine == {key: value for key, value in expected.items() if key != "run_time_s"}
+    # The same seed gives the same output.
+    again = json.loads(run_cli(*args)[1])
+    del again["run_time_s"], summary["run_time_s"]
+    assert again == summary
+
+
+def test_simulate_writes_rows_plot_and_belief(run_cli, tmp_path: Path  # type: ignore
+                                              ) -> None:
+    csv, parquet = tmp_path / "out" / "rows.csv", tmp_path / "rows.parquet"
+    png, npz = tmp_path / "run.png", tmp_path / "belief.npz"
+    code, out, err = run_cli("simulate", "--map", MAP, "--strategy", "shortest-path",
+                             "--requests", "40", "--seed", "1", "--belief", "residual",
+                             "--eval-every", "10", "--out", str(csv), "--plot", str(png),
+                             "--save-belief", str(npz))
+    assert code == 0, err
+    assert "acceptance_rate" in out and f"wrote {csv}" in out
+    result = simulate(load_world(MAP), SimulationSettings(
+        strategy="shortest-path", requests=40, seed=1, belief="residual", eval_every=10))
+    rows = pd.read_csv(csv)
+    assert list(rows.columns) == list(ROW_COLUMNS) and len(rows) == 40
+    np.testing.assert_allclose(rows["predicted_energy_j"], result.rows["predicted_energy_j"])
+    assert rows["accepted"].tolist() == result.rows["accepted"].tolist()
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    world = load_world(MAP)
+    belief = load_belief(npz, world.graph, map_fingerprint=world.fingerprint)
+    assert belief.name == "residual"
+    for bucket in (0, 42, 99):
+        for a, b in zip(belief.moments(bucket), result.belief.moments(bucket), strict=True):
+            np.testing.assert_allclose(a, b)
+    code, _, err = run_cli("simulate", "--map", MAP, "--requests", "40", "--seed", "1",
+                           "--strategy", "shortest-path", "--belief", "residual",
+                           "--eval-every", "10", "--out", str(parquet), "--json")
+    assert code == 0, err
+    pd.testing.assert_frame_equal(pd.read_parquet(parquet), result.rows, check_dtype=False)
+
+
+def test_reachable_json_checks_out_with_independent_code(run_cli) -> None:  # type: ignore
+    code, out, err = run_cli("reachable", "--map", "random:n=60,seed=4", "--payload-kg",
+                             "0.7", "--wind-speed", "6", "--wind-dir-deg", "250", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert (data["payload_kg"], data["wind_speed"], data["wind_direction_deg"]) == (
+        0.7, 6.0, 250.0)
+    nodes, edges = data["nodes"], data["edges"]
+    assert [n["id"] for n in nodes] == list(range(len(nodes)))
+    assert {"id", "x", "y"} <= set(nodes[0])
+    assert {"id", "u", "v", "length_m", "energy_loaded_j", "energy_empty_j"} <= set(edges[0])
+    assert [e["id"] for e in edges] == list(range(len(edges)))
+    # Re-verify the set from the JSON alone with a heapq Dijkstra both ways.
+    u = [e["u"] for e in edges]
+    v = [e["v"] for e in edges]
+    out_d = ref_dijkstra(len(nodes), u, v, [e["energy_loaded_j"] for e in edges], data["base"])
+    back_d = ref_dijkstra(len(nodes), u, v, [e["energy_empty_j"] for e in edges],
+                          data["base"], reverse=True)
+    mine = [i for i in range(len(nodes))
+            if i != data["base"] and out_d[i] + back_d[i] <= data["budget_j"]]
+    assert data["reachable"] == mine
+    assert 0 < len(mine) < len(nodes) - 1
+    for e in edges:
+        assert e["length_m"] == pytest.approx(math.dist(
+            (nodes[e["u"]]["x"], nodes[e["u"]]["y"]), (nodes[e["v"]]["x"], nodes[e["v"]]["y"])))
+        assert e["energy_loaded_j"] > e["energy_empty_j"] > 0
+
+
+def test_reachable_calm_air_energies_by_hand(run_cli) -> None:  # type: ignore
+    code, out, _ = run_cli("reachable", "--map", "grid:n=4", "--payload-kg", "0.5", "--json")
+    assert code == 0
+    data = json.loads(out)
+    for e in data["edges"]:  # calm air: 0.0148 (1.5 + l) 450 L, shelter plays no part
+        assert e["energy_loaded_j"] == pytest.approx(k.AD_C * 2.0 * 450 * e["length_m"])
+        assert e["energy_empty_j"] == pytest.approx(k.AD_C * 1.5 * 450 * e["length_m"])
+    calm = json.loads(run_cli("reachable", "--map", "grid:n=4", "--json")[1])
+    code, text, _ = run_cli("reachable", "--map", "grid:n=4")
+    assert code == 0
+    assert "budget" in text
+    assert f"truly reachable at payload 0.0 kg, wind 0.0 m/s from 0.0 deg: " \
+           f"{len(calm['reachable'])} of 15 destinations" in text
+
+
+def test_every_command_has_help(run_cli) -> None:  # type: ignore[no-untyped-def]
+    group = typer.main.get_command(app)
+    names = sorted(group.commands)  # type: ignore[attr-defined]
+    assert {"simulate", "reachable"} <= set(names)
+    for name in [*names, None]:
+        code, out, err = run_cli(*([name] if name else []), "--help")
+        assert code == 0, (name, err)
+        assert "Usage" in out
+
+
+BAD_INPUT = [
+    (("simulate", "--map", "hexagon:n=3"), "unknown map kind 'hexagon'"),
+    (("simulate", "--map", "grid:m=3"), "unknown key 'm'"),
+    (("simulate", "--map", "random:k=abc"), "k='abc' is not a valid int"),
+    (("simulate", "--strategy", "psychic"), "unknown strategy 'psychic'"),
+    (("simulate", "--belief", "oracle"), "unknown belief 'oracle'"),
+    (("simulate", "--phi", "1.5"), "phi must be in [0, 1]"),
+    (("simulate", "--phi", "nan"), "phi must be a finite number"),
+    (("simulate", "--alpha", "-0.1"), "alpha must be >= 0"),
+    (("simulate", "--beta", "2"), "beta must be in [0, 1]"),
+    (("simulate", "--requests", "0"), "requests must be >= 1"),
+    (("simulate", "--eval-every", "-3"), "eval_every must be >= 0"),
+    (("reachable", "--payload-kg", "2"), "payload_kg must be in [0, 1.0]"),
+    (("reachable", "--payload-kg", "-1"), "payload_kg must be in"),
+    (("reachable", "--payload-kg", "nan"), "payload_kg must be a finite number"),
+    (("reachable", "--wind-speed", "11"), "wind_speed must be in [0, 10.0]"),
+    (("reachable", "--wind-speed", "nan"), "wind_speed must be a finite number"),
+    (("reachable", "--wind-dir-deg", "nan"), "wind_direction_deg must be a finite number"),
+    (("reachable", "--map", "grid:n=0"), "n must be positive"),
+]
+
+
+@pytest.mark.parametrize(("args", "message"), BAD_INPUT, ids=[" ".join(a) for a, _ in BAD_INPUT])
+def test_bad_input_is_one_line_and_exit_code_2(run_cli, args: tuple[str, ...],  # type: ignore
+                                               message: str) -> None:
+    code, out, err = run_cli(*args, "--map", MAP) if "--map" not in args else run_cli(*args)
+    assert code == 2
+    assert out == ""
+    assert err.count("\n") == 1 and err.startswith("error: ")
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_bad_output_path_writes_nothing(run_cli, tmp_path: Path) -> None:  # type: ignore
+    target = tmp_path / "rows.txt"
+    code, _, err = run_cli("simulate", "--map", MAP, "--requests", "5", "--out", str(target))
+    assert code == 2 and "--out must end in .csv or .parquet" in err
+    assert not target.exists()
+
+
+def test_console_script_end_to_end(tmp_path: Path) -> None:
+    """The installed ``dronerange`` executable: a real process, JSON out, one-line errors."""
+    exe = str(EXE) if EXE.exists() else "dronerange"
+    done = subprocess.run([exe, "simulate", "--map", MAP, "--requests", "20", "--json"],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert set(SUMMARY_KEYS) <= set(json.loads(done.stdout))
+    bad = subprocess.run([exe, "reachable", "--map", MAP, "--wind-speed", "12"],
+                         capture_output=True, text=True, timeout=120, check=False)
+    assert bad.returncode == 2
+    assert bad.stdout == ""
+    assert bad.stderr.strip().count("\n") == 0
+    assert bad.stderr.startswith("error: wind_speed must be in")
