@@ -28,6 +28,7 @@ from dronerange.errors import BeliefFileError, UnknownNameError
 from dronerange.graph import FloatArray, Graph, IntArray
 
 N_FEATURES = 6
+_BUCKETS_PER_PAYLOAD = k.N_BUCKETS // len(k.BUCKET_PAYLOADS_KG)
 BELIEF_FORMAT = "dronerange-belief/1"
 
 
@@ -203,6 +204,18 @@ class Belief(ABC):
 
     def moments_for(self, config: Configuration) -> tuple[FloatArray, FloatArray]:
         return self.moments(bucket_of(config))
+
+    def trip_moments(self, config: Configuration
+                     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``moments_for(config)`` then ``moments_for(config.empty())``: a trip's two legs.
+
+        The empty leg's bucket is the loaded one's with payload index 0, so no
+        configuration is built (unless a subclass overrides ``moments_for``).
+        """
+        if type(self).moments_for is not Belief.moments_for:
+            return (*self.moments_for(config), *self.moments_for(config.empty()))
+        bucket = bucket_of(config)
+        return (*self.moments(bucket), *self.moments(bucket % _BUCKETS_PER_PAYLOAD))
 
     @abstractmethod
     def _model(self, bucket: int) -> tuple[FloatArray, FloatArray]:

@@ -9,7 +9,9 @@ import numpy as np
 from dronerange import constants as k
 from dronerange.belief import Belief
 from dronerange.configuration import Configuration
+from dronerange.graph import FloatArray
 from dronerange.maps import World
+from dronerange.physics import edge_energies
 from dronerange.planning import optimal_edges, probabilistic_reachable, truly_reachable
 
 
@@ -28,9 +30,17 @@ class Metrics:
     edge_coverage: float
 
 
-def truth_at(world: World, config: Configuration) -> Truth:
-    loaded = world.true_energy(config)
-    empty = world.true_energy(config.empty())
+def true_energies(world: World, config: Configuration) -> tuple[FloatArray, FloatArray]:
+    """``world.true_energy`` under ``config`` and ``config.empty()``, computed together."""
+    if type(world).true_energy is World.true_energy:
+        return edge_energies(world.graph, world.shelter, config)
+    return world.true_energy(config), world.true_energy(config.empty())
+
+
+def truth_at(world: World, config: Configuration, *,
+             energies: tuple[FloatArray, FloatArray] | None = None) -> Truth:
+    """The truth at ``config``; ``energies`` (loaded, empty) if already computed."""
+    loaded, empty = true_energies(world, config) if energies is None else energies
     mask, out, back = truly_reachable(world.kernel, loaded, empty, world.budget_j)
     edges = optimal_edges(world.kernel, loaded, empty, mask, out, back, k.TIE_RTOL)
     return Truth(mask, edges)
@@ -39,8 +49,7 @@ def truth_at(world: World, config: Configuration) -> Truth:
 def learned_reachable(world: World, belief: Belief, config: Configuration, phi: float
                       ) -> np.ndarray:
     """The probabilistic reachable set ``D^t`` (alpha = 0) as a node mask."""
-    lm, lv = belief.moments_for(config)
-    em, ev = belief.moments_for(config.empty())
+    lm, lv, em, ev = belief.trip_moments(config)
     out = world.kernel.tree(lm, lv, outbound=True)
     back = world.kernel.tree(em, ev, outbound=False)
     return probabilistic_reachable(out, back, world.budget_j, phi)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,15 @@ from dronerange import constants as k
 from dronerange.belief import Belief, belief_class, make_belief
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.errors import ParameterError
-from dronerange.evaluation import Metrics, Truth, learned_reachable, score, truth_at
+from dronerange.evaluation import (
+    Metrics,
+    Truth,
+    learned_reachable,
+    score,
+    true_energies,
+    truth_at,
+)
+from dronerange.graph import FloatArray
 from dronerange.maps import World
 from dronerange.strategies import (
     Decision,
@@ -118,6 +126,38 @@ def trip_true_energy(world: World, decision: Decision, config: Configuration
     return world.true_energy(config)[out], world.true_energy(config.empty())[back]
 
 
+class RequestTruth:
+    """True edge energies of the current request's two legs, computed once.
+
+    The fly step, the evaluation and the Optimal strategy (as ``ctx.truth``)
+    share them; the arrays are read-only, so the tree kernel may memoise their
+    trees too.
+    """
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self._config: Configuration | None = None
+        self._pair: tuple[FloatArray, FloatArray] | None = None
+
+    def pair(self, config: Configuration) -> tuple[FloatArray, FloatArray]:
+        """(loaded, empty) energies under ``config``."""
+        if self._pair is None or config != self._config:
+            loaded, empty = true_energies(self.world, config)
+            loaded.setflags(write=False)
+            empty.setflags(write=False)
+            self._config, self._pair = config, (loaded, empty)
+        return self._pair
+
+    def __call__(self, config: Configuration) -> FloatArray:
+        """``world.true_energy(config)``, from the current pair when it matches."""
+        if self._pair is not None and self._config is not None:
+            if config == self._config:
+                return self._pair[0]
+            if config.payload_kg == 0.0 and config == self._config.empty():
+                return self._pair[1]
+        return self.world.true_energy(config)
+
+
 def simulate(world: World, settings: SimulationSettings, *,
              strategy: Strategy | None = None,
              progress: Callable[[int], None] | None = None) -> SimulationResult:
@@ -126,8 +166,9 @@ def simulate(world: World, settings: SimulationSettings, *,
     streams = run_streams(world.seed, settings.seed)
     requests = draw_requests(world, streams.requests, settings.requests)
     belief = make_belief(settings.belief, world.graph, streams.prior)
+    truth = RequestTruth(world)
     ctx = PlanningContext(world.graph, world.kernel, belief, world.budget_j, settings.params,
-                          truth=world.true_energy if strategy.needs_truth else None)
+                          truth=truth if strategy.needs_truth else None)
     panel = random_configurations(streams.panel, settings.panel_size)
     panel_truth: list[Truth] = []
     timings = dict.fromkeys(("plan", "fly", "update", "evaluate"), 0.0)
@@ -142,13 +183,15 @@ def simulate(world: World, settings: SimulationSettings, *,
         true_energy = float("nan")
         success: bool | None = None
         if decision.accepted:
-            out_j, back_j = trip_true_energy(world, decision, req.config)
+            assert decision.trip is not None
+            loaded_j, empty_j = truth.pair(req.config)
+            out_j = loaded_j[list(decision.trip.outbound_edges)]
+            back_j = empty_j[list(decision.trip.return_edges)]
             true_energy = float(out_j.sum() + back_j.sum())
             success = true_energy <= world.budget_j
             accepted += 1
             successes += int(success)
             t2 = time.perf_counter()
-            assert decision.trip is not None
             belief.update(req.config, decision.trip.outbound_edges, out_j)
             belief.update(req.config.empty(), decision.trip.return_edges, back_j)
             t3 = time.perf_counter()
@@ -157,7 +200,7 @@ def simulate(world: World, settings: SimulationSettings, *,
         metrics: Metrics | None = None
         last_request = i == len(requests) - 1
         if settings.eval_every == 0:
-            metrics = score(truth_at(world, req.config),
+            metrics = score(truth_at(world, req.config, energies=truth.pair(req.config)),
                             learned_reachable(world, belief, req.config, settings.phi),
                             belief.flown)
         elif (i + 1) % settings.eval_every == 0 or last_request:
@@ -178,7 +221,8 @@ def simulate(world: World, settings: SimulationSettings, *,
                req.config.wind_direction_deg, decision.accepted, decision.trip_kind,
                decision.predicted_energy_j, decision.decision_probability,
                decision.success_probability, true_energy, success,
-               *(asdict(metrics).values() if metrics else (None, None, None)))
+               *((metrics.recall, metrics.precision, metrics.edge_coverage) if metrics
+                 else (None, None, None)))
         for name, value in zip(ROW_COLUMNS, row, strict=True):
             cols[name].append(value)
         if progress is not None:
