@@ -84,6 +84,14 @@ class TreeKernel:
         r = self._reverse
         return r.indices[r.indptr[node]: r.indptr[node + 1]].astype(np.int64)
 
+    def edge_id(self, tail: int, head: int) -> int:
+        """The id of edge ``tail -> head`` (as ``Graph.edge_ids``, for one pair)."""
+        key = tail * self.graph.n_nodes + head
+        pos = int(np.searchsorted(self._keys, key))
+        if pos >= len(self._keys) or self._keys[pos] != key:
+            raise KeyError(f"no edge {tail} -> {head}")
+        return pos
+
     def _load(self, weights: FloatArray, forward: bool) -> csr_matrix:
         """The CSR matrix of one direction carrying ``weights`` (indexed by edge id)."""
         if forward:

@@ -100,16 +100,14 @@ class PlanningContext:
 
     def mean_trees(self, config: Configuration) -> tuple[Tree, Tree]:
         """Mean-shortest outbound (loaded) and return (empty) trees under the belief."""
-        loaded, _ = self.belief.moments_for(config)
-        empty, _ = self.belief.moments_for(config.empty())
+        loaded, _, empty, _ = self.belief.trip_moments(config)
         return (self.kernel.tree(loaded, outbound=True),
                 self.kernel.tree(empty, outbound=False))
 
     def moments(self, config: Configuration, outbound: list[int], back: list[int]
                 ) -> tuple[float, float]:
         """Belief mean and variance of a trip's energy."""
-        lm, lv = self.belief.moments_for(config)
-        em, ev = self.belief.moments_for(config.empty())
+        lm, lv, em, ev = self.belief.trip_moments(config)
         return (float(lm[outbound].sum() + em[back].sum()),
                 float(lv[outbound].sum() + ev[back].sum()))
 
@@ -120,7 +118,7 @@ class PlanningContext:
 
 def nodes_of(graph: Graph, edges: list[int], start: int) -> tuple[int, ...]:
     """The node sequence of a walk given as edge ids."""
-    return (start, *(int(graph.head[e]) for e in edges))
+    return (start, *graph.head[list(edges)].tolist()) if len(edges) else (start,)
 
 
 class Strategy(ABC):
@@ -176,14 +174,14 @@ class Frontier(Strategy):
         direct = self.test_trip(request, ctx, out_tree.edges_to(d), back_tree.edges_to(d))
         if r >= ctx.params.beta and direct.accepted:
             return direct
-        preds, succs = g.predecessors(d), g.successors(d)
+        preds, succs = ctx.kernel.predecessors(d), g.successors(d)
         v_a = int(preds[rng.integers(len(preds))])
         v_b = int(succs[rng.integers(len(succs))])
         rho1, rho2 = out_tree.edges_to(v_a), back_tree.edges_to(v_b)
         mean, var = ctx.moments(request.config, rho1, rho2)
         p = ctx.probability(mean, var)
-        out_edges = [*rho1, int(g.edge_ids([v_a], [d])[0])]
-        back_edges = [int(g.edge_ids([d], [v_b])[0]), *rho2]
+        out_edges = [*rho1, ctx.kernel.edge_id(v_a, d)]
+        back_edges = [ctx.kernel.edge_id(d, v_b), *rho2]
         full_mean, full_var = ctx.moments(request.config, out_edges, back_edges)
         whole = ctx.probability(full_mean, full_var, alpha=0.0)
         if p >= ctx.params.phi:
