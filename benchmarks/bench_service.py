@@ -1,0 +1,187 @@
+"""Load test of the base-station service on loopback: throughput and latency.
+
+Starts ``dronerange serve`` as a subprocess on a fresh log for each map, then
+runs ``--clients`` concurrent client threads (each its own HTTP connection)
+that ask for deliveries and post the telemetry of the accepted ones, until
+``--requests`` deliveries are done or ``--max-seconds`` pass. One more thread
+reads ``/coverage`` throughout, to show that reads do not queue behind writes.
+Prints requests/s and p50/p99 latency per endpoint.
+
+    .venv/bin/python benchmarks/bench_service.py                 # random:n=200 + largest city
+    .venv/bin/python benchmarks/bench_service.py --maps random:n=200 --clients 4
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+
+from dronerange.configuration import random_configurations
+from dronerange.maps import load_world
+from dronerange.service.client import telemetry_for
+
+TOKEN = "bench-token"
+
+
+def largest_city() -> str | None:
+    try:
+        from dronerange.osm import city_specs
+    except ImportError:
+        return None
+    best: tuple[int, str] | None = None
+    for spec in city_specs():
+        try:
+            n = load_world(spec).graph.n_nodes
+        except Exception:  # a city whose extract does not load is skipped
+            continue
+        if best is None or n > best[0]:
+            best = (n, spec)
+    return None if best is None else best[1]
+
+
+def start_server(spec: str, folder: Path) -> tuple[subprocess.Popen[bytes], str]:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    log = open(folder / "server.log", "wb")  # noqa: SIM115 - lives as long as the server
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dronerange.cli", "serve", "--map", spec, "--db",
+         f"sqlite:///{folder / 'log.sqlite3'}", "--port", str(port), "--token", TOKEN],
+        stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 120
+    while True:
+        if proc.poll() is not None:
+            raise SystemExit(f"server exited: {(folder / 'server.log').read_text()}")
+        try:
+            if httpx.get(f"{url}/health", timeout=1).status_code == 200:
+                return proc, url
+        except httpx.TransportError:
+            pass
+        if time.monotonic() > deadline:
+            raise SystemExit("server did not start in 120 s")
+        time.sleep(0.05)
+
+
+def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict[str, Any]]:
+    world = load_world(spec)
+    with tempfile.TemporaryDirectory() as tmp:
+        proc, url = start_server(spec, Path(tmp))
+        try:
+            lat: dict[str, list[float]] = {"POST /deliveries": [], "POST telemetry": [],
+                                           "GET /coverage": []}
+            lock = threading.Lock()
+            issued = [0]
+            stop = threading.Event()
+            t0 = time.perf_counter()
+            deadline = t0 + max_seconds
+
+            def client(seed: int) -> None:
+                rng = np.random.default_rng(seed)
+                with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"},
+                                  timeout=60) as http:
+                    while time.perf_counter() < deadline:
+                        with lock:
+                            if issued[0] >= requests:
+                                return
+                            issued[0] += 1
+                        (config,) = random_configurations(rng, 1)
+                        body = {"destination": int(rng.choice(world.graph.destinations)),
+                                "payload_kg": config.payload_kg,
+                                "wind_speed": config.wind_speed,
+                                "wind_direction_deg": config.wind_direction_deg}
+                        a = time.perf_counter()
+                        answer = http.post("/deliveries", json=body).raise_for_status().json()
+                        b = time.perf_counter()
+                        mine = [("POST /deliveries", b - a)]
+                        if answer["accepted"]:
+                            report = telemetry_for(world, answer)
+                            c = time.perf_counter()
+                            http.post(f"/deliveries/{answer['id']}/telemetry",
+                                      json=report).raise_for_status()
+                            mine.append(("POST telemetry", time.perf_counter() - c))
+                        with lock:
+                            for key, value in mine:
+                                lat[key].append(value)
+
+            def reader() -> None:
+                rng = np.random.default_rng(99)
+                with httpx.Client(base_url=url, timeout=60) as http:
+                    while not stop.is_set():
+                        (config,) = random_configurations(rng, 1)
+                        a = time.perf_counter()
+                        http.get("/coverage", params={
+                            "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
+                            "wind_direction_deg": config.wind_direction_deg}
+                                 ).raise_for_status()
+                        with lock:
+                            lat["GET /coverage"].append(time.perf_counter() - a)
+
+            threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
+            read = threading.Thread(target=reader)
+            read.start()
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            elapsed = time.perf_counter() - t0
+            stop.set()
+            read.join()
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)
+    rows = []
+    for key, values in lat.items():
+        ms = np.array(values) * 1e3
+        rows.append({"map": spec, "nodes": world.graph.n_nodes, "edges": world.graph.n_edges,
+                     "endpoint": key, "count": len(ms), "per_s": len(ms) / elapsed,
+                     "p50_ms": float(np.percentile(ms, 50)) if len(ms) else float("nan"),
+                     "p99_ms": float(np.percentile(ms, 99)) if len(ms) else float("nan"),
+                     "elapsed_s": elapsed})
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--maps", nargs="*", default=None,
+                        help="map specs (default: random:n=200 and the largest city:)")
+    parser.add_argument("--clients", type=int, default=8)
+    parser.add_argument("--requests", type=int, default=400,
+                        help="deliveries per map (all clients together)")
+    parser.add_argument("--max-seconds", type=float, default=60.0)
+    args = parser.parse_args()
+    maps = args.maps
+    if maps is None:
+        maps = ["random:n=200"]
+        city = largest_city()
+        if city is not None:
+            maps.append(city)
+        else:
+            print("no city: map data found; random map only")
+    print(f"{args.clients} concurrent clients, up to {args.requests} deliveries or "
+          f"{args.max_seconds:.0f} s per map, plus one /coverage reader; loopback, "
+          f"SQLite WAL synchronous=FULL; {os.cpu_count()} cores")
+    header = (f"{'map':28} {'nodes':>6} {'edges':>6} {'endpoint':18} {'count':>6} "
+              f"{'req/s':>8} {'p50 ms':>8} {'p99 ms':>8}")
+    print(header)
+    print("-" * len(header))
+    for spec in maps:
+        for row in run(spec, args.clients, args.requests, args.max_seconds):
+            print(f"{row['map']:28} {row['nodes']:6d} {row['edges']:6d} {row['endpoint']:18} "
+                  f"{row['count']:6d} {row['per_s']:8.1f} {row['p50_ms']:8.2f} "
+                  f"{row['p99_ms']:8.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
