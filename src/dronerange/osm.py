@@ -391,7 +391,8 @@ def _read_osm(path: Path, network: str, respect_oneway: bool) -> nx.MultiDiGraph
     return ox.distance.add_edge_lengths(graph)
 
 
-def _read_graphml(path: Path, network: str) -> tuple[nx.MultiDiGraph, list[str]]:
+def _read_graphml(path: Path, network: str, respect_oneway: bool
+                  ) -> tuple[nx.MultiDiGraph, list[str]]:
     """An OSMnx GraphML file, narrowed to the ``network`` type by its edges' tags."""
     import osmnx as ox
 
@@ -403,6 +404,11 @@ def _read_graphml(path: Path, network: str) -> tuple[nx.MultiDiGraph, list[str]]
                            f"({type(exc).__name__}: {_first_line(exc)})") from None
     if graph.number_of_edges() == 0:
         raise MapDataError(f"{path}: the GraphML file holds no edges")
+    if not graph.is_directed():  # an undirected file: every edge both ways
+        if respect_oneway:
+            notes.append("undirected GraphML holds no one-way data: oneway=respect has no "
+                         "effect, every edge is flown both ways")
+        graph = graph.to_directed()
     missing = [n for n, d in graph.nodes(data=True) if "x" not in d or "y" not in d]
     if missing:
         raise MapDataError(f"{path}: node {missing[0]} has no x/y position; "
@@ -604,7 +610,7 @@ def _parse(path: Path, options: LoadOptions) -> tuple[Graph, list[str]]:
     kind = _suffix_kind(path)
     respect = options.oneway == "respect"
     if kind == "graphml":
-        graph, notes = _read_graphml(path, options.network)
+        graph, notes = _read_graphml(path, options.network, respect)
         return _clean(graph, path, options, notes, simplified_input=True), notes
     notes = []
     graph = _read_osm(path, options.network, respect)
@@ -647,15 +653,40 @@ def load_file(path: str | Path, *, network: str = DEFAULT_NETWORK, oneway: str =
     return graph
 
 
+def _reachable_host(url: str) -> str | None:
+    """The host of ``url`` when a TCP connection to it opens within the timeout, else None."""
+    import socket
+    from urllib.parse import urlparse
+
+    parsed = urlparse(url)
+    host = parsed.hostname or url
+    try:
+        with socket.create_connection((host, parsed.port or 443), timeout=DOWNLOAD_TIMEOUT_S):
+            return host
+    except OSError:
+        return None
+
+
 def download(*, place: str | None = None, point: tuple[float, float] | None = None,
-             options: LoadOptions) -> Graph:
-    """Download a road network through osmnx (needs internet); a one-line error offline."""
+             options: LoadOptions, label: str = "osm") -> Graph:
+    """Download a road network through osmnx (needs internet); a one-line error offline.
+
+    Before asking osmnx, a connection to Nominatim (for ``place``) and Overpass is
+    tried with a short timeout, so an offline machine fails in seconds rather than
+    waiting through osmnx's retry pauses.
+    """
     import osmnx as ox
 
     ox.settings.requests_timeout = DOWNLOAD_TIMEOUT_S
     ox.settings.cache_folder = str(cache_dir() / "osmnx-http")
     ox.settings.log_console = False
-    what = f"osm:place={place}" if place is not None else f"osm:point={point}"
+    offline = ("; this needs internet access to OpenStreetMap's servers — offline, "
+               "download an extract elsewhere and use osm:path=FILE")
+    urls = ([ox.settings.nominatim_url] if place is not None else []) + [
+        ox.settings.overpass_url]
+    for url in urls:
+        if _reachable_host(url) is None:
+            raise MapDataError(f"{label}: cannot reach {url} to download the map{offline}")
     dist = options.crop_m / 2 if options.crop_m > 0 else DEFAULT_CROP_M / 2
     try:
         if place is not None:
@@ -667,16 +698,15 @@ def download(*, place: str | None = None, point: tuple[float, float] | None = No
                                       network_type=options.network, simplify=False,
                                       retain_all=True)
     except Exception as exc:  # requests ConnectionError/Timeout, osmnx InsufficientResponse
-        raise MapDataError(
-            f"{what}: download through osmnx failed ({type(exc).__name__}: "
-            f"{_first_line(exc)[:160]}); this needs internet access to OpenStreetMap's "
-            f"Nominatim and Overpass servers — offline, use an extract: osm:path=FILE"
-        ) from None
-    source = Path(what)
+        host = re.search(r"host='([^']+)'", str(exc))
+        reason = (f"cannot reach {host.group(1)}" if host
+                  else f"{type(exc).__name__}: {_first_line(exc)[:120]}")
+        raise MapDataError(f"{label}: download through osmnx failed ({reason}){offline}"
+                           ) from None
     notes: list[str] = []
-    graph = _clean(raw, source, options, notes, simplified_input=False)
+    graph = _clean(raw, Path(label), options, notes, simplified_input=False)
     for note in notes:
-        log.warning("note: %s: %s", what, note)
+        log.warning("note: %s: %s", label, note)
     return graph
 
 
@@ -721,9 +751,11 @@ def build_osm(params: dict[str, Any], rng: np.random.Generator) -> Graph:
         )
     options = _options("osm", params, float(params["crop"]))
     if params["place"]:
-        return download(place=params["place"], options=options)
+        return download(place=params["place"], options=options,
+                        label=f"osm:place={params['place']}")
     if params["point"]:
-        return download(point=parse_point(params["point"]), options=options)
+        return download(point=parse_point(params["point"]), options=options,
+                        label=f"osm:point={params['point']}")
     path = _resolve_path(params["path"])
     return load_file(path, network=options.network, oneway=options.oneway,
                      simplify=options.simplify, crop_m=options.crop_m, centre=options.centre,
