@@ -19,13 +19,14 @@ one-hop round trip (P = 1), flies the unknown edges and learns them; D^t becomes
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from conftest import make_graph, make_world
 from dronerange import constants as k
 from dronerange.belief import PaperBelief
 from dronerange.configuration import Configuration
 from dronerange.evaluation import learned_reachable, truth_at
-from dronerange.maps import World
+from dronerange.maps import World, load_world
 from dronerange.strategies import (
     Frontier,
     PlanningContext,
@@ -96,3 +97,46 @@ def test_frontier_finds_the_true_reachable_set() -> None:
         first = history.index(truth)
         assert all(h == truth for h in history[first:])  # and it stays there
         assert {1, 5} <= accepted  # it accepted (frontier) trips to the two-hop nodes
+
+
+def learn_at_one_configuration(world: World, strategy: Strategy, config: Configuration,
+                               seed: int, requests: int) -> np.ndarray:
+    """Random prior, C1 = 0, every request at ``config``; the final D^t."""
+    g = world.graph
+    belief = PaperBelief(g, np.random.default_rng(seed), c1=0.0)
+    ctx = PlanningContext(g, world.kernel, belief, world.budget_j, StrategyParams())
+    rng = np.random.default_rng(100 + seed)
+    for dest in rng.choice(g.destinations, size=requests):
+        decision = strategy.decide(Request(int(dest), config), ctx, rng)
+        if decision.accepted:
+            assert decision.trip is not None
+            out, back = list(decision.trip.outbound_edges), list(decision.trip.return_edges)
+            belief.update(config, out, world.true_energy(config)[out])
+            belief.update(config.empty(), back, world.true_energy(config.empty())[back])
+    return learned_reachable(world, belief, config, 0.95)
+
+
+WINDY = Configuration(0.6, 7.0, 130.0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_frontier_converges_on_a_grid(seed: int) -> None:
+    """The theorem beyond the construction: a random prior on grid:n=5, C1 = 0, one windy
+    configuration. The theorem promises convergence only eventually; 1000 requests are
+    plenty here (D^t = D after at most ~100 in these runs)."""
+    world = load_world("grid:n=5,seed=1")
+    truth = truth_at(world, WINDY).reachable
+    np.testing.assert_array_equal(
+        learn_at_one_configuration(world, Frontier(), WINDY, seed, 1000), truth)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_frontier_misses_fewer_than_shortest_path_on_a_random_map(seed: int) -> None:
+    """random:n=40 at one configuration, C1 = 0, 2000 requests: Frontier's D^t misses fewer
+    truly reachable nodes than ShortestPath's (which stalls with several missing). Full
+    convergence here can take ~5000 requests, too long for a unit test."""
+    world = load_world("random:n=40,k=4,seed=3")
+    truth = truth_at(world, WINDY).reachable
+    missing = {s.name: int((truth & ~learn_at_one_configuration(world, s, WINDY, seed, 2000)
+                            ).sum()) for s in (Frontier(), ShortestPath())}
+    assert missing["frontier"] < missing["shortest-path"]
