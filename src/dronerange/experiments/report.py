@@ -271,12 +271,10 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
     at_table = with_rates(table_points[table_points["requests_done"] == plan.table_requests])
 
     history = store.history()
-    core_s = float(fig_points.groupby("job")["run_time_s"].first().sum()
-                   + table_points.groupby("job")["run_time_s"].first().sum()
-                   - fig_points[fig_points["job"].isin(table_points["job"])]
-                   .groupby("job")["run_time_s"].first().sum())
-    n_requests = int(pd.concat([fig_points, table_points]).groupby("job")["requests"]
-                     .first().sum())
+    per_job = pd.concat([fig_points, table_points]).drop_duplicates("job")
+    core_s = float(per_job["run_time_s"].sum())
+    cpu_s = float(per_job["cpu_time_s"].sum()) if "cpu_time_s" in per_job else float("nan")
+    n_requests = int(per_job["requests"].sum())
     runs = len(plan.maps) * len(plan.seeds)
 
     out: list[str] = []
@@ -306,9 +304,10 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
                f"evaluated every {plan.eval_every} requests and after the last (the paper "
                "evaluates at each request's own configuration). Rates count the first "
                f"{plan.table_requests} requests. Intervals: 95% Student-t over runs.")
-    out.append(f"* Compute: {len(set(fig_points['job']) | set(table_points['job']))} jobs, "
-               f"{n_requests:,} simulated requests, {format_seconds(core_s)} of one core "
-               "(sum of job run times).")
+    out.append(f"* Compute: {len(per_job)} jobs, {n_requests:,} simulated requests; the jobs "
+               f"ran {format_seconds(core_s)} in total ({format_seconds(cpu_s)} of CPU time), "
+               f"{1e3 * cpu_s / max(n_requests, 1):.2f} ms of CPU per request (evaluation "
+               "included).")
     for entry in history:
         if entry.get("description") in ("report", "figure", "table") and entry.get("ran"):
             out.append(f"* Sweep finished {entry['finished_utc']}: {entry['ran']} jobs in "

@@ -59,7 +59,8 @@ class SweepError(DroneRangeError):
 JOB_COLUMNS = ("job", "map", "map_seed", "seed", "strategy", "belief", "alpha", "beta", "phi",
                "requests", "eval_every", "panel_size")
 POINT_COLUMNS = ("requests_done", "recall", "precision", "edge_coverage", "accepted",
-                 "delivered", "budget_j", "run_time_s")
+                 "delivered", "budget_j", "run_time_s", "cpu_time_s")
+TIMING_COLUMNS = ("run_time_s", "cpu_time_s")  # the only columns that differ between reruns
 
 
 @dataclass(frozen=True)
@@ -140,8 +141,8 @@ class JobOutput:
     host: str
 
 
-def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float
-              ) -> pd.DataFrame:
+def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float,
+              cpu_time_s: float = float("nan")) -> pd.DataFrame:
     """The evaluated requests of one run with cumulative counts, plus the job's columns."""
     accepted = rows["accepted"].astype("int64").cumsum()
     delivered = rows["success"].fillna(False).astype(bool).astype("int64").cumsum()
@@ -156,6 +157,7 @@ def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float
         "delivered": delivered.to_numpy()[ev].astype("int64"),
         "budget_j": np.full(n, budget_j, dtype="float64"),
         "run_time_s": np.full(n, run_time_s, dtype="float64"),
+        "cpu_time_s": np.full(n, cpu_time_s, dtype="float64"),
     })
     return _with_job_columns(job, points)
 
@@ -179,10 +181,11 @@ def _with_job_columns(job: Job, frame: pd.DataFrame) -> pd.DataFrame:
 def run_job(job: Job, keep_rows: bool = False) -> JobOutput:
     """Simulate one job (a top-level function, so process pools and Dask can ship it)."""
     world = load_world(job.map_spec)
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     result = simulate(world, job.settings())
     run_time = time.perf_counter() - started
-    points = points_of(job, result.rows, world.budget_j, run_time)
+    cpu_time = time.process_time() - cpu_started
+    points = points_of(job, result.rows, world.budget_j, run_time, cpu_time)
     rows = _with_job_columns(job, result.rows) if keep_rows else None
     return JobOutput(points, rows, run_time, socket.gethostname())
 
@@ -286,7 +289,7 @@ class Store:
         tables = [pq.read_table(self.path(job)) for job in jobs]
         import pyarrow as pa
 
-        return pa.concat_tables(tables).to_pandas()
+        return pa.concat_tables(tables, promote_options="default").to_pandas()
 
     def log(self, entry: dict[str, Any]) -> None:
         with open(self.root / "sweeps.jsonl", "a") as fh:

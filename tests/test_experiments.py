@@ -1,0 +1,314 @@
+"""Experiments: CIs by hand, the store, profiles, the table text, the smoke profile end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from dronerange.errors import DroneRangeError, ParameterError, UnknownNameError
+from dronerange.experiments.aggregate import mean_ci, summarise, with_rates
+from dronerange.experiments.profiles import (
+    PROFILES,
+    first_of_each_kind,
+    make_plan,
+    map_set,
+    parse_seeds,
+)
+from dronerange.experiments.sweep import (
+    Executor,
+    Job,
+    Store,
+    estimate,
+    job_grid,
+    points_of,
+    run_sweep,
+)
+from dronerange.experiments.table import (
+    PAPER_TABLE,
+    markdown_table,
+    table_values,
+)
+from dronerange.maps import load_world
+from dronerange.sim import SimulationSettings, simulate
+
+TINY = "grid:n=5,seed=3"
+
+# --- confidence intervals against hand-computed values ------------------------------------
+
+
+def test_mean_ci_three_values_by_hand() -> None:
+    # mean 2, s = 1, sem = 1/sqrt(3), t_{0.975, 2} = 4.302652729911275
+    ci = mean_ci([1.0, 2.0, 3.0])
+    assert ci.mean == pytest.approx(2.0)
+    assert ci.half_width == pytest.approx(4.302652729911275 / math.sqrt(3))
+    assert (ci.low, ci.high) == pytest.approx((2.0 - ci.half_width, 2.0 + ci.half_width))
+    assert ci.n == 3
+
+
+def test_mean_ci_two_values_and_degenerate_cases() -> None:
+    # s = sqrt(2), sem = 1, t_{0.975, 1} = 12.706204736174698
+    ci = mean_ci([1.0, 3.0])
+    assert ci.mean == pytest.approx(2.0)
+    assert ci.half_width == pytest.approx(12.706204736174698)
+    one = mean_ci([0.7])
+    assert one.mean == 0.7 and math.isnan(one.half_width) and one.n == 1
+    none = mean_ci([])
+    assert math.isnan(none.mean) and none.n == 0
+    # NaNs are left out; equal values have zero width
+    same = mean_ci([0.5, float("nan"), 0.5, 0.5])
+    assert same.n == 3 and same.mean == 0.5 and same.half_width == 0.0
+
+
+def test_mean_ci_other_confidence() -> None:
+    # 90%: t_{0.95, 3} = 2.3533634348018264; values 0, 1, 2, 3: mean 1.5, s^2 = 5/3
+    ci = mean_ci([0.0, 1.0, 2.0, 3.0], confidence=0.90)
+    assert ci.half_width == pytest.approx(2.3533634348018264 * math.sqrt(5 / 3) / 2)
+
+
+def test_summarise_groups_per_run_values() -> None:
+    frame = pd.DataFrame({"strategy": ["a", "a", "a", "b", "b"],
+                          "x": [1.0, 2.0, 3.0, 10.0, 12.0]})
+    out = summarise(frame, by=["strategy"], values=["x"]).set_index("strategy")
+    assert out.loc["a", "runs"] == 3
+    assert out.loc["a", "x"] == pytest.approx(2.0)
+    assert out.loc["a", "x_ci"] == pytest.approx(4.302652729911275 / math.sqrt(3))
+    assert out.loc["b", "x"] == pytest.approx(11.0)
+    assert out.loc["b", "x_ci"] == pytest.approx(12.706204736174698)  # s = sqrt(2), sem = 1
+    assert out.loc["b", "x_high"] == pytest.approx(11.0 + 12.706204736174698)
+
+
+def test_rates_from_cumulative_counts() -> None:
+    points = pd.DataFrame({"requests_done": [10, 20, 20], "accepted": [5, 8, 0],
+                           "delivered": [4, 6, 0]})
+    rates = with_rates(points)
+    assert rates["acceptance_rate"].tolist() == pytest.approx([0.5, 0.4, 0.0])
+    assert rates["success_rate"].iloc[:2].tolist() == pytest.approx([0.8, 0.75])
+    assert math.isnan(rates["success_rate"].iloc[2])  # nothing accepted: undefined
+    assert rates["delivery_rate"].tolist() == pytest.approx([0.4, 0.3, 0.0])
+    # delivery = acceptance x success wherever success is defined
+    ok = rates.iloc[:2]
+    assert (ok["acceptance_rate"] * ok["success_rate"]).tolist() == pytest.approx(
+        ok["delivery_rate"].tolist())
+
+
+def test_points_of_hand_built_rows() -> None:
+    job = Job(map_spec=TINY, seed=1, requests=4, eval_every=2)
+    rows = pd.DataFrame({
+        "request": [0, 1, 2, 3], "accepted": [True, False, True, True],
+        "success": pd.array([True, None, False, True], dtype="boolean"),
+        "recall": [np.nan, 0.5, np.nan, 0.75], "precision": [np.nan, 1.0, np.nan, 0.9],
+        "edge_coverage": [np.nan, 0.1, np.nan, 0.3],
+    })
+    pts = points_of(job, rows, budget_j=123.0, run_time_s=0.5)
+    assert pts["requests_done"].tolist() == [2, 4]
+    assert pts["accepted"].tolist() == [1, 3]
+    assert pts["delivered"].tolist() == [1, 2]
+    assert pts["recall"].tolist() == [0.5, 0.75]
+    assert (pts["job"] == job.key).all() and (pts["map_seed"] == 3).all()
+    assert job.evaluated() == [2, 4]
+    assert Job(map_spec=TINY, seed=1, requests=5, eval_every=2).evaluated() == [2, 4, 5]
+
+
+# --- jobs, grid, errors -------------------------------------------------------------------
+
+
+def test_job_key_is_stable_and_rounds_floats() -> None:
+    a = Job(map_spec=TINY, seed=1, alpha=0.1 * 3)
+    b = Job(map_spec=TINY, seed=1, alpha=0.3)
+    assert a.key == b.key
+    assert a.key != Job(map_spec=TINY, seed=2, alpha=0.3).key
+
+
+def test_job_grid_cross_product_and_errors() -> None:
+    jobs = job_grid(maps=[TINY, "random:n=30,seed=2"], seeds=[1, 2, 3],
+                    strategies=["frontier", "shortest-path"], alphas=[0.0, 0.2], requests=20,
+                    eval_every=10)
+    assert len(jobs) == 2 * 3 * 2 * 2
+    assert len({j.key for j in jobs}) == len(jobs)
+    with pytest.raises(UnknownNameError):
+        Job(map_spec=TINY, seed=1, strategy="teleport")
+    with pytest.raises(ParameterError, match="eval_every"):
+        Job(map_spec=TINY, seed=1, eval_every=0)
+    with pytest.raises(ParameterError, match="alpha"):
+        Job(map_spec=TINY, seed=1, alpha=-0.1)
+    with pytest.raises(ParameterError, match="not both"):
+        Executor(scheduler="tcp://127.0.0.1:1", dask_local=2)
+    with pytest.raises(ParameterError, match="at least one"):
+        job_grid(maps=[TINY], seeds=[], strategies=["frontier"])
+
+
+def test_a_runs_first_requests_are_a_shorter_run() -> None:
+    """What lets the table read its alpha = 0 rows off the figure's longer runs."""
+    world = load_world(TINY)
+    for strategy in ("frontier", "shortest-path"):
+        short = simulate(world, SimulationSettings(strategy=strategy, requests=60, seed=4,
+                                                   eval_every=30, panel_size=3)).rows
+        long = simulate(world, SimulationSettings(strategy=strategy, requests=150, seed=4,
+                                                  eval_every=30, panel_size=3)).rows
+        pd.testing.assert_frame_equal(short, long.iloc[:60].reset_index(drop=True))
+
+
+# --- the store ----------------------------------------------------------------------------
+
+
+def test_store_ignores_and_cleans_partial_files(tmp_path: Path) -> None:
+    job = Job(map_spec=TINY, seed=1, strategy="shortest-path", requests=20, eval_every=10)
+    store = Store(tmp_path)
+    store.jobs_dir.mkdir(parents=True)
+    dead = store.jobs_dir / f".{job.key}.parquet.999999999.tmp"  # no such pid
+    dead.write_bytes(b"half a parquet file")
+    assert not store.done(job)
+    result = run_sweep([job], tmp_path, executor=Executor(workers=1), progress=False)
+    assert not dead.exists()
+    assert result.ran == 1 and store.done(job)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["jobs"][job.key]["seed"] == 1
+    again = run_sweep([job], tmp_path, executor=Executor(workers=1), progress=False)
+    assert again.ran == 0 and again.skipped == 1
+    pd.testing.assert_frame_equal(result.points, again.points)
+    history = store.history()
+    assert len(history) == 1 and history[0]["ran"] == 1  # nothing to run: no entry
+
+
+def test_failed_job_is_reported_and_the_others_kept(tmp_path: Path) -> None:
+    good = Job(map_spec=TINY, seed=1, requests=10, eval_every=5)
+    bad = Job(map_spec="random:n=3,k=2,seed=1", seed=1, requests=10, eval_every=5)
+    with pytest.raises(DroneRangeError, match=r"1 of 2 jobs failed.*rerun"):
+        run_sweep([good, bad], tmp_path, executor=Executor(workers=1), progress=False)
+    assert Store(tmp_path).done(good) and not Store(tmp_path).done(bad)
+
+
+def test_estimate_scales_a_measured_sample() -> None:
+    jobs = job_grid(maps=[TINY, "grid:n=5,seed=4"], seeds=[1, 2],
+                    strategies=["shortest-path"], requests=60, eval_every=20, panel_size=2)
+    est = estimate(jobs, workers=2, sample_requests=20)
+    assert len(est.sample) == 1  # one family (grid n=5), one strategy, one belief
+    assert est.total_requests == 4 * 60
+    per_request = est.sample["ms_per_request"].iloc[0] / 1e3
+    assert est.core_seconds == pytest.approx(per_request * 240)
+    assert est.wall_seconds == pytest.approx(est.core_seconds / 2)
+
+
+# --- profiles -----------------------------------------------------------------------------
+
+
+def test_profiles_and_map_sets() -> None:
+    specs, _ = map_set("synthetic")
+    assert len(specs) == 20 and specs[0] == "random:seed=1" and specs[-1] == "grid:n=15,seed=10"
+    paper, note = map_set("paper")
+    assert paper[:20] == specs and "random graphs" in note
+    assert first_of_each_kind(specs, 2) == ["random:seed=1", "random:seed=2",
+                                            "grid:n=15,seed=1", "grid:n=15,seed=2"]
+    quick = make_plan("quick")
+    assert len(quick.maps) == 6 and len(quick.seeds) == 4
+    assert quick.can_reuse_figure and quick.figure_requests == 5000
+    full = make_plan("paper")
+    assert len(full.seeds) == 20 and full.maps[:20] == tuple(specs)
+    plan = make_plan("smoke", seeds="3-4", alphas="0,0.25", beliefs="paper,residual")
+    assert plan.seeds == (3, 4) and plan.alphas == (0.0, 0.25)
+    assert set(PROFILES) == {"smoke", "quick", "paper"}
+    # the table's alpha 0 jobs are the figure's own jobs when reused
+    fig = {j.key for j in plan.figure_jobs()}
+    reused = [j for j in plan.table_jobs(reuse_figure=True) if j.alpha == 0.0]
+    assert reused and all(j.key in fig for j in reused)
+    fresh = [j for j in plan.table_jobs(reuse_figure=False) if j.alpha == 0.0]
+    assert all(j.requests == plan.table_requests for j in fresh)
+    assert parse_seeds("4") == (1, 2, 3, 4)
+    with pytest.raises(ParameterError, match="--seeds"):
+        parse_seeds("x")
+    with pytest.raises(ParameterError, match="--maps"):
+        map_set("nowhere")
+
+
+# --- the table's text -----------------------------------------------------------------------
+
+
+def test_markdown_table_puts_the_paper_beside_ours_and_flags_its_bad_rows() -> None:
+    rows = []
+    for strategy in ("shortest-path", "frontier"):
+        for alpha in (0.0, 0.1):
+            for seed in (1, 2):
+                rows.append({"belief": "paper", "strategy": strategy, "alpha": alpha,
+                             "map": TINY, "seed": seed, "requests_done": 10,
+                             "accepted": 5 + seed, "delivered": 4, "recall": 0.8,
+                             "precision": 0.9})
+    values = table_values(pd.DataFrame(rows), 10)
+    text = markdown_table(values, requests=10)
+    assert "| 0% |" in text and "| 10% |" in text
+    # acceptance 0.6 and 0.7 -> mean 0.65, s = 0.0707, half-width 12.706 * 0.05
+    assert f"0.650 ± {12.706204736174698 * 0.05:.3f}" in text
+    assert f"{PAPER_TABLE['shortest-path'][0.0][0]:.3f}" in text  # 0.534
+    assert "0.458 [" in text and "0.965 [" in text
+    assert "0.645 x 0.752 = 0.485" in text and "0.487 / 0.588 = 0.83" in text
+    with pytest.raises(ParameterError, match="eval-every"):
+        table_values(pd.DataFrame(rows), 7)
+
+
+# --- the smoke profile end to end -------------------------------------------------------------
+
+
+def test_smoke_profile_end_to_end(tmp_path: Path) -> None:
+    from dronerange.cli import app
+
+    runner = CliRunner()
+    out = tmp_path / "smoke"
+    result = runner.invoke(app, ["reproduce", "report", "--profile", "smoke", "--belief",
+                                 "paper", "--out", str(out), "--report",
+                                 str(tmp_path / "REPORT.md"), "--assets",
+                                 str(tmp_path / "assets"), "--workers", "2", "--no-progress"])
+    assert result.exit_code == 0, result.output
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "![figure](assets/figure.png)" in report
+    assert "Profile **smoke**" in report and "panel of 4 configurations" in report
+    assert (tmp_path / "assets" / "figure.png").stat().st_size > 10_000
+    plan = make_plan("smoke", beliefs="paper")
+    store = Store(out)
+    n_jobs = len({j.key for j in plan.figure_jobs() + plan.table_jobs(reuse_figure=True)})
+    assert len(list(store.jobs_dir.glob("*.parquet"))) == n_jobs
+    figure = pd.read_parquet(out / "figure_points.parquet")
+    runs = len(plan.maps) * len(plan.seeds)
+    assert len(figure) == runs * 4 * (plan.figure_requests // plan.eval_every)
+    assert figure[["recall", "precision", "edge_coverage"]].notna().all().all()
+
+    # The figure and table commands reuse every finished job.
+    fig = runner.invoke(app, ["reproduce", "figure", "--profile", "smoke", "--belief", "paper",
+                              "--out", str(out), "--no-progress"])
+    assert fig.exit_code == 0, fig.output
+    assert "0 jobs run" in fig.output and (out / "figure_curves.csv").exists()
+    tab = runner.invoke(app, ["reproduce", "table", "--profile", "smoke", "--belief", "paper",
+                              "--out", str(out), "--no-progress"])
+    assert tab.exit_code == 0, tab.output
+    assert "0 jobs run" in tab.output and "50%" in tab.output
+    reused = pd.read_csv(out / "table.csv")
+
+    # A table of fresh 100-request runs equals the one read off the 200-request figure runs.
+    fresh_dir = tmp_path / "fresh"
+    tab2 = runner.invoke(app, ["reproduce", "table", "--profile", "smoke", "--belief", "paper",
+                               "--out", str(fresh_dir), "--no-progress", "--alphas", "0"])
+    assert tab2.exit_code == 0, tab2.output
+    fresh = pd.read_csv(fresh_dir / "table.csv")
+    assert (pd.read_parquet(fresh_dir / "table_points.parquet")["requests"] == 100).all()
+    cols = ["strategy", "acceptance_rate", "success_rate", "delivery_rate", "recall",
+            "precision", "acceptance_rate_ci"]
+    pd.testing.assert_frame_equal(
+        reused[reused["alpha"] == 0.0][cols].reset_index(drop=True),
+        fresh[cols].reset_index(drop=True))
+
+
+def test_cli_errors_are_one_line(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "dronerange.cli", "reproduce", "figure", "--profile", "smoke",
+           "--seeds", "zero", "--out", str(tmp_path)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("error: --seeds 'zero'")
+    with pytest.raises(ParameterError, match="unknown profile 'huge'"):
+        make_plan("huge")
