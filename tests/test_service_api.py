@@ -509,3 +509,43 @@ def test_world_is_shared_but_its_kernel_is_not_used_by_readers(
     assert state.reader_kernel() is not state.world.kernel
     assert state.ctx.kernel is not state.world.kernel
     assert os.path.exists(state.db_path)
+
+
+def test_huge_ids_and_odd_paths(tmp_path: Path) -> None:
+    client, _ = make_client(tmp_path / "we?ird #dir")
+    with client:
+        answer = client.post("/deliveries", headers=AUTH, json=GOOD_REQUEST)
+        assert answer.status_code == 201
+        assert client.get(f"/deliveries/{answer.json()['id']}").status_code == 200
+        for bad in ("0", "-3", str(2**70)):
+            r = client.get(f"/deliveries/{bad}")
+            assert r.status_code == 422 and "delivery_id" in r.json()["detail"], bad
+        r = client.post(f"/deliveries/{2**70}/telemetry", headers=AUTH,
+                        json={"measurements": [], "delivered": True, "energy_used_j": 0})
+        assert r.status_code == 422
+
+
+def test_geojson_when_the_graph_has_coordinates() -> None:
+    from types import SimpleNamespace
+
+    from dronerange.service.app import geojson
+
+    doc = {"probability": [1.0, 0.5, 0.0], "reachable": [1], "frontier": [1], "base": 0}
+    none = SimpleNamespace(graph=SimpleNamespace(x=np.zeros(3), y=np.zeros(3)))
+    assert geojson(none, doc) is None  # type: ignore[arg-type]
+    lonlat = SimpleNamespace(graph=SimpleNamespace(lon=[13.4, 13.5, 13.6], lat=[52.5] * 3))
+    geo = geojson(lonlat, doc)  # type: ignore[arg-type]
+    assert geo is not None and geo["type"] == "FeatureCollection"
+    assert [f["geometry"]["coordinates"] for f in geo["features"]] == [[13.4, 52.5],
+                                                                       [13.5, 52.5],
+                                                                       [13.6, 52.5]]
+    assert [f["properties"]["reachable"] for f in geo["features"]] == [False, True, False]
+    assert geo["features"][0]["properties"]["base"] is True
+    pytest.importorskip("pyproj")
+    # UTM zone 33N: easting 500 km on the central meridian (15 E), northing 0 at the equator.
+    utm = SimpleNamespace(graph=SimpleNamespace(x=np.array([500000.0] * 3),
+                                                y=np.zeros(3), crs="EPSG:32633"))
+    geo = geojson(utm, doc)  # type: ignore[arg-type]
+    assert geo is not None
+    lon, lat = geo["features"][0]["geometry"]["coordinates"]
+    assert lon == pytest.approx(15.0) and lat == pytest.approx(0.0, abs=1e-9)

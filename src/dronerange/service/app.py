@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from fastapi import FastAPI, Query, Security
+from fastapi import Path as PathParam
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
@@ -50,6 +51,7 @@ NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
 # Documents the bearer scheme in OpenAPI; the check itself is in :class:`Guard`.
 BEARER = HTTPBearer(auto_error=False, description="the service token")
 Auth = Annotated[HTTPAuthorizationCredentials | None, Security(BEARER)]
+DeliveryId = Annotated[int, PathParam(ge=1, le=2**63 - 1, description="a delivery id")]
 
 
 class DeliveryRequest(BaseModel):
@@ -230,11 +232,11 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str) -> FastAPI:
         return state.recent(limit)
 
     @app.get("/deliveries/{delivery_id}")
-    def get_delivery(delivery_id: int, _auth: Auth = None) -> dict[str, Any]:
+    def get_delivery(delivery_id: DeliveryId, _auth: Auth = None) -> dict[str, Any]:
         return state.delivery(delivery_id)
 
     @app.post("/deliveries/{delivery_id}/telemetry")
-    def post_telemetry(delivery_id: int, body: TelemetryIn, _auth: Auth = None
+    def post_telemetry(delivery_id: DeliveryId, body: TelemetryIn, _auth: Auth = None
                        ) -> dict[str, Any]:
         """Record a flight; answered only once committed. Same body again: same answer."""
         report = TelemetryReport(
@@ -269,20 +271,38 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str) -> FastAPI:
     return app
 
 
-def geojson(state: ServiceState, doc: dict[str, Any]) -> dict[str, Any] | None:
-    """Coverage as a GeoJSON FeatureCollection when the map has WGS84 coordinates."""
-    graph = state.graph
-    lon = getattr(graph, "lon", None)
-    lat = getattr(graph, "lat", None)
-    if lon is None or lat is None:
+def node_lonlat(graph: Any) -> tuple[list[float], list[float]] | None:
+    """WGS84 longitude and latitude of every node, when the graph knows them.
+
+    A graph may carry ``lon``/``lat`` arrays, or a ``crs`` (any pyproj CRS string) for
+    its ``x``/``y``; the built-in random and grid maps have neither.
+    """
+    lon, lat = getattr(graph, "lon", None), getattr(graph, "lat", None)
+    if lon is not None and lat is not None:
+        return [float(v) for v in lon], [float(v) for v in lat]
+    crs = getattr(graph, "crs", None)
+    if not crs:
         return None
+    try:
+        from pyproj import Transformer
+    except ImportError:
+        return None
+    lon, lat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True).transform(graph.x, graph.y)
+    return [float(v) for v in lon], [float(v) for v in lat]
+
+
+def geojson(state: ServiceState, doc: dict[str, Any]) -> dict[str, Any] | None:
+    """Coverage as a GeoJSON FeatureCollection of node points, when there are coordinates."""
+    coords = node_lonlat(state.graph)
+    if coords is None:
+        return None
+    lon, lat = coords
     reach = set(doc["reachable"])
     front = set(doc["frontier"])
     features = [
-        {"type": "Feature", "geometry": {"type": "Point",
-                                         "coordinates": [float(lon[i]), float(lat[i])]},
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [lon[i], lat[i]]},
          "properties": {"id": i, "probability": p, "reachable": i in reach,
-                        "frontier": i in front, "base": i == graph.base}}
+                        "frontier": i in front, "base": i == doc["base"]}}
         for i, p in enumerate(doc["probability"])
     ]
     return {"type": "FeatureCollection", "features": features}
