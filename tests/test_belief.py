@@ -289,3 +289,27 @@ def test_known_edges_have_zero_variance(name: str, flights: list) -> None:
         unmeasured = [e for e in range(G.n_edges) if e not in measured]
         assert np.all(var[unmeasured] > 0)
         assert np.all(mu > 0)
+
+
+@pytest.mark.parametrize(("drop", "change", "message"), [
+    ("flown", None, "incomplete belief file, missing flown"),
+    ("res_x", None, "incomplete residual belief file, missing 'res_x'"),
+    (None, ("known_sum", lambda a: a[:50]), r"known_sum has shape \(50, 48\), expected"),
+    (None, ("prior_ratio", lambda a: a[:, :3]), "prior_ratio has shape"),
+])
+def test_load_belief_rejects_truncated_files(tmp_path: Path, drop: str | None,
+                                             change: tuple | None, message: str) -> None:
+    """A file in the right format but with arrays missing or of the wrong shape."""
+    path = tmp_path / "b.npz"
+    save_belief(make_belief("residual", G, np.random.default_rng(0)), path,
+                map_fingerprint=WORLD.fingerprint, spec=WORLD.spec)
+    with np.load(path) as data:
+        state = {key: data[key] for key in data.files}
+    if drop:
+        del state[drop]
+    if change:
+        state[change[0]] = change[1](state[change[0]])
+    broken = tmp_path / "broken.npz"
+    np.savez(broken, **state)
+    with pytest.raises(BeliefFileError, match=message):
+        load_belief(broken, G)

@@ -379,6 +379,12 @@ def load_belief(path: str | Path, graph: Graph, *, map_fingerprint: str | None =
         raise BeliefFileError(f"{path}: not a readable belief file ({exc})") from None
     if str(state.get("meta_format", "")) != BELIEF_FORMAT:
         raise BeliefFileError(f"{path}: not a {BELIEF_FORMAT} file")
+    missing = [key for key in ("meta_belief", "meta_map_fingerprint", "meta_map_spec",
+                               "prior_ratio", "known_sum", "known_count", "flown",
+                               "nearest_flown_m", "xtx", "xty", "yty", "n_measurements",
+                               "params") if key not in state]
+    if missing:
+        raise BeliefFileError(f"{path}: incomplete belief file, missing {', '.join(missing)}")
     if map_fingerprint is not None and str(state["meta_map_fingerprint"]) != map_fingerprint:
         raise BeliefFileError(
             f"{path}: belief was learned on map {state['meta_map_spec']} "
@@ -387,10 +393,18 @@ def load_belief(path: str | Path, graph: Graph, *, map_fingerprint: str | None =
     if state["flown"].shape != (graph.n_edges,):
         raise BeliefFileError(f"{path}: belief has {state['flown'].shape[0]} edges, "
                               f"the map has {graph.n_edges}")
+    for key in ("prior_ratio", "known_sum", "known_count"):
+        if state[key].shape != (k.N_BUCKETS, graph.n_edges):
+            raise BeliefFileError(f"{path}: {key} has shape {state[key].shape}, expected "
+                                  f"({k.N_BUCKETS}, {graph.n_edges})")
     c1, c2, ridge, min_n = state["params"]
     cls = belief_class(str(state["meta_belief"]))
     belief = cls(graph, np.random.default_rng(0), c1=float(c1), c2=float(c2),
                  ridge=float(ridge), min_measurements=int(min_n),
                  prior_ratio=state["prior_ratio"])
-    belief._restore(state)
+    try:
+        belief._restore(state)
+    except KeyError as exc:
+        raise BeliefFileError(f"{path}: incomplete {cls.name} belief file, missing {exc}"
+                              ) from None
     return belief
