@@ -383,6 +383,10 @@ def test_token_sources(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("DRONERANGE_TOKEN", "from-env")
     assert resolve_token(None, db) == ("from-env", "environment")
     assert resolve_token("explicit", db) == ("explicit", "option")
+    monkeypatch.delenv("DRONERANGE_TOKEN")
+    path.chmod(0o644)
+    with pytest.raises(ServiceError, match="readable by other users; chmod 600"):
+        resolve_token(None, db)
 
 
 # --- coverage ---------------------------------------------------------------------------
@@ -471,6 +475,13 @@ def test_settings_are_checked(tmp_path: Path) -> None:
         ServiceState(ServiceSettings(map_spec=SPEC, db_path=tmp_path / "b.db", seed=1))
     with pytest.raises(ServiceError, match="map: log has"):
         ServiceState(ServiceSettings(map_spec="random:n=30", db_path=tmp_path / "b.db"))
+    # The same spec on a graph that changed (another data file or loader): refused.
+    conn = sqlite3.connect(tmp_path / "b.db")
+    conn.execute("UPDATE meta SET value = 'feedc0de' WHERE key = 'graph'")
+    conn.commit()
+    conn.close()
+    with pytest.raises(ServiceError, match="graph: log has 'feedc0de'"):
+        ServiceState(ServiceSettings(map_spec=SPEC, db_path=tmp_path / "b.db"))
     (tmp_path / "junk.db").write_bytes(b"this is not sqlite" * 100)
     with pytest.raises(ServiceError, match="not a usable SQLite database"):
         ServiceState(ServiceSettings(map_spec=SPEC, db_path=tmp_path / "junk.db"))

@@ -188,3 +188,27 @@ def test_stored_answers_are_the_answers_sent(tmp_path: Path) -> None:
         got = state.delivery(a["id"])
         assert got["telemetry"] == a.get("ack")
     state.close()
+
+
+def test_reads_do_not_take_the_writer_lock(tmp_path: Path) -> None:
+    """While a decision or a commit holds the writer lock, every read still answers."""
+    state = ServiceState(settings(tmp_path / "log.db"))
+    answers = drive(state, np.random.default_rng(8), 5)
+    results: dict[str, Any] = {}
+
+    def read() -> None:
+        results["coverage"] = state.coverage(Configuration(0.5, 5.0, 10.0))
+        results["stats"] = state.stats()
+        results["delivery"] = state.delivery(answers[0]["id"])
+        results["recent"] = state.recent(3)
+        results["digest"] = state.digest()
+
+    with state.write_lock:  # a long update in progress
+        reader = threading.Thread(target=read)
+        reader.start()
+        reader.join(timeout=60)
+        finished = not reader.is_alive()
+    reader.join()
+    assert finished, "a read waited for the writer lock"
+    assert results["stats"]["deliveries"] == 5 and len(results["recent"]) == 3
+    state.close()

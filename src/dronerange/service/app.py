@@ -32,7 +32,12 @@ from dronerange.cli import layout
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError
 from dronerange.service import ServiceError
-from dronerange.service.state import ServiceSettings, ServiceState, TelemetryReport
+from dronerange.service.state import (
+    ServiceSettings,
+    ServiceState,
+    TelemetryReport,
+    graph_digest,
+)
 from dronerange.service.store import Measurement
 
 STATIC_DIR = Path(__file__).parent / "static"
@@ -178,6 +183,7 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str) -> FastAPI:
     base_layout = layout(state.world, Configuration(0.0, 0.0, 0.0))
     map_doc: dict[str, Any] = {
         "map": state.world.spec, "fingerprint": state.world.fingerprint,
+        "graph_sha256": graph_digest(state.graph),
         "budget_j": state.budget_j, "budget_source": state.budget_source,
         "base": base_layout["base"], "nodes": base_layout["nodes"],
         "edges": [{key: v for key, v in e.items() if key not in GROUND_TRUTH_KEYS}

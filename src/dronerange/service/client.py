@@ -64,8 +64,12 @@ def check_map(client: httpx.Client, spec: str) -> World:
             f"the server serves map {served.get('map')} (fingerprint "
             f"{served.get('fingerprint')}), but --map {spec} has fingerprint {mine}")
     world = load_world(spec)
-    if len(served["nodes"]) != world.graph.n_nodes or len(served["edges"]) != world.graph.n_edges:
-        raise ServiceError("the server's map has another node or edge count than --map")
+    from dronerange.service.state import graph_digest
+
+    if served.get("graph_sha256") != graph_digest(world.graph):
+        raise ServiceError(
+            f"the server's graph for {spec} differs from this client's (another data file or "
+            "loader version); edge ids would not match")
     return world
 
 

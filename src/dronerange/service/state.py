@@ -37,6 +37,7 @@ from dronerange.belief import Belief, make_belief
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError, ParameterError
 from dronerange.evaluation import frontier_set
+from dronerange.graph import Graph
 from dronerange.maps import World, fingerprint, load_world, parse_spec
 from dronerange.planning import TreeKernel, probabilistic_reachable, success_probability
 from dronerange.service import ConflictError, NotFoundError, ServiceError
@@ -153,6 +154,9 @@ def resolve_token(explicit: str | None, db: Path) -> tuple[str, str]:
         return env, "environment"
     path = db.parent / "token"
     if path.exists():
+        if path.stat().st_mode & 0o077:
+            raise ServiceError(f"{path} is readable by other users; chmod 600 it (or delete "
+                               "it to generate a new token)")
         token = path.read_text().strip()
         if not token:
             raise ServiceError(f"{path} is empty; delete it to generate a new token")
@@ -163,6 +167,19 @@ def resolve_token(explicit: str | None, db: Path) -> tuple[str, str]:
     with os.fdopen(fd, "w") as fh:
         fh.write(token + "\n")
     return token, "generated"
+
+
+def graph_digest(graph: Graph) -> str:
+    """SHA-256 of the graph's arrays: a log's edge ids mean something only on this graph.
+
+    The spec's fingerprint names a world, but a ``city:`` or ``osm:`` graph also depends
+    on its data file and on the loader; this catches a graph that changed under a log.
+    """
+    h = hashlib.sha256()
+    for arr in (graph.x, graph.y, graph.tail, graph.head, graph.length_m,
+                np.array([graph.base])):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()[:16]
 
 
 def belief_digest(belief: Belief) -> str:
@@ -223,7 +240,7 @@ class ServiceState:
             "map": self.world.spec, "fingerprint": self.world.fingerprint,
             "seed": str(s.seed), "strategy": s.strategy, "belief": s.belief,
             "phi": repr(s.phi), "alpha": repr(s.alpha), "beta": repr(s.beta),
-            "budget_j": repr(self.budget_j),
+            "budget_j": repr(self.budget_j), "graph": graph_digest(self.graph),
         })
         self.belief = make_belief(s.belief, self.graph, prior_rng(s.seed))
         self.write_lock = threading.Lock()
