@@ -287,3 +287,21 @@ def test_optimal_edges_empty_without_targets() -> None:
     loaded = world.true_energy(CALM_LOADED)
     mask, out, back = truly_reachable(world.kernel, loaded, loaded, 10.0)
     assert not optimal_edges(world.kernel, loaded, loaded, mask, out, back, 1e-9).any()
+
+
+@settings(max_examples=40, deadline=None)
+@given(spec=st.sampled_from(sorted(WORLDS)), config=configs, factor=st.floats(0.3, 1.5))
+def test_truly_reachable_matches_reference(spec: str, config: Configuration, factor: float
+                                           ) -> None:
+    base = WORLDS[spec]
+    world = World(base.spec, base.seed, base.graph, base.shelter, factor * base.budget_j,
+                  base.kernel)
+    truth = truth_at(world, config)
+    assert set(np.flatnonzero(truth.reachable).tolist()) == ref_truly_reachable(world, config)
+    # Optimal edges exist iff some destination is reachable; each reachable node has one
+    # optimal in-edge on the outbound side at least.
+    assert truth.optimal_edges.any() == truth.reachable.any()
+    g = world.graph
+    for v in np.flatnonzero(truth.reachable):
+        assert truth.optimal_edges[g.head == v].any()
+        assert truth.optimal_edges[g.tail == v].any()

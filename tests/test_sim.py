@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import ref_truly_reachable
 from dronerange import SimulationSettings, load_world, simulate
+from dronerange.belief import bucket_of
+from dronerange.configuration import Configuration
 from dronerange.errors import ParameterError, UnknownNameError
 from dronerange.sim import ROW_COLUMNS
+from dronerange.strategies import Decision, Frontier, PlanningContext, Request
 
 WORLD = load_world("grid:n=6,seed=3")
 DESIGN_COLUMNS = [
@@ -145,3 +150,53 @@ def test_frontier_accepts_more_and_covers_at_least_as_much(
     f, sp = head_to_head[seed]["frontier"], head_to_head[seed]["shortest-path"]
     assert f["accepted"] > sp["accepted"]
     assert f["edge_coverage"] >= sp["edge_coverage"]
+
+
+class Recording(Frontier):
+    """Frontier that keeps every decision it makes, to check what the simulator did."""
+
+    def __init__(self) -> None:
+        self.decisions: list[Decision] = []
+
+    def decide(self, request: Request, ctx: PlanningContext, rng: np.random.Generator
+               ) -> Decision:
+        decision = super().decide(request, ctx, rng)
+        self.decisions.append(decision)
+        return decision
+
+
+def test_flights_use_true_energy_and_every_flown_edge_is_learned() -> None:
+    """True energy per row = the physics summed over the trip's two legs; a failed delivery
+    (true energy > B) still teaches every edge it flew."""
+    strategy = Recording()
+    result = simulate(WORLD, SimulationSettings(strategy="frontier", requests=200, seed=6,
+                                                phi=0.6, beta=0.3), strategy=strategy)
+    rows, belief = result.rows, result.belief
+    assert len(strategy.decisions) == len(rows)
+    failed = 0
+    flown = np.zeros(WORLD.graph.n_edges, dtype=bool)
+    for row, decision in zip(rows.itertuples(), strategy.decisions, strict=True):
+        assert row.accepted == decision.accepted
+        if not decision.accepted:
+            continue
+        assert decision.trip is not None
+        config = Configuration(row.payload_kg, row.wind_speed, row.wind_direction_deg)
+        out, back = list(decision.trip.outbound_edges), list(decision.trip.return_edges)
+        energy = (WORLD.true_energy(config)[out].sum()
+                  + WORLD.true_energy(config.empty())[back].sum())
+        assert row.true_energy_j == pytest.approx(energy)
+        assert row.success == (energy <= WORLD.budget_j)
+        failed += not row.success
+        flown[out + back] = True
+        # Both legs are known in their buckets (loaded, and empty for the return).
+        assert belief.known_count[bucket_of(config)][out].min() > 0
+        assert belief.known_count[bucket_of(config.empty())][back].min() > 0
+    assert failed > 0  # phi = 0.6 takes risks: some deliveries fail
+    np.testing.assert_array_equal(belief.flown, flown)
+
+
+def test_optimal_accepts_exactly_the_truly_reachable_requests() -> None:
+    rows = run("optimal", 60, seed=8)
+    for row in rows.itertuples():
+        config = Configuration(row.payload_kg, row.wind_speed, row.wind_direction_deg)
+        assert row.accepted == (row.destination in ref_truly_reachable(WORLD, config))
