@@ -361,7 +361,7 @@ def make_belief(name: str, graph: Graph, rng: np.random.Generator, **params: obj
 
 
 def save_belief(belief: Belief, path: str | Path, *, map_fingerprint: str, spec: str) -> None:
-    """Write a belief as ``.npz`` (format documented in docs/belief-format.md)."""
+    """Write a belief as ``.npz`` (format documented in docs/core.md, "The belief file")."""
     meta = {"format": BELIEF_FORMAT, "belief": belief.name,
             "map_fingerprint": map_fingerprint, "map_spec": spec}
     arrays = {f"meta_{key}": np.array(value) for key, value in meta.items()}

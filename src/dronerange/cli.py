@@ -92,7 +92,7 @@ def simulate(
     plot: Annotated[Path | None, typer.Option(help="Write a PNG of the learning curves.")
                     ] = None,
     save_belief: Annotated[Path | None, typer.Option(
-        help="Write the final belief (.npz, docs/belief-format.md).")] = None,
+        help="Write the final belief (.npz; format in docs/core.md).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Run one seeded simulation and print its summary."""
