@@ -550,6 +550,8 @@ def map_family(spec: str) -> str:
     if kind in ("random", "grid"):
         rest = {key: v for key, v in params.items() if key != "seed"}
         return kind + ":" + ",".join(f"{key}={rest[key]}" for key in sorted(rest))
+    if kind == "city":
+        return f"city:{params['name']}"
     return spec
 
 
