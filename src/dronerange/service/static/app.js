@@ -73,6 +73,7 @@ function drawMap(doc) {
       "data-edge-id": e.id, "data-u": e.u, "data-v": e.v }));
   }
   const radius = Math.min(9, Math.max(2, 7 * Math.sqrt(200 / doc.nodes.length)));
+  nodes.style.setProperty("--ring", `${Math.max(1, radius * 0.45)}px`);
   for (const n of doc.nodes) {
     const [cx, cy] = position.get(n.id);
     const isBase = n.id === doc.base;
