@@ -176,6 +176,29 @@ class TreeKernel:
             anc = anc[anc]
         return acc
 
+    def reach_tight(self, tight: np.ndarray, targets: IntArray, dist: FloatArray, *,
+                    outbound: bool) -> np.ndarray:
+        """``reach_within(tight, targets, forward=not outbound)`` for tight edges of a tree.
+
+        ``dist`` is what :meth:`distances` returned in that direction. The tree
+        edges are always tight; when no other edge is (no ties) and the tree is
+        still memoised, the answer is the targets and their tree ancestors, found
+        by pointer jumping instead of one more Dijkstra.
+        """
+        memo = next((m for m in self._memo[outbound] if m.dist is dist), None)
+        if memo is None or int(np.count_nonzero(tight)) != memo.n_tree_edges:
+            return self.reach_within(tight, targets, forward=not outbound)
+        mark = np.zeros(self.graph.n_nodes, dtype=bool)
+        mark[targets] = True
+        root = self.graph.base
+        anc = np.where(memo.pred >= 0, memo.pred, root)
+        # Round j marks every 2^j-th ancestor of a marked node: all ancestors at the end.
+        while True:
+            mark[anc[mark]] = True
+            if (anc == root).all():
+                return mark
+            anc = anc[anc]
+
     def reach_within(self, mask: np.ndarray, sources: IntArray, *, forward: bool
                      ) -> np.ndarray:
         """Nodes reachable from any of ``sources`` using only edges in ``mask``.
@@ -199,6 +222,10 @@ class _Memo:
     pred: IntArray
     parent_edge: IntArray
     variance: tuple[FloatArray, FloatArray] | None = None
+
+    @property
+    def n_tree_edges(self) -> int:
+        return int(np.count_nonzero(self.parent_edge >= 0))
 
 
 _SQRT1_2 = math.sqrt(0.5)
@@ -266,8 +293,8 @@ def optimal_edges(kernel: TreeKernel, loaded_j: FloatArray, empty_j: FloatArray,
         return np.zeros(g.n_edges, dtype=bool)
     tol_out = rtol * np.maximum(out_dist[g.head], 1.0)
     tight_out = np.abs(out_dist[g.tail] + loaded_j - out_dist[g.head]) <= tol_out
-    leads = kernel.reach_within(tight_out, targets, forward=False)
+    leads = kernel.reach_tight(tight_out, targets, out_dist, outbound=True)
     tol_back = rtol * np.maximum(back_dist[g.tail], 1.0)
     tight_back = np.abs(back_dist[g.head] + empty_j - back_dist[g.tail]) <= tol_back
-    comes = kernel.reach_within(tight_back, targets, forward=True)
+    comes = kernel.reach_tight(tight_back, targets, back_dist, outbound=False)
     return (tight_out & leads[g.head]) | (tight_back & comes[g.tail])
