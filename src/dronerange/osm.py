@@ -371,10 +371,12 @@ def _read_osm(path: Path, network: str, respect_oneway: bool) -> nx.MultiDiGraph
                 ways.append((way.id, tags, run))
     except RuntimeError as exc:
         raise MapDataError(f"{path}: not a readable OSM file ({_first_line(exc)})") from None
+    if not ways and not n_highway:
+        raise MapDataError(f"{path}: no roads: the file holds no highway ways (an empty "
+                           f"extract, or one without streets)")
     if not ways:
-        found = f"{n_highway} highway ways, none" if n_highway else "no highway ways"
-        raise MapDataError(f"{path}: no roads of network type {network!r} ({found} of that "
-                           f"type); is it an OSM extract with roads? try network=all")
+        raise MapDataError(f"{path}: no roads of network type {network!r} among its "
+                           f"{n_highway} highway ways; try network=all")
 
     graph = nx.MultiDiGraph(crs="epsg:4326")
     graph.add_nodes_from((osm, {"x": lon, "y": lat}) for osm, (lon, lat) in nodes.items())
