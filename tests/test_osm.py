@@ -568,3 +568,24 @@ def test_cli_reports_bad_map_files_in_one_line(tmp_path: Path, monkeypatch: pyte
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and "broken.osm" in err[0]
+
+
+def test_the_experiments_paper_map_set_includes_the_cities() -> None:
+    from dronerange.experiments.profiles import map_set
+
+    cities = osm.city_specs()
+    if not cities:
+        pytest.skip("shared data folder ../shared/data/osm is absent")
+    specs, note = map_set("paper")
+    assert specs[-len(cities):] == cities
+    assert len(specs) == 20 + len(cities)  # the paper's 28 maps when all 8 cities are at hand
+    assert f"{len(cities)} OSM cities" in note
+
+
+def test_the_map_seed_places_buildings_not_roads() -> None:
+    if "city:dubai" not in osm.city_specs():
+        pytest.skip("abu_dhabi_1km.graphml is absent")
+    one, two = load_world("city:dubai,seed=1"), load_world("city:dubai,seed=2")
+    same_graph(one.graph, two.graph, atol=0.0)
+    assert not np.array_equal(one.shelter, two.shelter)
+    assert one.budget_j != two.budget_j
