@@ -471,7 +471,9 @@ def test_settings_are_checked(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="budget"):
         ServiceSettings(map_spec=SPEC, budget_j=-1.0)
     ServiceState(ServiceSettings(map_spec=SPEC, db_path=tmp_path / "b.db")).close()
-    with pytest.raises(ServiceError, match="seed: log has '0', asked for '1'"):
+    with pytest.raises(ServiceError, match="seed: log has '0', asked for '1'"):  # twice: a
+        ServiceState(ServiceSettings(map_spec=SPEC, db_path=tmp_path / "b.db", seed=1))
+    with pytest.raises(ServiceError, match="seed: log has '0', asked for '1'"):  # refusal unlocks
         ServiceState(ServiceSettings(map_spec=SPEC, db_path=tmp_path / "b.db", seed=1))
     with pytest.raises(ServiceError, match="map: log has"):
         ServiceState(ServiceSettings(map_spec="random:n=30", db_path=tmp_path / "b.db"))

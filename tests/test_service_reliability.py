@@ -171,12 +171,16 @@ def test_sigkill_mid_stream_loses_no_acknowledged_measurement(
     # The restarted belief is the one the log rebuilds, array for array.
     assert httpx.get(f"{second.url}/belief").json()["digest"] == belief_digest(
         rebuild_from_log(db))
-    local = ServiceState(ServiceSettings(map_spec=SPEC, db_path=db, seed=SEED))
-    for config in (Configuration(0.0, 0.0, 0.0), Configuration(0.7, 6.0, 250.0)):
+    # A consistent copy of the live log (SQLite's backup API) replays into the same coverage.
+    copy = tmp_path / "copy.sqlite3"
+    with sqlite3.connect(db) as src, sqlite3.connect(copy) as dst:
+        src.backup(dst)
+    local = ServiceState(ServiceSettings(map_spec=SPEC, db_path=copy, seed=SEED))
+    for c in (Configuration(0.0, 0.0, 0.0), Configuration(0.7, 6.0, 250.0)):
         served = httpx.get(f"{second.url}/coverage", params={
-            "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
-            "wind_direction_deg": config.wind_direction_deg}).json()
-        assert served == local.coverage(config)
+            "payload_kg": c.payload_kg, "wind_speed": c.wind_speed,
+            "wind_direction_deg": c.wind_direction_deg}).json()
+        assert served == local.coverage(c)
     local.close()
 
     # The restarted server keeps serving (the fly command in-process, to save a start-up).
@@ -192,6 +196,10 @@ def test_sigkill_mid_stream_loses_no_acknowledged_measurement(
     code, _, err = run_cli(capsys, monkeypatch, "fly", "--server", second.url, "--token",
                            "not-the-token", "--map", SPEC, "--requests", "1")
     assert code == 2 and "401" in err and "wrong bearer token" in err
+    # A second server on the same log is refused while the first runs.
+    code, _, err = run_cli(capsys, monkeypatch, "serve", "--map", SPEC, "--db",
+                           f"sqlite:///{db}", "--seed", str(SEED))
+    assert code == 2 and "another process is serving the log" in err
     second.stop()
 
 

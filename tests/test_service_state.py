@@ -94,10 +94,11 @@ def test_restart_rebuilds_the_same_belief_and_decisions(tmp_path: Path, belief: 
     assert_same_belief(restarted.belief, rebuild_from_log(tmp_path / "restart.db", belief, 7))
     assert restarted.stats() == steady.stats()
     # A fresh service on the log, stopped at any point, equals the live one.
+    steady.close()
     again = ServiceState(settings(tmp_path / "steady.db", belief=belief))
     assert_same_belief(again.belief, steady.belief)
-    for s in (steady, restarted, again):
-        s.close()
+    restarted.close()
+    again.close()
 
 
 def test_a_failed_commit_changes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
@@ -171,9 +172,9 @@ def test_concurrent_clients_never_tear_the_belief(tmp_path: Path) -> None:
         assert ((p >= 0) & (p <= 1)).all() and p[state.graph.base] == 1.0
     # The final coverage equals the one a replayed service computes.
     config = Configuration(0.3, 4.0, 100.0)
+    state.close()
     replayed = ServiceState(settings(db))
     assert replayed.coverage(config) == state.coverage(config)
-    state.close()
     replayed.close()
 
 
@@ -212,3 +213,13 @@ def test_reads_do_not_take_the_writer_lock(tmp_path: Path) -> None:
     assert finished, "a read waited for the writer lock"
     assert results["stats"]["deliveries"] == 5 and len(results["recent"]) == 3
     state.close()
+
+
+def test_one_service_per_log(tmp_path: Path) -> None:
+    from dronerange.service import ServiceError
+
+    first = ServiceState(settings(tmp_path / "log.db"))
+    with pytest.raises(ServiceError, match="another process is serving the log"):
+        ServiceState(settings(tmp_path / "log.db"))
+    first.close()
+    ServiceState(settings(tmp_path / "log.db")).close()  # released on close

@@ -236,6 +236,14 @@ class ServiceState:
         self.db_path = s.resolved_db()
         check_db_location(self.db_path, s.map_spec)
         self.store = Store(self.db_path)
+        try:
+            self._open()
+        except BaseException:
+            self.store.close()
+            raise
+
+    def _open(self) -> None:
+        s = self.settings
         self.store.ensure_meta({
             "map": self.world.spec, "fingerprint": self.world.fingerprint,
             "seed": str(s.seed), "strategy": s.strategy, "belief": s.belief,

@@ -28,7 +28,7 @@ import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from dronerange.service import ServiceError
 
@@ -129,12 +129,34 @@ def parse_db_url(url: str) -> Path:
     return Path(rest[1:])
 
 
+def _exclusive(path: Path) -> IO[bytes]:
+    """Hold an exclusive lock on ``PATH.lock`` for the life of the store.
+
+    Two services writing one log would hand out the same delivery ids and diverge;
+    the second is refused. The kernel drops the lock when the process dies, even on
+    SIGKILL, so a restart is never blocked by a stale lock.
+    """
+    handle = open(path.with_name(path.name + ".lock"), "ab")  # noqa: SIM115
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        return handle
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise ServiceError(f"another process is serving the log {path}; stop it or choose "
+                           "another --db") from None
+    return handle
+
+
 class Store:
     """The SQLite log. Writes must be serialised by the caller (the service's lock)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock_file = _exclusive(path)
         try:
             self._writer = sqlite3.connect(path, isolation_level=None,
                                            check_same_thread=False)
@@ -143,6 +165,7 @@ class Store:
             self._writer.execute("PRAGMA foreign_keys=ON")
             self._writer.executescript(SCHEMA)
         except sqlite3.DatabaseError as exc:
+            self._lock_file.close()
             raise ServiceError(f"{path}: not a usable SQLite database ({exc})") from None
         self._local = threading.local()
         self._readers: list[sqlite3.Connection] = []
@@ -166,6 +189,7 @@ class Store:
                 conn.close()
             self._readers.clear()
         self._writer.close()
+        self._lock_file.close()  # releases the lock
 
     # --- meta ---------------------------------------------------------------------
 
