@@ -48,12 +48,21 @@ def test_conformance_on_another_world_and_given_requests() -> None:
     assert check_strategy(ShortestPath, world="grid:n=4", requests=5).requests == 5
 
 
+README = DOCS.parents[1] / "README.md"
+EXAMPLE = re.compile(r"<!-- example: cautious -->\s*```python\n(.*?)```", re.S)
+
+
 def docs_example() -> str:
     """The Python block after the ``example: cautious`` marker in docs/core.md."""
-    text = DOCS.read_text()
-    match = re.search(r"<!-- example: cautious -->\s*```python\n(.*?)```", text, re.S)
+    match = EXAMPLE.search(DOCS.read_text())
     assert match, "docs/core.md lost its cautious example"
     return match.group(1)
+
+
+def test_readme_shows_the_same_example() -> None:
+    """Where the README carries the marked example, it is the one the tests run."""
+    for match in EXAMPLE.finditer(README.read_text()):
+        assert match.group(1) == docs_example()
 
 
 @pytest.fixture
