@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import httpx
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
@@ -26,7 +27,7 @@ from dronerange.errors import DroneRangeError, ParameterError
 from dronerange.maps import fingerprint, load_world
 from dronerange.service import ServiceError
 from dronerange.service.app import create_app
-from dronerange.service.client import telemetry_for
+from dronerange.service.client import fly, telemetry_for
 from dronerange.service.state import (
     ServiceSettings,
     ServiceState,
@@ -562,3 +563,35 @@ def test_geojson_when_the_graph_has_coordinates() -> None:
     assert geo is not None
     lon, lat = geo["features"][0]["geometry"]["coordinates"]
     assert lon == pytest.approx(15.0) and lat == pytest.approx(0.0, abs=1e-9)
+
+
+class LossyTransport(httpx.BaseTransport):
+    """Forwards to the app, then loses the answer of the first telemetry post."""
+
+    def __init__(self, inner: TestClient) -> None:
+        self.inner = inner
+        self.lost = 0
+
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        response = self.inner.send(request)
+        response.read()
+        if request.url.path.endswith("/telemetry") and not self.lost:
+            self.lost += 1
+            raise httpx.ReadError("connection reset after the server committed")
+        return httpx.Response(response.status_code, headers=response.headers,
+                              content=response.content)
+
+
+def test_fly_retries_a_lost_acknowledgement(service: tuple[TestClient, ServiceState]) -> None:
+    client, _ = service
+    transport = LossyTransport(client)
+    with httpx.Client(transport=transport, base_url="http://testserver", headers=AUTH) as lossy:
+        with pytest.raises(httpx.ReadError):
+            fly(lossy, SPEC, 20, seed=4)
+        reported = client.get("/stats").json()["reported"]
+        assert reported == 1  # committed, though the client never heard so
+        transport.lost = 0
+        summary = fly(lossy, SPEC, 20, seed=4, retries=2, backoff_s=0.0)
+    stats = client.get("/stats").json()
+    assert transport.lost == 1 and summary["accepted"] >= 1
+    assert stats["reported"] == reported + summary["accepted"]  # the retry counted once

@@ -11,6 +11,7 @@ measures every edge it flew.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -73,12 +74,33 @@ def check_map(client: httpx.Client, spec: str) -> World:
     return world
 
 
+def post_report(client: httpx.Client, delivery_id: int, report: dict[str, Any], *,
+                retries: int = 0, backoff_s: float = 0.5) -> dict[str, Any]:
+    """Post telemetry until acknowledged; a retry is safe because reports are idempotent.
+
+    A lost answer (the connection dropped after the server committed) is retried with
+    the same body and gets the same answer; HTTP errors are not retried.
+    """
+    what = f"POST /deliveries/{delivery_id}/telemetry"
+    for attempt in range(retries + 1):
+        try:
+            return dict(_check(client.post(f"/deliveries/{delivery_id}/telemetry",
+                                           json=report), what))
+        except httpx.TransportError:
+            if attempt == retries:
+                raise
+            time.sleep(backoff_s * (attempt + 1))
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
 def fly(client: httpx.Client, spec: str, requests: int, seed: int = 0, *,
+        retries: int = 0, backoff_s: float = 0.5,
         on_delivery: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Ask for ``requests`` deliveries, fly the accepted ones, post their telemetry.
 
     ``client`` carries the base URL and the token. ``on_delivery`` sees one record
-    per delivery, after its telemetry is acknowledged. Returns a summary.
+    per delivery, after its telemetry is acknowledged. ``retries`` retries a report
+    whose answer was lost. Returns a summary.
     """
     if requests < 1:
         raise ServiceError(f"--requests must be >= 1, got {requests}")
@@ -97,8 +119,8 @@ def fly(client: httpx.Client, spec: str, requests: int, seed: int = 0, *,
         if answer["accepted"]:
             accepted += 1
             report = telemetry_for(world, answer)
-            ack = _check(client.post(f"/deliveries/{answer['id']}/telemetry", json=report),
-                         f"POST /deliveries/{answer['id']}/telemetry")
+            ack = post_report(client, answer["id"], report, retries=retries,
+                              backoff_s=backoff_s)
             successes += int(ack["success"])
             record.update(acknowledged=True, measurements=ack["measurements"],
                           success=ack["success"], energy_used_j=ack["energy_used_j"])

@@ -74,6 +74,8 @@ def fly(
     token: Annotated[str | None, typer.Option(help="Bearer token (else $DRONERANGE_TOKEN).")
                      ] = None,
     seed: Annotated[int, typer.Option(help="Seed of destinations and configurations.")] = 0,
+    retries: Annotated[int, typer.Option(
+        help="Retry a report whose answer was lost (safe: reports are idempotent).")] = 0,
     jsonl: Annotated[bool, typer.Option(
         "--jsonl", help="Print one JSON line per delivery once acknowledged.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")
@@ -95,7 +97,7 @@ def fly(
 
     try:
         with connect(server, secret) as client:
-            summary = run(client, map_spec, requests, seed, on_delivery=echo)
+            summary = run(client, map_spec, requests, seed, retries=retries, on_delivery=echo)
     except httpx.HTTPError as exc:
         raise ServiceError(f"cannot talk to {server}: {exc}") from None
     if as_json or jsonl:
