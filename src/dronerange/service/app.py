@@ -11,6 +11,7 @@ only files served are the page's, from the package's own ``static`` folder.
 from __future__ import annotations
 
 import hmac
+import json
 from collections.abc import Awaitable, Callable, MutableMapping
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -20,7 +21,7 @@ from fastapi import FastAPI, Query, Security
 from fastapi import Path as PathParam
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt
@@ -220,10 +221,14 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str) -> FastAPI:
                        replayed_reports=state.replayed_reports)
         return doc
 
-    @app.get("/map")
-    def get_map(_auth: Auth = None) -> dict[str, Any]:
+    map_bytes = json.dumps(map_doc).encode()  # immutable: serialise once
+
+    @app.get("/map", response_class=Response,
+             responses={200: {"content": {"application/json": {}},
+                              "description": "the map layout"}})
+    def get_map(_auth: Auth = None) -> Response:
         """Nodes and edges as in ``dronerange reachable --json`` without ground truth."""
-        return map_doc
+        return Response(map_bytes, media_type="application/json")
 
     @app.post("/deliveries", status_code=201)
     def post_delivery(body: DeliveryRequest, _auth: Auth = None) -> dict[str, Any]:
