@@ -143,7 +143,8 @@ def test_page_draws_the_coverage_and_follows_sliders_and_telemetry(
     cov = coverage(server.url, 1, 10, 90)
     assert [n["p"] for n in sorted(drawn(page), key=lambda n: n["id"])] == cov["probability"]
     assert not errors
-    assert all(url.startswith(server.url) for url in requests)  # nothing from a CDN
+    # Nothing from a CDN or a tile server: every request goes to the base (or is inline).
+    assert all(url.startswith((server.url, "data:")) for url in requests), requests
     page.close()
 
 
