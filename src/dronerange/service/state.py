@@ -86,7 +86,6 @@ class ServiceSettings:
     beta: float = k.BETA
     seed: int = 0
     budget_j: float | None = None
-    token: str | None = None
     private_reads: bool = False
     max_body_bytes: int = 1 << 20
 
