@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
 import threading
 from pathlib import Path
@@ -223,3 +224,56 @@ def test_one_service_per_log(tmp_path: Path) -> None:
         ServiceState(settings(tmp_path / "log.db"))
     first.close()
     ServiceState(settings(tmp_path / "log.db")).close()  # released on close
+
+
+def test_validation_accepts_exactly_the_trip(tmp_path: Path) -> None:
+    """Property: a report passes iff it lists the trip's edges, in order, with their sum."""
+    from hypothesis import given
+    from hypothesis import settings as hsettings
+    from hypothesis import strategies as st
+
+    from dronerange.service import ServiceError
+
+    state = ServiceState(settings(tmp_path / "log.db", strategy="shortest-path"))
+    answer = next(a for a in drive(state, np.random.default_rng(2), 30)
+                  if a["accepted"] and len(a["trip"]["outbound_edges"]) >= 2)
+    delivery = state.store.delivery(answer["id"], writer=True)
+    assert delivery is not None
+    valid = [("outbound", i, e) for i, e in enumerate(delivery.outbound_edges)] + [
+        ("return", i, e) for i, e in enumerate(delivery.return_edges)]
+    n_edges = state.graph.n_edges
+    item = st.tuples(st.sampled_from(["outbound", "return"]), st.integers(0, 6),
+                     st.integers(0, n_edges - 1))
+
+    @hsettings(max_examples=150, deadline=None)
+    @given(ops=st.lists(st.tuples(st.sampled_from(["keep", "drop", "dup", "swap", "edit"]),
+                                  st.integers(0, 40), item), max_size=3),
+           energies=st.lists(st.floats(0, 5000), min_size=60, max_size=60),
+           scale=st.sampled_from([1.0, 1 + 2e-7, 1 + 1e-5, 0.5]))
+    def check(ops: list[tuple[str, int, tuple[str, int, int]]], energies: list[float],
+              scale: float) -> None:
+        seq = list(valid)
+        for op, at, new in ops:
+            i = at % len(seq)
+            if op == "drop" and len(seq) > 1:
+                del seq[i]
+            elif op == "dup":
+                seq.insert(i, seq[i])
+            elif op == "swap":
+                seq[i], seq[-1] = seq[-1], seq[i]
+            elif op == "edit":
+                seq[i] = new
+        ms = tuple(Measurement(leg, idx, edge, energies[j % 60])
+                   for j, (leg, idx, edge) in enumerate(seq))
+        raw = math.fsum(m.energy_j for m in ms)
+        report = TelemetryReport(ms, True, raw * scale)
+        ok = seq == valid and math.isclose(raw * scale, raw, rel_tol=1e-6, abs_tol=1e-9)
+        try:
+            state._validate(delivery, report)
+            passed = True
+        except ServiceError:
+            passed = False
+        assert passed == ok, (seq, scale)
+
+    check()
+    state.close()
