@@ -160,7 +160,7 @@ def resolve_token(explicit: str | None, db: Path) -> tuple[str, str]:
         if not token:
             raise ServiceError(f"{path} is empty; delete it to generate a new token")
         return token, "file"
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
     token = secrets.token_urlsafe(32)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(fd, "w") as fh:

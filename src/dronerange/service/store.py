@@ -155,7 +155,7 @@ class Store:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        path.parent.mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)  # a new folder: owner only
         self._lock_file = _exclusive(path)
         try:
             self._writer = sqlite3.connect(path, isolation_level=None,
