@@ -58,6 +58,11 @@ def features(config: Configuration, heading_deg: FloatArray) -> FloatArray:
                             s * cos_d, load * s * cos_d])
 
 
+# (payload, wind speed, direction) of every bucket centre, for the hot path.
+_CENTRES = tuple((c.payload_kg, c.wind_speed, c.wind_direction_deg)
+                 for c in map(bucket_centre, range(k.N_BUCKETS)))
+
+
 class Belief(ABC):
     """Per-bucket normal beliefs over edge energies, learned from measurements."""
 
@@ -85,6 +90,7 @@ class Belief(ABC):
         self._cache: dict[int, tuple[int, FloatArray, FloatArray]] = {}
         self._fit_version = -1
         self._coef = np.zeros(N_FEATURES)
+        self._coef_list = [0.0] * N_FEATURES
         self._sigma_per_m = 0.0
         # Per-graph and per-flight caches of the bucket vectors' ingredients.
         scale = k.PRIOR_K_J_PER_M * graph.length_m
@@ -167,6 +173,7 @@ class Belief(ABC):
             coef = np.asarray(np.linalg.solve(a, self.xty), dtype=np.float64)
             rss = float(self.yty - 2 * coef @ self.xty + coef @ self.xtx @ coef)
             self._coef = coef
+            self._coef_list = coef.tolist()
             self._sigma_per_m = float(np.sqrt(max(rss, 0.0) / max(self.n_measurements, 1)))
             self._fit_version = self.version
         return self._coef, self._sigma_per_m
@@ -189,14 +196,13 @@ class Belief(ABC):
             model_mu, model_sigma = self._model(bucket)
             mu = one_minus_w * mu + w * model_mu
             sigma = one_minus_w * sigma + w * model_sigma
+        var = sigma * sigma
         count = self.known_count[bucket]
         known = count > 0
-        if known.any():
-            mu = np.where(known, self.known_sum[bucket] / np.maximum(count, 1), mu)
-            var = np.where(known, 0.0, sigma * sigma)
-        else:
-            var = sigma * sigma
-        mu = np.maximum(mu, self._min_mu)
+        if known.any():  # mu and var are this call's own arrays: overwrite in place
+            np.divide(self.known_sum[bucket], count, out=mu, where=known)
+            np.copyto(var, 0.0, where=known)
+        np.maximum(mu, self._min_mu, out=mu)
         mu.setflags(write=False)
         var.setflags(write=False)
         self._cache[bucket] = (self.version, mu, var)
@@ -223,17 +229,17 @@ class Belief(ABC):
 
     def _regression(self, bucket: int) -> tuple[FloatArray, FloatArray, float]:
         coef, sigma_per_m = self._fit()
-        centre = bucket_centre(bucket)
+        load, s, direction = _CENTRES[bucket]
         # features(centre, heading) @ coef, as (a + b cos d): the bucket's payload and
         # speed are scalars, and cos d is cached for each of the five directions.
-        cos_d = self._cos_by_direction.get(centre.wind_direction_deg)
+        cos_d = self._cos_by_direction.get(direction)
         if cos_d is None:
-            toward = np.radians(centre.wind_direction_deg + 180.0)
+            toward = np.radians(direction + 180.0)
             cos_d = np.cos(toward - np.radians(self.graph.heading_deg))
-            self._cos_by_direction[centre.wind_direction_deg] = cos_d
-        load, s = centre.payload_kg, centre.wind_speed
-        a = coef[0] + load * coef[1] + s * s * coef[2] + load * s * s * coef[3]
-        b = s * coef[4] + load * s * coef[5]
+            self._cos_by_direction[direction] = cos_d
+        c = self._coef_list
+        a = c[0] + load * c[1] + s * s * c[2] + load * s * s * c[3]
+        b = s * c[4] + load * s * c[5]
         per_m = a + b * cos_d
         return per_m, coef, sigma_per_m
 

@@ -117,17 +117,10 @@ class TreeKernel:
         matrix = self._load(weights, outbound)
         dist, pred32 = dijkstra(matrix, directed=True, indices=self.graph.base,
                                 return_predecessors=True)
-        pred = pred32.astype(np.int64)
-        g = self.graph
-        # The tree edge at v: (pred[v], v) outbound, (v, pred[v]) on the return tree.
-        ends, starts = (g.head, g.tail) if outbound else (g.tail, g.head)
-        hit = np.flatnonzero(pred32[ends] == starts)
-        parent_edge = np.full(g.n_nodes, -1, dtype=np.int64)
-        parent_edge[ends[hit]] = hit
-        memo = _Memo(weights, dist, pred, parent_edge)
+        memo = _Memo(weights, dist, pred32.astype(np.int64), pred32, outbound)
         if cacheable:
-            for array in (dist, pred, parent_edge):
-                array.setflags(write=False)
+            dist.setflags(write=False)
+            memo.pred.setflags(write=False)
             cache = self._memo[outbound]
             cache.insert(0, memo)
             del cache[self.MEMO_SIZE:]
@@ -158,23 +151,46 @@ class TreeKernel:
                 acc.setflags(write=False)
                 memo.variance = (variance, acc)
         return Tree(outbound=outbound, dist=memo.dist, parent=memo.pred,
-                    parent_edge=memo.parent_edge, variance=acc)
+                    parent_edge=self._parent_edge(memo), variance=acc)
+
+    def _parent_edge(self, memo: _Memo) -> IntArray:
+        """The tree edge at each node (-1 at the root), found once per tree."""
+        if memo.parent_edge is None:
+            g = self.graph
+            # The tree edge at v: (pred[v], v) outbound, (v, pred[v]) on the return tree.
+            ends, starts = (g.head, g.tail) if memo.outbound else (g.tail, g.head)
+            hit = np.flatnonzero(memo.pred32[ends] == starts)
+            parent_edge = np.full(g.n_nodes, -1, dtype=np.int64)
+            parent_edge[ends[hit]] = hit
+            parent_edge.setflags(write=memo.dist.flags.writeable)
+            memo.parent_edge = parent_edge
+        return memo.parent_edge
+
+    def _ancestors(self, memo: _Memo) -> IntArray:
+        """Tree parents with a sentinel ``n`` (after the root and unreached nodes), length n+1."""
+        if memo.anc is None:
+            n = self.graph.n_nodes
+            anc = np.full(n + 1, n, dtype=np.intp)
+            np.copyto(anc[:n], memo.pred32, where=memo.pred32 >= 0)
+            memo.anc = anc
+        return memo.anc
 
     def _path_sums(self, memo: _Memo, variance: FloatArray) -> FloatArray:
         """``variance`` summed along every tree path, by pointer jumping.
 
         Each round doubles the stretch ``acc[v]`` covers (``v`` up to ``anc[v]``);
-        nodes that reached the root point at it, whose ``acc`` is 0, so a round
-        is three whole-array operations and there are ``log2(depth)`` rounds.
+        nodes past the root point at a sentinel whose ``acc`` is 0, so a round is
+        four whole-array operations and there are ``log2(depth)`` rounds.
         """
-        has = memo.parent_edge >= 0
-        acc = np.where(has, variance[memo.parent_edge], 0.0)
-        root = self.graph.base
-        anc = np.where(memo.pred >= 0, memo.pred, root)
-        while not (anc == root).all():
+        n = self.graph.n_nodes
+        parent_edge = self._parent_edge(memo)
+        acc = np.zeros(n + 1)
+        np.copyto(acc[:n], variance[parent_edge], where=parent_edge >= 0)
+        anc = self._ancestors(memo)
+        while anc.min() < n:
             acc += acc[anc]
             anc = anc[anc]
-        return acc
+        return acc[:n]
 
     def reach_tight(self, tight: np.ndarray, targets: IntArray, dist: FloatArray, *,
                     outbound: bool) -> np.ndarray:
@@ -186,18 +202,17 @@ class TreeKernel:
         by pointer jumping instead of one more Dijkstra.
         """
         memo = next((m for m in self._memo[outbound] if m.dist is dist), None)
-        if memo is None or int(np.count_nonzero(tight)) != memo.n_tree_edges:
+        if memo is None or np.count_nonzero(tight) != np.count_nonzero(memo.pred32 >= 0):
             return self.reach_within(tight, targets, forward=not outbound)
-        mark = np.zeros(self.graph.n_nodes, dtype=bool)
+        n = self.graph.n_nodes
+        mark = np.zeros(n + 1, dtype=bool)
         mark[targets] = True
-        root = self.graph.base
-        anc = np.where(memo.pred >= 0, memo.pred, root)
+        anc = self._ancestors(memo)
         # Round j marks every 2^j-th ancestor of a marked node: all ancestors at the end.
-        while True:
+        while anc.min() < n:
             mark[anc[mark]] = True
-            if (anc == root).all():
-                return mark
             anc = anc[anc]
+        return mark[:n]
 
     def reach_within(self, mask: np.ndarray, sources: IntArray, *, forward: bool
                      ) -> np.ndarray:
@@ -220,12 +235,11 @@ class _Memo:
     weights: FloatArray
     dist: FloatArray
     pred: IntArray
-    parent_edge: IntArray
+    pred32: np.ndarray
+    outbound: bool
+    parent_edge: IntArray | None = None
+    anc: IntArray | None = None
     variance: tuple[FloatArray, FloatArray] | None = None
-
-    @property
-    def n_tree_edges(self) -> int:
-        return int(np.count_nonzero(self.parent_edge >= 0))
 
 
 _SQRT1_2 = math.sqrt(0.5)
