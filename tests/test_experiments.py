@@ -290,7 +290,8 @@ def test_smoke_profile_end_to_end(tmp_path: Path) -> None:
     # A table of fresh 100-request runs equals the one read off the 200-request figure runs.
     fresh_dir = tmp_path / "fresh"
     tab2 = runner.invoke(app, ["reproduce", "table", "--profile", "smoke", "--belief", "paper",
-                               "--out", str(fresh_dir), "--no-progress", "--alphas", "0"])
+                               "--out", str(fresh_dir), "--no-progress", "--alphas", "0",
+                               "--workers", "1"])
     assert tab2.exit_code == 0, tab2.output
     fresh = pd.read_csv(fresh_dir / "table.csv")
     assert (pd.read_parquet(fresh_dir / "table_points.parquet")["requests"] == 100).all()

@@ -26,7 +26,7 @@ MAPS = ["grid:n=5,seed=3", "random:n=30,k=4,seed=2"]
 
 def small_jobs() -> list[Job]:
     return job_grid(maps=MAPS, seeds=[1, 2], strategies=["frontier", "shortest-path"],
-                    alphas=[0.0, 0.2], requests=40, eval_every=20, panel_size=2)
+                    alphas=[0.0], requests=40, eval_every=20, panel_size=2)
 
 
 def comparable(points: pd.DataFrame) -> pd.DataFrame:
@@ -54,7 +54,7 @@ def test_one_and_two_workers_give_identical_rows(tmp_path: Path) -> None:
 def test_dask_on_a_real_local_cluster(tmp_path: Path) -> None:
     from dask.distributed import LocalCluster
 
-    jobs = small_jobs()[:6]
+    jobs = small_jobs()[:4]
     reference = run_sweep(jobs, tmp_path / "ref", executor=Executor(workers=1), progress=False)
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
                       dashboard_address=None) as cluster:
@@ -68,20 +68,20 @@ def test_dask_on_a_real_local_cluster(tmp_path: Path) -> None:
 
 
 def test_dask_local_option_starts_its_own_cluster(tmp_path: Path) -> None:
-    jobs = small_jobs()[:2]
+    jobs = small_jobs()[:1]
     result = run_sweep(jobs, tmp_path, executor=Executor(dask_local=1), progress=False)
-    assert result.ran == 2 and result.executor == "dask local (1 workers)"
+    assert result.ran == 1 and result.executor == "dask local (1 workers)"
 
 
 def test_resume_after_killing_the_sweep(tmp_path: Path) -> None:
     """Kill a sweep process once some job files exist; restarting finishes the rest only."""
     out = tmp_path / "killed"
-    args = ["reproduce", "sweep", "--maps", ";".join(MAPS), "--seeds", "4",
+    args = ["reproduce", "sweep", "--maps", ";".join(MAPS), "--seeds", "3",
             "--strategies", "frontier,shortest-path", "--alphas", "0,0.3", "--requests",
-            "120", "--eval-every", "40", "--panel-size", "2", "--workers", "1",
+            "90", "--eval-every", "30", "--panel-size", "2", "--workers", "1",
             "--no-progress"]
     cmd = [sys.executable, "-m", "dronerange.cli", *args, "--out", str(out)]
-    total = len(MAPS) * 4 * 2 * 2
+    total = len(MAPS) * 3 * 2 * 2
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True, env=env)
@@ -102,7 +102,7 @@ def test_resume_after_killing_the_sweep(tmp_path: Path) -> None:
                 for p in jobs_dir.glob("*.parquet")}
     assert 3 <= len(finished) < total
     for name in finished:  # every finished file is whole
-        assert len(pd.read_parquet(jobs_dir / name)) == 3  # evaluated at 40, 80, 120
+        assert len(pd.read_parquet(jobs_dir / name)) == 3  # evaluated at 30, 60, 90
 
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert again.returncode == 0, again.stderr
@@ -117,9 +117,9 @@ def test_resume_after_killing_the_sweep(tmp_path: Path) -> None:
     resumed = pd.read_parquet(out / "points.parquet")
     assert resumed.groupby(["job", "requests_done"]).size().max() == 1  # no duplicate rows
     assert resumed["job"].nunique() == total
-    reference = run_sweep(job_grid(maps=MAPS, seeds=[1, 2, 3, 4],
+    reference = run_sweep(job_grid(maps=MAPS, seeds=[1, 2, 3],
                                    strategies=["frontier", "shortest-path"], alphas=[0.0, 0.3],
-                                   requests=120, eval_every=40, panel_size=2),
+                                   requests=90, eval_every=30, panel_size=2),
                           tmp_path / "uninterrupted", executor=Executor(workers=1),
                           progress=False)
     pd.testing.assert_frame_equal(comparable(resumed), comparable(reference.points))

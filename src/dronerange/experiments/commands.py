@@ -42,8 +42,6 @@ EstimateOpt = Annotated[bool, typer.Option(
     "--estimate", help="Print the expected wall time (from a measured sample) and stop.")]
 ProgressOpt = Annotated[bool, typer.Option("--progress/--no-progress",
                                            help="Show a progress bar with an ETA.")]
-DataDirOpt = Annotated[Path | None, typer.Option(
-    help="OSM data folder for the paper map set (default: the osm module's).")]
 
 
 def register(app: typer.Typer) -> None:
@@ -88,7 +86,7 @@ def figure(
     beta: BetaOpt = None, belief: BeliefOpt = None, strategies: StrategiesOpt = None,
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
-    progress: ProgressOpt = True, data_dir: DataDirOpt = None,
+    progress: ProgressOpt = True,
 ) -> None:
     """Experiment 1: recall, precision, edge coverage vs requests (figure.png + tidy data)."""
     from dronerange.experiments.figure import figure_note, write_figure
@@ -96,8 +94,7 @@ def figure(
 
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
-                     phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
-                     data_dir=data_dir)
+                     phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief)
     folder = _out(out, profile)
     typer.echo(plan.describe(), err=True)
     result = _run(plan.figure_jobs(), folder, _executor(workers, scheduler, dask_local),
@@ -121,7 +118,7 @@ def table(
     beta: BetaOpt = None, belief: BeliefOpt = None, strategies: StrategiesOpt = None,
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
-    progress: ProgressOpt = True, data_dir: DataDirOpt = None,
+    progress: ProgressOpt = True,
 ) -> None:
     """Experiment 2 (Table I): rates, recall, precision per alpha, beside the paper's."""
     from dronerange.experiments.profiles import make_plan
@@ -131,7 +128,7 @@ def table(
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      table_requests=requests, eval_every=eval_every, panel_size=panel_size,
                      phi=phi, beta=beta, alphas=alphas, table_strategies=strategies,
-                     beliefs=belief, data_dir=data_dir)
+                     beliefs=belief)
     folder = _out(out, profile)
     store = Store(folder)
     # Reuse the figure's alpha = 0 runs when they are already on disk.
@@ -169,7 +166,7 @@ def report(
                       ] = Path("docs/report"),
     workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
-    progress: ProgressOpt = True, data_dir: DataDirOpt = None,
+    progress: ProgressOpt = True,
 ) -> None:
     """Run the figure and the table (one sweep), then write REPORT.md with the comparison."""
     from dronerange.experiments.profiles import make_plan
@@ -177,7 +174,7 @@ def report(
 
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      eval_every=eval_every, panel_size=panel_size, beliefs=belief,
-                     table_beliefs=table_belief, data_dir=data_dir)
+                     table_beliefs=table_belief)
     folder = _out(out, profile)
     typer.echo(plan.describe(), err=True)
     figure_jobs = plan.figure_jobs()
@@ -209,7 +206,7 @@ def sweep(
                          ] = False,
     workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
-    progress: ProgressOpt = True, data_dir: DataDirOpt = None,
+    progress: ProgressOpt = True,
 ) -> None:
     """Your own study: a grid of maps x seeds x strategies x beliefs x alphas x betas x phis.
 
@@ -220,7 +217,7 @@ def sweep(
     from dronerange.experiments.profiles import map_set, parse_floats, parse_list, parse_seeds
     from dronerange.experiments.sweep import Executor, estimate, job_grid, run_sweep
 
-    specs, note = map_set(maps, data_dir)
+    specs, note = map_set(maps)
     jobs = job_grid(maps=specs, seeds=parse_seeds(seeds),
                     strategies=parse_list(strategies, "--strategies"),
                     beliefs=parse_list(belief or "paper", "--belief"),

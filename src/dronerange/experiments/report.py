@@ -152,77 +152,106 @@ def table_checks(values: pd.DataFrame, per_run: pd.DataFrame, belief: str) -> li
 
 
 def residual_changes(final: pd.DataFrame, table_final: pd.DataFrame | None,
-                     table_requests: int) -> list[str]:
-    """Residual minus paper belief, per strategy, paired over runs."""
+                     table_requests: int) -> tuple[list[str], int, int]:
+    """Residual minus paper belief, per strategy, paired over runs: the lines, and how many
+    of the differences are significant (95% interval excludes 0) out of how many."""
     lines: list[str] = []
+    tally = [0, 0]
+
+    def diff(frame: pd.DataFrame, metric: str, strategy: str) -> str:
+        m, h, _ = _paired(frame, metric, {"strategy": strategy, "belief": "residual"},
+                          {"strategy": strategy, "belief": "paper"})
+        tally[1] += 1
+        if not np.isnan(h) and abs(m) > h:
+            tally[0] += 1
+            return f"**{_fmt_diff(m, h)}**"
+        return _fmt_diff(m, h)
+
     if not {"paper", "residual"} <= set(final["belief"]):
-        return lines
+        return lines, 0, 0
     for strategy in sorted(set(final["strategy"])):
         parts = []
         for metric in ("recall", "precision", "edge_coverage"):
-            m, h, _ = _paired(final, metric, {"strategy": strategy, "belief": "residual"},
-                              {"strategy": strategy, "belief": "paper"})
-            parts.append(f"{metric.replace('_', ' ')} {_fmt_diff(m, h)}")
+            parts.append(f"{metric.replace('_', ' ')} {diff(final, metric, strategy)}")
         lines.append(f"* {label(strategy)} (end of the figure's runs): " + ", ".join(parts))
     if table_final is not None and {"paper", "residual"} <= set(table_final["belief"]):
         for strategy in sorted(set(table_final["strategy"])):
             if strategy not in ("shortest-path", "frontier"):
                 continue
             parts = []
+            at0 = table_final[table_final["alpha"] == 0.0]
             for metric in ("acceptance_rate", "success_rate", "delivery_rate", "precision"):
-                m, h, _ = _paired(table_final[table_final["alpha"] == 0.0], metric,
-                                  {"strategy": strategy, "belief": "residual"},
-                                  {"strategy": strategy, "belief": "paper"})
                 parts.append(f"{metric.replace('_rate', '').replace('_', ' ')} "
-                             f"{_fmt_diff(m, h)}")
+                             f"{diff(at0, metric, strategy)}")
             lines.append(f"* {label(strategy)} (alpha 0, after {table_requests} requests): "
                          + ", ".join(parts))
-    return lines
+    return lines, tally[0], tally[1]
 
 
 # Likely reasons when a claim does not hold here (keyed by the check's key suffix).
 REASONS = {
     "frontier-precision": (
-        "Frontier flies detours `<v_a, dest, v_b>` around the frontier, which measure edges "
-        "ShortestPath never tries; where it does not help precision here, the learned "
-        "regression `W` already generalises well from ShortestPath's own flights on these "
-        "maps, so the extra measurements mostly confirm what it predicts."),
+        "learning is fast here: the regression `W` becomes active after 20 measured edges "
+        "(one or two flights) and its features (`L`, `L l`, `L s^2`, `L l s^2`, `L s cos d`, "
+        "`L l s cos d`) nearly span our ground-truth model apart from shelter, so every "
+        "strategy's learned set is about right within a few hundred requests, whichever "
+        "edges it flew. What precision loses afterwards comes from edges that became "
+        "*known*: a known edge takes the mean of its measurements in a bucket with sigma 0, "
+        "although a bucket spans a range of payloads and winds, so the more edges near the "
+        "frontier a strategy measures, the more over-confident trips its learned set holds. "
+        "Frontier measures more of them than ShortestPath, which cancels its advantage "
+        "(Optimal, which measures the most, has the lowest precision)."),
     "frontier-edge_coverage": (
-        "Frontier's detours use one in- and one out-edge of the destination; on our maps "
-        "ShortestPath's trips already cover most optimal edges (the belief's mean-shortest "
-        "walks under random priors vary widely between buckets), leaving little to gain."),
+        "Frontier's detours use one in- and one out-edge of the destination; where "
+        "ShortestPath's trips already cover the optimal edges, there is little to gain."),
     "frontier-recall": (
         "Frontier rejects a request whose detour fails even when the shortest trip would "
-        "pass (Algorithm 1), and with probability beta it explores instead of serving; this "
-        "shifts its learned set, so its recall can differ from ShortestPath's."),
+        "pass (Algorithm 1) and spends beta of its requests exploring; this shifts its learned "
+        "set, so its recall can differ from ShortestPath's."),
     "frontier-optimal": (
         "Optimal is handed the true energies and flies exactly the optimal walks; Frontier "
-        "only explores next to destinations it is asked for, so some optimal edges stay "
+        "explores only next to destinations it is asked for, so some optimal edges stay "
         "unflown after a few thousand requests, as the paper itself anticipates."),
     "alpha-acceptance_rate": (
-        "a larger alpha accepts trips whose predicted energy exceeds the true budget, so "
-        "acceptance should rise; if it does not, the belief's sigma is too small for the "
-        "virtual budget to change decisions."),
+        "if acceptance does not rise, the belief's sigma is so small that a budget a few "
+        "tens of percent larger changes few decisions."),
     "alpha-success_rate": (
-        "the extra trips alpha admits are the risky ones; success falls unless the belief's "
-        "uncertainty is large compared with alpha x B."),
+        "success falls only when the trips alpha admits are truly over budget; if it does "
+        "not, the belief is pessimistic enough that the extra trips are mostly feasible."),
     "alpha-precision": (
-        "our precision is high already at alpha 0: the panel metric is evaluated at alpha 0 "
-        "with phi 0.95 and our `paper` belief is cautious (sigma shrinks only near measured "
-        "edges), so false positives are rare and more risky exploration cannot lift it "
-        "much; meanwhile failed flights teach the belief that far destinations are costly."),
+        "precision is near 0.99 for every alpha already (see the figure: it saturates within "
+        "a few hundred requests, for the reason given under Experiment 1), so the extra "
+        "exploration has nothing left to add; the evaluation uses alpha 0 and phi 0.95, so "
+        "alpha changes only which trips were flown, not how the learned set is scored."),
     "alpha-recall": (
-        "more exploration measures more edges far from the base, which makes far "
-        "destinations look reachable again; our recall is not pulled toward Random's."),
+        "alpha does not make our strategies fly other trips, only accept more of the "
+        "mean-shortest ones: the risky accepted trips measure edges far from the base, which "
+        "become known (sigma 0) and bring far destinations back into the learned set, so "
+        "recall does not fall toward Random's."),
     "alpha-delivery": (
-        "alpha admits trips the belief thinks are slightly over budget; here many of them "
-        "succeed (or fail) in a different proportion than in the paper's Java simulator, "
-        "whose energy constants and shelter model we do not know."),
+        "at alpha 0 our ShortestPath is more cautious than the paper's (success near 0.98 "
+        "against 0.857): phi 0.95 on the summed uncertainty of an unflown trip rejects many "
+        "truly feasible requests, so the trips alpha admits are feasible more often than in "
+        "the paper and delivery gains more."),
     "frontier-accepts-more": (
-        "at alpha 0 Frontier spends beta of its requests on detours whose own test can "
-        "reject, and otherwise accepts exactly what ShortestPath would; it accepts more only "
-        "once its better precision has grown its learned set."),
+        "at alpha 0 Frontier accepts the shortest trip with probability 1 - beta when it "
+        "passes, and otherwise only a detour that passes its own test; it accepts more than "
+        "ShortestPath only where those detours pass often."),
 }
+
+
+RESIDUAL_SMALL = (
+    "`residual` changes little here, likely because (1) it only moves the mean of *unknown* "
+    "edges near measured ones: a measured edge in a bucket is known (sigma 0) under both "
+    "beliefs, and edge coverage passes 0.9 within a thousand requests; (2) it keeps the "
+    "regression's sigma, so the acceptance test and the learned set stay as cautious; and "
+    "(3) its residual pools every configuration of an edge, while shelter scales only the "
+    "wind term, so a street's residual is right on average but not per bucket.")
+RESIDUAL_LARGE = (
+    "Where it helps, the local residual corrects `W` on sheltered streets the global "
+    "regression cannot explain, before those edges are flown; where it hurts, its "
+    "residual — pooled over every configuration, while shelter scales only the wind term — "
+    "carries one configuration's error into another.")
 
 
 def _reason(check: Check) -> str:
@@ -234,13 +263,29 @@ def _checks_md(checks: Sequence[Check]) -> str:
     for c in checks:
         lines.append(f"| {c.claim} | {'holds' if c.holds else '**does not hold**'} | "
                      f"{c.evidence} |")
-    failing = [c for c in checks if not c.holds and _reason(c)]
-    if failing:
+    by_reason: dict[str, list[str]] = {}
+    for c in checks:
+        if not c.holds and _reason(c):
+            by_reason.setdefault(_reason(c), []).append(c.claim)
+    if by_reason:
         lines.append("")
         lines.append("Likely reasons where a claim does not hold:")
         lines.append("")
-        lines.extend(f"* *{c.claim}*: {_reason(c)}" for c in failing)
+        lines.extend(f"* *{'; '.join(claims)}*: {reason}"
+                     for reason, claims in by_reason.items())
     return "\n".join(lines)
+
+
+def _summary_md(checks: Sequence[tuple[str, Check]]) -> str:
+    held = [f"{c.claim} ({where})" for where, c in checks if c.holds]
+    failed = [f"{c.claim} ({where})" for where, c in checks if not c.holds]
+    out = [f"Of the paper's claims tested below, {len(held)} hold here and {len(failed)} do "
+           "not."]
+    if held:
+        out.append("\n**Hold:** " + "; ".join(held) + ".")
+    if failed:
+        out.append("\n**Do not hold:** " + "; ".join(failed) + ".")
+    return "\n".join(out) + "\n"
 
 
 def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
@@ -270,6 +315,10 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
     final = fig_points[fig_points["requests_done"] == plan.figure_requests]
     at_table = with_rates(table_points[table_points["requests_done"] == plan.table_requests])
 
+    fig_checks = {b: figure_checks(final, b, plan.figure_requests) for b in plan.beliefs}
+    tab_checks = {b: table_checks(values, at_table, b)
+                  for b in (plan.table_beliefs or plan.beliefs)}
+
     history = store.history()
     per_job = pd.concat([fig_points, table_points]).drop_duplicates("job")
     core_s = float(per_job["run_time_s"].sum())
@@ -286,6 +335,10 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
                + (" — a reduced version of the paper's experiments (fewer maps and seeds "
                   "than the paper's 600 runs a point; the paper's request counts)."
                   if plan.profile != "paper" else " — the paper's size.") + "\n")
+    out.append("## Summary\n")
+    tested = [(f"figure, {b}", c) for b, cs in fig_checks.items() for c in cs]
+    tested += [(f"table, {b}", c) for b, cs in tab_checks.items() for c in cs]
+    out.append(_summary_md(tested))
     out.append("## Settings\n")
     out.append(f"* {plan.describe()}.")
     out.append(f"* Maps ({len(plan.maps)}): " + ", ".join(f"`{m}`" for m in plan.maps) + ".")
@@ -331,22 +384,20 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
         out.append(f"| {label(str(row['strategy']))} | {row['belief']} | "
                    + " | ".join(cells) + " |")
     out.append("")
-    for belief in plan.beliefs:
-        checks = figure_checks(final, belief, plan.figure_requests)
+    for belief, checks in fig_checks.items():
         if checks:
             out.append(f"Paper's claims, `{belief}` belief:\n")
             out.append(_checks_md(checks) + "\n")
 
     out.append("## Experiment 2: the virtual budget increase alpha (the paper's Table I)\n")
     out.append(markdown_table(values, requests=plan.table_requests))
-    for belief in plan.table_beliefs or plan.beliefs:
-        checks = table_checks(values, at_table, belief)
+    for belief, checks in tab_checks.items():
         if checks:
             out.append(f"Paper's claims, `{belief}` belief:\n")
             out.append(_checks_md(checks) + "\n")
 
     fig_at_table = with_rates(fig_points[fig_points["requests_done"] == plan.table_requests])
-    lines = residual_changes(final, fig_at_table, plan.table_requests)
+    lines, significant, total = residual_changes(final, fig_at_table, plan.table_requests)
     if lines:
         out.append("## What the `residual` belief changes\n")
         out.append("`residual` adds to the regression `W` the distance-weighted mean residual "
@@ -355,6 +406,8 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
                    "(mean ± 95% CI):\n")
         out.extend(lines)
         out.append("")
+        out.append(f"{significant} of {total} differences are significant at 95% (bold). "
+                   + (RESIDUAL_SMALL if significant <= total // 4 else RESIDUAL_LARGE) + "\n")
     out.append("## Files\n")
     out.append(f"* Raw tidy results: `{Path(folder)}/figure_points.parquet`, "
                f"`{Path(folder)}/table_points.parquet` (one row per run x evaluated request; "
