@@ -53,9 +53,18 @@ def features(config: Configuration, heading_deg: FloatArray) -> FloatArray:
     toward = np.radians(config.wind_direction_deg + 180.0)
     cos_d = np.cos(toward - np.radians(heading_deg))
     load, s = config.payload_kg, config.wind_speed
-    ones = np.ones_like(cos_d)
-    return np.column_stack([ones, load * ones, s * s * ones, load * s * s * ones,
-                            s * cos_d, load * s * cos_d])
+    if np.ndim(cos_d) != 1:
+        ones = np.ones_like(cos_d)
+        return np.column_stack([ones, load * ones, s * s * ones, load * s * s * ones,
+                                s * cos_d, load * s * cos_d])
+    x = np.empty((len(cos_d), N_FEATURES))
+    x[:, 0] = 1.0
+    x[:, 1] = load
+    x[:, 2] = s * s
+    x[:, 3] = load * s * s
+    x[:, 4] = s * cos_d
+    x[:, 5] = load * s * cos_d
+    return x
 
 
 # (payload, wind speed, direction) of every bucket centre, for the hot path.
@@ -115,13 +124,14 @@ class Belief(ABC):
             return
         if edges.min() < 0 or edges.max() >= self.graph.n_edges:
             raise ValueError(f"edge ids must be in [0, {self.graph.n_edges})")
-        if not np.all(np.isfinite(energy)) or np.any(energy < 0):
+        if not np.isfinite(energy).all() or (energy < 0).any():
             raise ValueError("energies must be finite and non-negative")
         bucket = bucket_of(config)
         np.add.at(self.known_sum[bucket], edges, energy)
         np.add.at(self.known_count[bucket], edges, 1)
-        new = np.unique(edges[~self.flown[edges]])
+        new = edges[~self.flown[edges]]
         if len(new):
+            new = np.unique(new)
             self.flown[new] = True
             self._note_flown(new)
         x = features(config, self.graph.heading_deg[edges])

@@ -108,8 +108,9 @@ class PlanningContext:
                 ) -> tuple[float, float]:
         """Belief mean and variance of a trip's energy."""
         lm, lv, em, ev = self.belief.trip_moments(config)
-        return (float(lm[outbound].sum() + em[back].sum()),
-                float(lv[outbound].sum() + ev[back].sum()))
+        out = np.asarray(outbound, dtype=np.intp)
+        ret = np.asarray(back, dtype=np.intp)
+        return (float(lm[out].sum() + em[ret].sum()), float(lv[out].sum() + ev[ret].sum()))
 
     def probability(self, mean: float, var: float, *, alpha: float | None = None) -> float:
         a = self.params.alpha if alpha is None else alpha
