@@ -595,3 +595,25 @@ def test_fly_retries_a_lost_acknowledgement(service: tuple[TestClient, ServiceSt
     stats = client.get("/stats").json()
     assert transport.lost == 1 and summary["accepted"] >= 1
     assert stats["reported"] == reported + summary["accepted"]  # the retry counted once
+
+
+def test_a_log_that_cannot_be_written_is_a_503_and_nothing_changes(
+        service: tuple[TestClient, ServiceState], monkeypatch: pytest.MonkeyPatch) -> None:
+    client, state = service
+    answer = accepted(client, state)
+    before = snapshot(client, state)
+
+    def full(*_args: Any, **_kwargs: Any) -> None:
+        raise sqlite3.OperationalError("database or disk is full")
+
+    monkeypatch.setattr(state.store, "insert_delivery", full)
+    monkeypatch.setattr(state.store, "insert_telemetry", full)
+    r = client.post("/deliveries", headers=AUTH, json=GOOD_REQUEST)
+    assert r.status_code == 503 and "disk is full" in r.json()["detail"]
+    assert r.headers["retry-after"] == "5"
+    r = client.post(f"/deliveries/{answer['id']}/telemetry", headers=AUTH,
+                    json=telemetry_for(state.world, answer))
+    assert r.status_code == 503 and "nothing was recorded" in r.json()["detail"]
+    assert snapshot(client, state) == before
+    monkeypatch.undo()
+    assert request(client, 1)["id"] == answer["id"] + 1  # no id was used up

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hmac
 import json
+import sqlite3
 from collections.abc import Awaitable, Callable, MutableMapping
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -196,6 +197,12 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str) -> FastAPI:
     async def _domain_error(_request: Request, exc: DroneRangeError) -> JSONResponse:
         status = exc.status_code if isinstance(exc, ServiceError) else 422
         return _error(status, str(exc))
+
+    @app.exception_handler(sqlite3.Error)
+    async def _log_error(_request: Request, exc: sqlite3.Error) -> JSONResponse:
+        # The transaction was rolled back and nothing in memory changed: safe to retry.
+        return _error(503, f"the log cannot be written ({exc}); nothing was recorded, "
+                           "retry later", {"Retry-After": "5"})
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_request: Request, exc: RequestValidationError
