@@ -133,3 +133,11 @@ def ref_truly_reachable(world: World, config: Configuration) -> set[int]:
 @pytest.fixture
 def t_square() -> Graph:
     return make_graph(T_SQUARE_XY, T_SQUARE_LINKS)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _private_map_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Keep the OSM disk cache of the test session out of the user's cache folder."""
+    import os
+
+    os.environ.setdefault("DRONERANGE_CACHE_DIR", str(tmp_path_factory.mktemp("map-cache")))
