@@ -277,3 +277,18 @@ def test_validation_accepts_exactly_the_trip(tmp_path: Path) -> None:
 
     check()
     state.close()
+
+
+def test_coverage_cache_follows_the_belief(tmp_path: Path) -> None:
+    state = ServiceState(settings(tmp_path / "log.db"))
+    a = state.coverage(Configuration(0.0, 0.0, 0.0))
+    b = state.coverage(Configuration(0.1, 1.0, 20.0))  # the same two buckets
+    assert a["probability"] == b["probability"] and b["payload_kg"] == 0.1
+    drive(state, np.random.default_rng(4), 15)
+    c = state.coverage(Configuration(0.1, 1.0, 20.0))
+    assert c["measurements"] == state.belief.n_measurements > 0
+    state.close()
+    fresh = ServiceState(settings(tmp_path / "log.db"))  # replayed, empty cache
+    assert fresh.coverage(Configuration(0.1, 1.0, 20.0)) == c
+    assert c["probability"] != a["probability"]
+    fresh.close()

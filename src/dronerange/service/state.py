@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from dronerange import constants as k
-from dronerange.belief import Belief, make_belief
+from dronerange.belief import Belief, bucket_of, make_belief
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError, ParameterError
 from dronerange.evaluation import frontier_set
@@ -53,6 +53,7 @@ LEGS = ("outbound", "return")
 ENERGY_RTOL = 1e-6
 TOKEN_ENV = "DRONERANGE_TOKEN"
 STATE_DIR_ENV = "DRONERANGE_STATE_DIR"
+COVERAGE_CACHE_SIZE = 256
 
 
 def prior_rng(seed: int) -> np.random.Generator:
@@ -254,6 +255,7 @@ class ServiceState:
         self.belief_lock = threading.Lock()
         self._kernel = TreeKernel(self.graph)  # the writer's own kernel
         self._local = threading.local()
+        self._coverage_cache: dict[tuple[int, int, float], tuple[int, dict[str, Any]]] = {}
         self.ctx = PlanningContext(self.graph, self._kernel, self.belief, self.budget_j,
                                    self.params)
         for delivery, outbound, back in self.store.replay():
@@ -426,26 +428,39 @@ class ServiceState:
         """Each node's success probability (alpha = 0), ``D^t`` and its frontier set."""
         phi = self.params.phi if phi is None else phi
         StrategyParams(phi=phi)
+        # Moments depend on the configuration only through its two buckets, so the
+        # answer is cached per (buckets, phi, belief version).
+        key = (bucket_of(config), bucket_of(config.empty()), phi)
         with self.belief_lock:
-            lm, lv = self.belief.moments_for(config)
-            em, ev = self.belief.moments_for(config.empty())
+            version = self.belief.version
+            cached = self._coverage_cache.get(key)
+            if cached is None or cached[0] != version:
+                cached = None
+                lm, lv = self.belief.moments_for(config)
+                em, ev = self.belief.moments_for(config.empty())
             n_measurements = self.belief.n_measurements
-        kernel = self.reader_kernel()
-        out = kernel.tree(lm, lv, outbound=True)
-        back = kernel.tree(em, ev, outbound=False)
-        p = success_probability(out.dist + back.dist, out.variance + back.variance,
-                                self.budget_j)
-        learned = probabilistic_reachable(out, back, self.budget_j, phi)
-        frontier = frontier_set(self.world, learned)
+        if cached is None:
+            kernel = self.reader_kernel()
+            out = kernel.tree(lm, lv, outbound=True)
+            back = kernel.tree(em, ev, outbound=False)
+            p = success_probability(out.dist + back.dist, out.variance + back.variance,
+                                    self.budget_j)
+            learned = probabilistic_reachable(out, back, self.budget_j, phi)
+            frontier = frontier_set(self.world, learned)
+            part = {
+                "probability": [float(v) for v in p],
+                "expected_energy_j": [float(v) for v in out.dist + back.dist],
+                "reachable": [int(v) for v in np.flatnonzero(learned)],
+                "frontier": [int(v) for v in np.flatnonzero(frontier)],
+            }
+            if len(self._coverage_cache) >= COVERAGE_CACHE_SIZE:
+                self._coverage_cache.clear()
+            self._coverage_cache[key] = cached = (version, part)
         return {
             "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
             "wind_direction_deg": config.wind_direction_deg, "phi": phi,
             "budget_j": self.budget_j, "base": self.graph.base,
-            "measurements": n_measurements,
-            "probability": [float(v) for v in p],
-            "expected_energy_j": [float(v) for v in out.dist + back.dist],
-            "reachable": [int(v) for v in np.flatnonzero(learned)],
-            "frontier": [int(v) for v in np.flatnonzero(frontier)],
+            "measurements": n_measurements, **cached[1],
         }
 
     def digest(self) -> dict[str, Any]:
