@@ -313,3 +313,34 @@ def test_cli_errors_are_one_line(tmp_path: Path) -> None:
     assert proc.stderr.strip().startswith("error: --seeds 'zero'")
     with pytest.raises(ParameterError, match="unknown profile 'huge'"):
         make_plan("huge")
+
+
+def test_report_checks_pair_runs_by_map_and_seed() -> None:
+    from dronerange.experiments.report import figure_checks, table_checks
+
+    rows = []
+    for seed, (fp, sp) in enumerate([(0.90, 0.80), (0.92, 0.83), (0.94, 0.86)], start=1):
+        for strategy, precision in (("frontier", fp), ("shortest-path", sp)):
+            rows.append({"map": TINY, "seed": seed, "strategy": strategy, "belief": "paper",
+                         "precision": precision, "recall": 0.9, "edge_coverage": 0.5})
+    checks = {c.key: c for c in figure_checks(pd.DataFrame(rows), "paper", 100)}
+    # differences 0.10, 0.09, 0.08: mean 0.09, s = 0.01, half-width t_{0.975,2} 0.01 / sqrt(3)
+    assert checks["frontier-precision"].holds
+    assert f"+0.090 ± {4.302652729911275 * 0.01 / math.sqrt(3):.3f}" in \
+        checks["frontier-precision"].evidence
+    assert not checks["frontier-edge_coverage"].holds  # equal: not above
+    assert checks["frontier-recall"].holds  # equal: similar
+
+    per_run = []
+    for seed in (1, 2, 3):
+        for alpha, acc in ((0.0, 0.5), (0.5, 0.7)):
+            per_run.append({"map": TINY, "seed": seed, "strategy": "shortest-path",
+                            "belief": "paper", "alpha": alpha, "requests_done": 10,
+                            "accepted": int(10 * acc) + (seed == 3), "delivered": 4,
+                            "recall": 0.8, "precision": 0.9})
+    frame = with_rates(pd.DataFrame(per_run))
+    values = table_values(pd.DataFrame(per_run), 10)
+    trend = {c.claim.split(": ")[1]: c for c in table_checks(values, frame, "paper")}
+    assert trend["acceptance rises with alpha"].holds
+    assert trend["success falls with alpha"].holds  # 4/5 (4/6 in run 3) -> 4/7 (4/8)
+    assert not trend["precision rises with alpha"].holds  # flat
