@@ -55,6 +55,20 @@ def learned_reachable(world: World, belief: Belief, config: Configuration, phi: 
     return probabilistic_reachable(out, back, world.budget_j, phi)
 
 
+def metrics_at(world: World, belief: Belief, config: Configuration, phi: float, *,
+               energies: tuple[FloatArray, FloatArray] | None = None) -> Metrics:
+    """``score(truth_at(...), learned_reachable(...), belief.flown)`` at one configuration.
+
+    The four trees (belief and truth, both legs) go to the kernel together, so
+    small graphs pay scipy's fixed cost per call once instead of four times.
+    """
+    loaded, empty = true_energies(world, config) if energies is None else energies
+    lm, _, em, _ = belief.trip_moments(config)
+    world.kernel.prefetch([(lm, True), (em, False), (loaded, True), (empty, False)])
+    return score(truth_at(world, config, energies=(loaded, empty)),
+                 learned_reachable(world, belief, config, phi), belief.flown)
+
+
 def frontier_set(world: World, learned: np.ndarray) -> np.ndarray:
     """Nodes of ``D^t`` with a neighbour (either direction) outside ``D^t``."""
     g = world.graph

@@ -23,6 +23,7 @@ from dronerange.evaluation import (
     Metrics,
     Truth,
     learned_reachable,
+    metrics_at,
     score,
     true_energies,
     truth_at,
@@ -200,9 +201,8 @@ def simulate(world: World, settings: SimulationSettings, *,
         metrics: Metrics | None = None
         last_request = i == len(requests) - 1
         if settings.eval_every == 0:
-            metrics = score(truth_at(world, req.config, energies=truth.pair(req.config)),
-                            learned_reachable(world, belief, req.config, settings.phi),
-                            belief.flown)
+            metrics = metrics_at(world, belief, req.config, settings.phi,
+                                 energies=truth.pair(req.config))
         elif (i + 1) % settings.eval_every == 0 or last_request:
             if not panel_truth:
                 panel_truth = [truth_at(world, c) for c in panel]

@@ -101,6 +101,7 @@ class PlanningContext:
     def mean_trees(self, config: Configuration) -> tuple[Tree, Tree]:
         """Mean-shortest outbound (loaded) and return (empty) trees under the belief."""
         loaded, _, empty, _ = self.belief.trip_moments(config)
+        self.kernel.prefetch([(loaded, True), (empty, False)])
         return (self.kernel.tree(loaded, outbound=True),
                 self.kernel.tree(empty, outbound=False))
 
@@ -206,6 +207,7 @@ class Optimal(Strategy):
             raise ParameterError("the optimal strategy needs the true energies (truth)")
         loaded = ctx.truth(request.config)
         empty = ctx.truth(request.config.empty())
+        ctx.kernel.prefetch([(loaded, True), (empty, False)])
         out_tree = ctx.kernel.tree(loaded, outbound=True)
         back_tree = ctx.kernel.tree(empty, outbound=False)
         d = request.destination
