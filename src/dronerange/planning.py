@@ -169,13 +169,19 @@ class TreeKernel:
             else:
                 np.take(np.asarray(weights, dtype=np.float64), self._reverse_order, out=block,
                         mode="clip")
-        sources = np.arange(len(chunk)) * n + g.base
-        dist, pred = dijkstra(matrix, directed=True, indices=sources, return_predecessors=True)
+        k = len(chunk)
+        blocks = np.arange(k)
+        dist, pred = dijkstra(matrix, directed=True, indices=blocks * n + g.base,
+                              return_predecessors=True)
+        # Row i's own block, shifted back to node ids 0..n-1 (-9999 stays).
+        dists = dist.reshape(k, k, n)[blocks, blocks]
+        pred = pred.reshape(k, k, n)[blocks, blocks]
+        preds32 = np.where(pred >= 0, pred - (blocks * n)[:, None], pred).astype(np.int32)
+        preds = preds32.astype(np.int64)
+        for array in (dists, preds32, preds):
+            array.setflags(write=False)
         for i, (weights, outbound) in enumerate(chunk):
-            d = dist[i, i * n:(i + 1) * n].copy()
-            p32 = pred[i, i * n:(i + 1) * n]
-            p32 = np.where(p32 >= 0, p32 - i * n, p32).astype(np.int32)
-            self._remember(_Memo(weights, d, p32.astype(np.int64), p32, outbound))
+            self._remember(_Memo(weights, dists[i], preds[i], preds32[i], outbound))
 
     def _batch_matrix(self, pattern: tuple[bool, ...]) -> csr_matrix:
         """Block-diagonal CSR matrix: block i is the graph (True) or its reverse (False)."""
@@ -253,7 +259,7 @@ class TreeKernel:
         acc = np.zeros(n + 1)
         np.copyto(acc[:n], variance[parent_edge], where=parent_edge >= 0)
         anc = self._ancestors(memo)
-        while anc.min() < n:
+        while np.minimum.reduce(anc) < n:
             acc += acc[anc]
             anc = anc[anc]
         return acc[:n]
@@ -275,7 +281,7 @@ class TreeKernel:
         mark[targets] = True
         anc = self._ancestors(memo)
         # Round j marks every 2^j-th ancestor of a marked node: all ancestors at the end.
-        while anc.min() < n:
+        while np.minimum.reduce(anc) < n:
             mark[anc[mark]] = True
             anc = anc[anc]
         return mark[:n]
@@ -371,10 +377,18 @@ def optimal_edges(kernel: TreeKernel, loaded_j: FloatArray, empty_j: FloatArray,
     targets = np.flatnonzero(reachable)
     if not len(targets):
         return np.zeros(g.n_edges, dtype=bool)
-    tol_out = rtol * np.maximum(out_dist[g.head], 1.0)
-    tight_out = np.abs(out_dist[g.tail] + loaded_j - out_dist[g.head]) <= tol_out
+    tight_out = _tight(out_dist[g.tail], loaded_j, out_dist[g.head], rtol)
     leads = kernel.reach_tight(tight_out, targets, out_dist, outbound=True)
-    tol_back = rtol * np.maximum(back_dist[g.tail], 1.0)
-    tight_back = np.abs(back_dist[g.head] + empty_j - back_dist[g.tail]) <= tol_back
+    tight_back = _tight(back_dist[g.head], empty_j, back_dist[g.tail], rtol)
     comes = kernel.reach_tight(tight_back, targets, back_dist, outbound=False)
     return (tight_out & leads[g.head]) | (tight_back & comes[g.tail])
+
+
+def _tight(start: FloatArray, weight: FloatArray, end: FloatArray, rtol: float) -> np.ndarray:
+    """``|start + weight - end| <= rtol max(end, 1)``, in place on the fresh gathers."""
+    start += weight
+    start -= end
+    np.abs(start, out=start)
+    np.maximum(end, 1.0, out=end)
+    end *= rtol
+    return start <= end

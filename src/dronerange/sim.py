@@ -173,7 +173,7 @@ def simulate(world: World, settings: SimulationSettings, *,
     panel = random_configurations(streams.panel, settings.panel_size)
     panel_truth: list[Truth] = []
     timings = dict.fromkeys(("plan", "fly", "update", "evaluate"), 0.0)
-    cols: dict[str, list[Any]] = {name: [] for name in ROW_COLUMNS}
+    table: list[tuple[Any, ...]] = []
     accepted = successes = 0
     last = Metrics(float("nan"), float("nan"), float("nan"))
     started = time.perf_counter()
@@ -223,11 +223,12 @@ def simulate(world: World, settings: SimulationSettings, *,
                decision.success_probability, true_energy, success,
                *((metrics.recall, metrics.precision, metrics.edge_coverage) if metrics
                  else (None, None, None)))
-        for name, value in zip(ROW_COLUMNS, row, strict=True):
-            cols[name].append(value)
+        table.append(row)
         if progress is not None:
             progress(1)
     run_time = time.perf_counter() - started
+    columns = zip(*table, strict=True)
+    cols = {name: list(column) for name, column in zip(ROW_COLUMNS, columns, strict=True)}
     rows = pd.DataFrame(cols)
     for name in ("recall", "precision", "edge_coverage"):
         rows[name] = rows[name].astype("float64")
