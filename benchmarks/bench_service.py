@@ -176,11 +176,19 @@ def main() -> None:
               f"{'req/s':>8} {'p50 ms':>8} {'p99 ms':>8}")
     print(header)
     print("-" * len(header))
+    totals = []
     for spec in maps:
-        for row in run(spec, args.clients, args.requests, args.max_seconds):
+        rows = run(spec, args.clients, args.requests, args.max_seconds)
+        for row in rows:
             print(f"{row['map']:28} {row['nodes']:6d} {row['edges']:6d} {row['endpoint']:18} "
                   f"{row['count']:6d} {row['per_s']:8.1f} {row['p50_ms']:8.2f} "
                   f"{row['p99_ms']:8.2f}", flush=True)
+        writes = sum(r["per_s"] for r in rows if r["endpoint"].startswith("POST"))
+        totals.append(f"{spec}: {writes:.1f} writes/s through the one writer "
+                      f"({1e3 / writes:.2f} ms each, commit included)")
+    print("req/s = completions of that endpoint over the run's wall time (all run together)")
+    for line in totals:
+        print(line)
 
 
 if __name__ == "__main__":
