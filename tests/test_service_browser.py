@@ -85,9 +85,11 @@ def drawn(page: Any) -> list[dict[str, Any]]:
         reachable: e.dataset.reachable === 'true'}))"""))
 
 
-def coverage(url: str, payload: float, speed: float, direction: float) -> dict[str, Any]:
+def coverage(url: str, payload: float, speed: float, direction: float, phi: float = 0.95
+             ) -> dict[str, Any]:
     return dict(httpx.get(f"{url}/coverage", params={
-        "payload_kg": payload, "wind_speed": speed, "wind_direction_deg": direction}).json())
+        "payload_kg": payload, "wind_speed": speed, "wind_direction_deg": direction,
+        "phi": phi}).json())
 
 
 def set_slider(page: Any, selector: str, value: float) -> None:
@@ -142,6 +144,13 @@ def test_page_draws_the_coverage_and_follows_sliders_and_telemetry(
     assert page.get_attribute("#stats", "data-deliveries") == str(stats["deliveries"])
     cov = coverage(server.url, 1, 10, 90)
     assert [n["p"] for n in sorted(drawn(page), key=lambda n: n["id"])] == cov["probability"]
+    # The promise threshold: a lower phi shows a larger reachable set.
+    assert page.get_attribute("#map", "data-phi") == "0.95"
+    set_slider(page, "#phi", 0.5)
+    page.wait_for_selector("#map[data-phi='0.5']", timeout=20_000)
+    loose = coverage(server.url, 1, 10, 90, phi=0.5)
+    shown = {n["id"] for n in drawn(page) if n["reachable"]}
+    assert shown == set(loose["reachable"]) and set(cov["reachable"]) <= shown
     assert not errors
     # Nothing from a CDN or a tile server: every request goes to the base (or is inline).
     assert all(url.startswith((server.url, "data:")) for url in requests), requests

@@ -56,6 +56,10 @@ function configKey(c) {
 
 function drawMap(doc) {
   layout = doc;
+  if (!$("map").dataset.phi) {  // start at the service's own threshold
+    $("phi").value = String(doc.phi);
+    $("phi-value").textContent = $("phi").value;
+  }
   const xs = doc.nodes.map((n) => n.x);
   const ys = doc.nodes.map((n) => n.y);
   const minX = Math.min(...xs), maxX = Math.max(...xs);
@@ -105,6 +109,7 @@ function applyCoverage(cov, key) {
   }
   const svg = $("map");
   svg.dataset.coverageKey = key;
+  svg.dataset.phi = String(cov.phi);
   svg.dataset.measurements = String(cov.measurements);
   $("coverage-summary").textContent = `${cov.reachable.length} of ${layout.nodes.length - 1} ` +
     `destinations reachable with P ≥ ${cov.phi}; ${cov.frontier.length} on the frontier; ` +
@@ -129,8 +134,9 @@ async function refreshCoverage() {
   const c = configuration();
   const key = configKey(c);
   const serial = ++requestSerial;
+  const phi = $("phi").value;
   const cov = await api(`/coverage?payload_kg=${c.payload_kg}&wind_speed=${c.wind_speed}` +
-                        `&wind_direction_deg=${c.wind_direction_deg}`);
+                        `&wind_direction_deg=${c.wind_direction_deg}&phi=${phi}`);
   if (serial === requestSerial) applyCoverage(cov, key);
 }
 
@@ -172,7 +178,7 @@ function report(err) {
 
 function bindSliders() {
   for (const [id, out] of [["payload", "payload-value"], ["wind-speed", "wind-speed-value"],
-                           ["wind-dir", "wind-dir-value"]]) {
+                           ["wind-dir", "wind-dir-value"], ["phi", "phi-value"]]) {
     const input = $(id);
     $(out).textContent = input.value;
     input.addEventListener("input", () => {
