@@ -110,6 +110,7 @@ class Belief(ABC):
         self._flown_version = 0
         self._blend_key: tuple[int, float, float] | None = None
         self._blend = (np.zeros(e), np.ones(e))
+        self._fold_cache: dict[object, FloatArray] = {}
 
     # --- learning ---------------------------------------------------------------
 
@@ -199,14 +200,12 @@ class Belief(ABC):
         cached = self._cache.get(bucket)
         if cached is not None and cached[0] == self.version:
             return cached[1], cached[2]
-        mu = self.prior_ratio[bucket] * self._prior_scale
-        sigma = self._prior_sigma
         if self.regression_active:
-            w, one_minus_w = self._blend_weights()
-            model_mu, model_sigma = self._model(bucket)
-            mu = one_minus_w * mu + w * model_mu
-            sigma = one_minus_w * sigma + w * model_sigma
-        var = sigma * sigma
+            mu, sigma = self._blended(bucket)
+            var = np.multiply(sigma, sigma, out=sigma)
+        else:
+            mu = self.prior_ratio[bucket] * self._prior_scale
+            var = self._prior_sigma * self._prior_sigma
         count = self.known_count[bucket]
         known = count > 0
         if known.any():  # mu and var are this call's own arrays: overwrite in place
@@ -232,6 +231,14 @@ class Belief(ABC):
             return (*self.moments_for(config), *self.moments_for(config.empty()))
         bucket = bucket_of(config)
         return (*self.moments(bucket), *self.moments(bucket % _BUCKETS_PER_PAYLOAD))
+
+    def _blended(self, bucket: int) -> tuple[FloatArray, FloatArray]:
+        """``(1 - w) prior + w model`` for the mean and the sigma (fresh arrays)."""
+        w, one_minus_w = self._blend_weights()
+        model_mu, model_sigma = self._model(bucket)
+        mu = one_minus_w * (self.prior_ratio[bucket] * self._prior_scale) + w * model_mu
+        sigma = one_minus_w * self._prior_sigma + w * model_sigma
+        return mu, sigma
 
     @abstractmethod
     def _model(self, bucket: int) -> tuple[FloatArray, FloatArray]:
@@ -286,6 +293,45 @@ class PaperBelief(Belief):
         per_m, _, sigma_per_m = self._regression(bucket)
         length = self.graph.length_m
         return per_m * length, sigma_per_m * length
+
+    def _blended(self, bucket: int) -> tuple[FloatArray, FloatArray]:
+        """The base blend with the model folded in: ``w L`` and ``(1 - w) k L`` are cached
+        per flight, so a bucket costs a handful of array operations (equal to the
+        base formula up to rounding)."""
+        _, sigma_per_m = self._fit()
+        load, s, direction = _CENTRES[bucket]
+        c = self._coef_list
+        a = c[0] + load * c[1] + s * s * c[2] + load * s * s * c[3]
+        b = s * c[4] + load * s * c[5]
+        prior_part, sigma_part, wl, wl_cos = self._folded(direction)
+        mu = self.prior_ratio[bucket] * prior_part
+        tmp = np.multiply(wl, a)
+        mu += tmp
+        mu += np.multiply(wl_cos, b, out=tmp)
+        sigma = np.multiply(wl, sigma_per_m)
+        sigma += sigma_part
+        return mu, sigma
+
+    def _folded(self, direction: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(1-w) k L``, ``(1-w) sigma0``, ``w L`` and ``w L cos d`` for this flight."""
+        w, one_minus_w = self._blend_weights()
+        cache = self._fold_cache
+        if cache.get("key") is not w:
+            cache.clear()
+            cache["key"] = w
+            cache["prior"] = one_minus_w * self._prior_scale
+            cache["sigma"] = one_minus_w * self._prior_sigma
+            cache["wl"] = w * self.graph.length_m
+        wl_cos = cache.get(direction)
+        if wl_cos is None:
+            cos_d = self._cos_by_direction.get(direction)
+            if cos_d is None:
+                toward = np.radians(direction + 180.0)
+                cos_d = np.cos(toward - np.radians(self.graph.heading_deg))
+                self._cos_by_direction[direction] = cos_d
+            wl_cos = cache["wl"] * cos_d
+            cache[direction] = wl_cos
+        return cache["prior"], cache["sigma"], cache["wl"], wl_cos
 
 
 class ResidualBelief(Belief):
