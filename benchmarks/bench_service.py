@@ -30,6 +30,7 @@ import numpy as np
 from dronerange.configuration import random_configurations
 from dronerange.maps import load_world
 from dronerange.service.client import telemetry_for
+from dronerange.service.state import ServiceSettings, ServiceState
 
 TOKEN = "bench-token"
 
@@ -141,6 +142,12 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
         finally:
             proc.terminate()
             proc.wait(timeout=30)
+        # Restart cost: rebuild the belief from the log just written (in this process).
+        a = time.perf_counter()
+        state = ServiceState(ServiceSettings(map_spec=spec, db_path=Path(tmp) / "log.sqlite3"))
+        replay_s = time.perf_counter() - a
+        replayed = (state.replayed_reports, state.belief.n_measurements)
+        state.close()
     rows = []
     for key, values in lat.items():
         ms = np.array(values) * 1e3
@@ -148,7 +155,7 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
                      "endpoint": key, "count": len(ms), "per_s": len(ms) / elapsed,
                      "p50_ms": float(np.percentile(ms, 50)) if len(ms) else float("nan"),
                      "p99_ms": float(np.percentile(ms, 99)) if len(ms) else float("nan"),
-                     "elapsed_s": elapsed})
+                     "elapsed_s": elapsed, "replay_s": replay_s, "replayed": replayed})
     return rows
 
 
@@ -184,8 +191,11 @@ def main() -> None:
                   f"{row['count']:6d} {row['per_s']:8.1f} {row['p50_ms']:8.2f} "
                   f"{row['p99_ms']:8.2f}", flush=True)
         writes = sum(r["per_s"] for r in rows if r["endpoint"].startswith("POST"))
+        reports, measurements = rows[0]["replayed"]
         totals.append(f"{spec}: {writes:.1f} writes/s through the one writer "
-                      f"({1e3 / writes:.2f} ms each, commit included)")
+                      f"({1e3 / writes:.2f} ms each, commit included); a restart replays "
+                      f"{reports} reports ({measurements} measurements) in "
+                      f"{rows[0]['replay_s']:.2f} s")
     print("req/s = completions of that endpoint over the run's wall time (all run together)")
     for line in totals:
         print(line)

@@ -192,11 +192,9 @@ def belief_digest(belief: Belief) -> str:
     return h.hexdigest()
 
 
-def apply_report(belief: Belief, delivery: DeliveryRow, outbound: list[Measurement],
+def apply_report(belief: Belief, config: Configuration, outbound: list[Measurement],
                  back: list[Measurement]) -> None:
     """Learn from one flight: the outbound leg loaded, the return leg empty."""
-    config = Configuration(delivery.payload_kg, delivery.wind_speed,
-                           delivery.wind_direction_deg)
     belief.update(config, [m.edge for m in outbound], [m.energy_j for m in outbound])
     belief.update(config.empty(), [m.edge for m in back], [m.energy_j for m in back])
 
@@ -258,8 +256,8 @@ class ServiceState:
         self._coverage_cache: dict[tuple[int, int, float], tuple[int, dict[str, Any]]] = {}
         self.ctx = PlanningContext(self.graph, self._kernel, self.belief, self.budget_j,
                                    self.params)
-        for delivery, outbound, back in self.store.replay():
-            apply_report(self.belief, delivery, outbound, back)
+        for _, config, outbound, back in self.store.replay():
+            apply_report(self.belief, Configuration(*config), outbound, back)
         c = self.store.counts()
         self._last_id = c.last_delivery_id
         self._counters = _Counters(c.deliveries, c.accepted, c.reported, c.successes,
@@ -382,7 +380,9 @@ class ServiceState:
                                         report.energy_used_j, success, answer,
                                         list(report.measurements))
             with self.belief_lock:
-                apply_report(self.belief, delivery, outbound, back)
+                apply_report(self.belief, Configuration(delivery.payload_kg, delivery.wind_speed,
+                                                        delivery.wind_direction_deg),
+                             outbound, back)
             c = self._counters
             c.reported += 1
             c.successes += int(success)

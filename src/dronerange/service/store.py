@@ -22,6 +22,7 @@ IEEE doubles (SQLite ``REAL``), so they round-trip exactly.
 
 from __future__ import annotations
 
+import itertools
 import json
 import sqlite3
 import threading
@@ -302,16 +303,24 @@ class Store:
         return Counts(int(deliveries), int(accepted), int(reported), int(successes),
                       int(delivered), int(measurements), int(last))
 
-    def replay(self) -> Iterator[tuple[DeliveryRow, list[Measurement], list[Measurement]]]:
-        """Every report in the order it was applied: (delivery, outbound, return)."""
-        conn = self._writer
-        seqs = conn.execute("SELECT delivery_id FROM telemetry ORDER BY seq").fetchall()
-        for (delivery_id,) in seqs:
-            delivery = self.delivery(int(delivery_id), writer=True)
-            assert delivery is not None
-            rows = conn.execute(
-                "SELECT leg, idx, edge, energy_j FROM measurements WHERE delivery_id = ?"
-                " ORDER BY leg = 'return', idx", (delivery_id,)).fetchall()
-            ms = [Measurement(str(r[0]), int(r[1]), int(r[2]), float(r[3])) for r in rows]
-            yield (delivery, [m for m in ms if m.leg == "outbound"],
-                   [m for m in ms if m.leg == "return"])
+    def replay(self) -> Iterator[tuple[int, tuple[float, float, float], list[Measurement],
+                                       list[Measurement]]]:
+        """Every report in the order it was applied, streamed by one query.
+
+        Yields ``(delivery_id, (payload_kg, wind_speed, wind_direction_deg), outbound,
+        return)``, each leg in index order.
+        """
+        cur = self._writer.execute(
+            "SELECT t.delivery_id, d.payload_kg, d.wind_speed, d.wind_direction_deg,"
+            " m.leg, m.idx, m.edge, m.energy_j FROM telemetry t"
+            " JOIN deliveries d ON d.id = t.delivery_id"
+            " JOIN measurements m ON m.delivery_id = t.delivery_id"
+            " ORDER BY t.seq, m.leg = 'return', m.idx")
+        for delivery_id, rows in itertools.groupby(cur, key=lambda r: int(r[0])):
+            legs: dict[str, list[Measurement]] = {"outbound": [], "return": []}
+            config: tuple[float, float, float] = (0.0, 0.0, 0.0)
+            for r in rows:
+                config = (float(r[1]), float(r[2]), float(r[3]))
+                legs[str(r[4])].append(Measurement(str(r[4]), int(r[5]), int(r[6]),
+                                                   float(r[7])))
+            yield delivery_id, config, legs["outbound"], legs["return"]
