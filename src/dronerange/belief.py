@@ -111,6 +111,8 @@ class Belief(ABC):
         self._blend_key: tuple[int, float, float] | None = None
         self._blend = (np.zeros(e), np.ones(e))
         self._fold_cache: dict[object, FloatArray] = {}
+        # Per bucket: the measured edges and their mean energies (dropped on update).
+        self._known: dict[int, tuple[IntArray, FloatArray]] = {}
 
     # --- learning ---------------------------------------------------------------
 
@@ -130,6 +132,7 @@ class Belief(ABC):
         bucket = bucket_of(config)
         np.add.at(self.known_sum[bucket], edges, energy)
         np.add.at(self.known_count[bucket], edges, 1)
+        self._known.pop(bucket, None)
         new = edges[~self.flown[edges]]
         if len(new):
             new = np.unique(new)
@@ -206,11 +209,15 @@ class Belief(ABC):
         else:
             mu = self.prior_ratio[bucket] * self._prior_scale
             var = self._prior_sigma * self._prior_sigma
-        count = self.known_count[bucket]
-        known = count > 0
-        if known.any():  # mu and var are this call's own arrays: overwrite in place
-            np.divide(self.known_sum[bucket], count, out=mu, where=known)
-            np.copyto(var, 0.0, where=known)
+        known = self._known.get(bucket)
+        if known is None:
+            count = self.known_count[bucket]
+            idx = np.flatnonzero(count)
+            known = (idx, self.known_sum[bucket][idx] / count[idx])
+            self._known[bucket] = known
+        if len(known[0]):  # mu and var are this call's own arrays: overwrite in place
+            mu[known[0]] = known[1]
+            var[known[0]] = 0.0
         np.maximum(mu, self._min_mu, out=mu)
         mu.setflags(write=False)
         var.setflags(write=False)
@@ -273,6 +280,7 @@ class Belief(ABC):
         }
 
     def _restore(self, state: dict[str, np.ndarray]) -> None:
+        self._known.clear()
         self.known_sum = state["known_sum"].copy()
         self.known_count = state["known_count"].copy()
         self.flown = state["flown"].copy()
