@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
-from scipy.special import ndtr
+from scipy.special import ndtr, ndtri
 
 from dronerange.graph import FloatArray, Graph, IntArray
 
@@ -347,11 +347,33 @@ def success_probability(mean: FloatArray | float, variance: FloatArray | float,
 def probabilistic_reachable(outbound: Tree, back: Tree, budget_j: float, phi: float
                             ) -> np.ndarray:
     """Mask of destinations whose mean-shortest trip has ``P >= phi`` (alpha = 0)."""
-    p = success_probability(outbound.dist + back.dist, outbound.variance + back.variance,
-                            budget_j)
-    mask = p >= phi
+    mean = outbound.dist + back.dist
+    variance = outbound.variance + back.variance
+    if 0.0 < phi < 1.0:
+        mask = _probability_at_least(mean, variance, budget_j, phi)
+    else:
+        mask = success_probability(mean, variance, budget_j) >= phi
     mask[outbound.dist.argmin()] = False  # the base is no destination
     return mask
+
+
+def _probability_at_least(mean: FloatArray, variance: FloatArray, budget_j: float,
+                          phi: float) -> np.ndarray:
+    """``success_probability(mean, variance, budget_j) >= phi`` for ``0 < phi < 1``.
+
+    ``Phi`` is increasing, so only nodes whose ``z`` lies within a hair of
+    ``Phi^-1(phi)`` need ``Phi`` itself (same answer, without ``ndtr`` on every node).
+    """
+    positive = variance > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (budget_j - mean) / np.sqrt(variance)
+    t = float(ndtri(phi))
+    margin = 1e-6 * max(1.0, abs(t))
+    mask = z > t + margin
+    near = np.flatnonzero(np.abs(z - t) <= margin)
+    if len(near):
+        mask[near] = ndtr(z[near]) >= phi
+    return np.where(positive, mask, mean <= budget_j)
 
 
 def truly_reachable(kernel: TreeKernel, loaded_j: FloatArray, empty_j: FloatArray,
