@@ -139,15 +139,18 @@ def test_concurrent_clients_never_tear_the_belief(tmp_path: Path) -> None:
         except BaseException as exc:  # pragma: no cover - reported below
             errors.append(exc)
 
-    def reader() -> None:
+    def reader(seed: int) -> None:
+        # Random configurations: most buckets are not cached yet, so readers fill the
+        # belief's lazy caches while decisions fill them too.
+        rng = np.random.default_rng(seed)
         try:
-            config = Configuration(0.3, 4.0, 100.0)
             while not stop.is_set():
+                (config,) = random_configurations(rng, 1)
                 coverages.append(state.coverage(config))
         except BaseException as exc:  # pragma: no cover
             errors.append(exc)
 
-    readers = [threading.Thread(target=reader) for _ in range(2)]
+    readers = [threading.Thread(target=reader, args=(100 + i,)) for i in range(2)]
     writers = [threading.Thread(target=writer, args=(s,)) for s in range(4)]
     for t in readers + writers:
         t.start()
@@ -156,7 +159,7 @@ def test_concurrent_clients_never_tear_the_belief(tmp_path: Path) -> None:
     stop.set()
     for t in readers:
         t.join()
-    assert not errors
+    assert not errors, errors[0]
     stats = state.stats()
     assert stats["deliveries"] == 48
     conn = sqlite3.connect(db)
@@ -292,3 +295,27 @@ def test_coverage_cache_follows_the_belief(tmp_path: Path) -> None:
     assert fresh.coverage(Configuration(0.1, 1.0, 20.0)) == c
     assert c["probability"] != a["probability"]
     fresh.close()
+
+
+def test_every_belief_call_holds_the_belief_lock(tmp_path: Path) -> None:
+    """A belief's lazy caches are not thread-safe: decisions, reports and reads all lock.
+
+    Deterministic check of the discipline (a race itself is a matter of luck): every
+    ``moments`` and ``update`` call, from whichever path, finds ``belief_lock`` held.
+    """
+    state = ServiceState(settings(tmp_path / "log.db"))
+    held: list[tuple[str, bool]] = []
+    for name in ("moments", "update"):
+        original = getattr(state.belief, name)
+
+        def spy(*args: Any, _name: str = name, _original: Any = original, **kw: Any) -> Any:
+            held.append((_name, state.belief_lock.locked()))
+            return _original(*args, **kw)
+
+        setattr(state.belief, name, spy)
+    drive(state, np.random.default_rng(6), 10)
+    state.coverage(Configuration(0.9, 9.0, 300.0))
+    state.digest()
+    assert {name for name, _ in held} == {"moments", "update"}
+    assert all(ok for _, ok in held), [name for name, ok in held if not ok]
+    state.close()

@@ -2,11 +2,13 @@
 
 Concurrency. Decisions and reports are serialised by ``write_lock``: a decision
 reads the belief and commits the delivery; a report validates, commits, then
-updates the belief. The belief's arrays change only inside ``belief_lock``,
-which a report holds just for the in-memory update (never during the SQLite
-commit or a Dijkstra). Coverage reads take ``belief_lock`` only to fetch two
-bucket moment vectors (immutable arrays, cached per belief version) and run
-their shortest-path trees outside it on their own per-thread
+updates the belief. Every use of the belief holds ``belief_lock``, but only for
+the belief call itself: a report for the in-memory update (never during the
+SQLite commit), a decision for each moments call its strategy makes (through
+:class:`LockedBelief`; its Dijkstra runs outside), a coverage read to fetch two
+bucket moment vectors (immutable arrays, cached per belief version). A belief's
+lazy caches are not thread-safe, hence the lock even for reads. Coverage runs
+its shortest-path trees outside the lock on their own per-thread
 :class:`~dronerange.planning.TreeKernel` (a kernel overwrites its CSR data on
 every call, so it is never shared between threads). So a read never waits for
 a commit or a decision, and never sees a half-applied report.
@@ -28,7 +30,7 @@ import threading
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -199,6 +201,33 @@ def apply_report(belief: Belief, config: Configuration, outbound: list[Measureme
     belief.update(config.empty(), [m.edge for m in back], [m.energy_j for m in back])
 
 
+class LockedBelief:
+    """A view of a belief whose every method call holds ``lock``.
+
+    A belief's lazy caches (bucket moments, the regression fit, folded features) are
+    filled on first use and are not safe to fill from two threads at once; a decision
+    (writer thread) and a coverage read (reader thread) both ask for moments. The
+    strategy sees this view, so only its belief calls are serialised with readers,
+    not its shortest-path trees.
+    """
+
+    def __init__(self, belief: Belief, lock: threading.Lock) -> None:
+        self._belief = belief
+        self._lock = lock
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._belief, name)
+        if not callable(value):
+            return value
+        lock = self._lock
+
+        def locked(*args: Any, **kwargs: Any) -> Any:
+            with lock:
+                return value(*args, **kwargs)
+
+        return locked
+
+
 @dataclass
 class _Counters:
     deliveries: int = 0
@@ -254,8 +283,8 @@ class ServiceState:
         self._kernel = TreeKernel(self.graph)  # the writer's own kernel
         self._local = threading.local()
         self._coverage_cache: dict[tuple[int, int, float], tuple[int, dict[str, Any]]] = {}
-        self.ctx = PlanningContext(self.graph, self._kernel, self.belief, self.budget_j,
-                                   self.params)
+        view = cast(Belief, LockedBelief(self.belief, self.belief_lock))
+        self.ctx = PlanningContext(self.graph, self._kernel, view, self.budget_j, self.params)
         for _, config, outbound, back in self.store.replay():
             apply_report(self.belief, Configuration(*config), outbound, back)
         c = self.store.counts()
