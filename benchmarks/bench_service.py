@@ -82,6 +82,7 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
         try:
             lat: dict[str, list[float]] = {"POST /deliveries": [], "POST telemetry": [],
                                            "GET /coverage": []}
+            failed = dict.fromkeys(lat, 0)
             lock = threading.Lock()
             issued = [0]
             stop = threading.Event()
@@ -103,15 +104,23 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
                                 "wind_speed": config.wind_speed,
                                 "wind_direction_deg": config.wind_direction_deg}
                         a = time.perf_counter()
-                        answer = http.post("/deliveries", json=body).raise_for_status().json()
+                        r = http.post("/deliveries", json=body)
                         b = time.perf_counter()
+                        if r.status_code != 201:
+                            with lock:
+                                failed["POST /deliveries"] += 1
+                            continue
+                        answer = r.json()
                         mine = [("POST /deliveries", b - a)]
                         if answer["accepted"]:
                             report = telemetry_for(world, answer)
                             c = time.perf_counter()
-                            http.post(f"/deliveries/{answer['id']}/telemetry",
-                                      json=report).raise_for_status()
-                            mine.append(("POST telemetry", time.perf_counter() - c))
+                            r = http.post(f"/deliveries/{answer['id']}/telemetry", json=report)
+                            if r.status_code != 200:
+                                with lock:
+                                    failed["POST telemetry"] += 1
+                            else:
+                                mine.append(("POST telemetry", time.perf_counter() - c))
                         with lock:
                             for key, value in mine:
                                 lat[key].append(value)
@@ -122,12 +131,14 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
                     while not stop.is_set():
                         (config,) = random_configurations(rng, 1)
                         a = time.perf_counter()
-                        http.get("/coverage", params={
+                        r = http.get("/coverage", params={
                             "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
-                            "wind_direction_deg": config.wind_direction_deg}
-                                 ).raise_for_status()
+                            "wind_direction_deg": config.wind_direction_deg})
                         with lock:
-                            lat["GET /coverage"].append(time.perf_counter() - a)
+                            if r.status_code == 200:
+                                lat["GET /coverage"].append(time.perf_counter() - a)
+                            else:
+                                failed["GET /coverage"] += 1
 
             threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
             read = threading.Thread(target=reader)
@@ -155,7 +166,8 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
                      "endpoint": key, "count": len(ms), "per_s": len(ms) / elapsed,
                      "p50_ms": float(np.percentile(ms, 50)) if len(ms) else float("nan"),
                      "p99_ms": float(np.percentile(ms, 99)) if len(ms) else float("nan"),
-                     "elapsed_s": elapsed, "replay_s": replay_s, "replayed": replayed})
+                     "errors": failed[key], "elapsed_s": elapsed, "replay_s": replay_s,
+                     "replayed": replayed})
     return rows
 
 
@@ -180,7 +192,7 @@ def main() -> None:
           f"{args.max_seconds:.0f} s per map, plus one /coverage reader; loopback, "
           f"SQLite WAL synchronous=FULL; {os.cpu_count()} cores")
     header = (f"{'map':28} {'nodes':>6} {'edges':>6} {'endpoint':18} {'count':>6} "
-              f"{'req/s':>8} {'p50 ms':>8} {'p99 ms':>8}")
+              f"{'req/s':>8} {'p50 ms':>8} {'p99 ms':>8} {'errors':>6}")
     print(header)
     print("-" * len(header))
     totals = []
@@ -189,7 +201,7 @@ def main() -> None:
         for row in rows:
             print(f"{row['map']:28} {row['nodes']:6d} {row['edges']:6d} {row['endpoint']:18} "
                   f"{row['count']:6d} {row['per_s']:8.1f} {row['p50_ms']:8.2f} "
-                  f"{row['p99_ms']:8.2f}", flush=True)
+                  f"{row['p99_ms']:8.2f} {row['errors']:6d}", flush=True)
         writes = sum(r["per_s"] for r in rows if r["endpoint"].startswith("POST"))
         reports, measurements = rows[0]["replayed"]
         totals.append(f"{spec}: {writes:.1f} writes/s through the one writer "
