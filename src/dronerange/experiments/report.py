@@ -152,23 +152,27 @@ def table_checks(values: pd.DataFrame, per_run: pd.DataFrame, belief: str) -> li
 
 
 def residual_changes(final: pd.DataFrame, table_final: pd.DataFrame | None,
-                     table_requests: int) -> tuple[list[str], int, int]:
-    """Residual minus paper belief, per strategy, paired over runs: the lines, and how many
-    of the differences are significant (95% interval excludes 0) out of how many."""
+                     table_requests: int) -> tuple[list[str], int, int, float]:
+    """Residual minus paper belief, per strategy, paired over runs: the lines, how many of
+    the differences are significant (95% interval excludes 0) out of how many, and the
+    largest |difference|."""
     lines: list[str] = []
     tally = [0, 0]
+    largest = [0.0]
 
     def diff(frame: pd.DataFrame, metric: str, strategy: str) -> str:
         m, h, _ = _paired(frame, metric, {"strategy": strategy, "belief": "residual"},
                           {"strategy": strategy, "belief": "paper"})
         tally[1] += 1
+        if np.isfinite(m):
+            largest[0] = max(largest[0], abs(m))
         if not np.isnan(h) and abs(m) > h:
             tally[0] += 1
             return f"**{_fmt_diff(m, h)}**"
         return _fmt_diff(m, h)
 
     if not {"paper", "residual"} <= set(final["belief"]):
-        return lines, 0, 0
+        return lines, 0, 0, 0.0
     for strategy in sorted(set(final["strategy"])):
         parts = []
         for metric in ("recall", "precision", "edge_coverage"):
@@ -185,22 +189,25 @@ def residual_changes(final: pd.DataFrame, table_final: pd.DataFrame | None,
                              f"{diff(at0, metric, strategy)}")
             lines.append(f"* {label(strategy)} (alpha 0, after {table_requests} requests): "
                          + ", ".join(parts))
-    return lines, tally[0], tally[1]
+    return lines, tally[0], tally[1], largest[0]
 
 
 # Likely reasons when a claim does not hold here (keyed by the check's key suffix).
 REASONS = {
     "frontier-precision": (
-        "learning is fast here: the regression `W` becomes active after 20 measured edges "
-        "(one or two flights) and its features (`L`, `L l`, `L s^2`, `L l s^2`, `L s cos d`, "
-        "`L l s cos d`) nearly span our ground-truth model apart from shelter, so every "
-        "strategy's learned set is about right within a few hundred requests, whichever "
-        "edges it flew. What precision loses afterwards comes from edges that became "
-        "*known*: a known edge takes the mean of its measurements in a bucket with sigma 0, "
-        "although a bucket spans a range of payloads and winds, so the more edges near the "
-        "frontier a strategy measures, the more over-confident trips its learned set holds. "
-        "Frontier measures more of them than ShortestPath, which cancels its advantage "
-        "(Optimal, which measures the most, has the lowest precision)."),
+        "precision is high (about 0.99) for every strategy from the first evaluation on and "
+        "then drifts down as flights accumulate, so Frontier's extra measurements have little "
+        "to improve. Likely reasons: (1) the regression `W` turns on after 20 measured edges "
+        "(one or two flights) and is blended into every edge near a flown one, so the learned "
+        "set is about right within a few hundred requests whichever edges were flown; (2) what "
+        "precision loses comes from over-confidence (see *Belief diagnostic*): a measured edge "
+        "becomes *known* in its bucket with sigma 0, although a bucket spans ±36° of wind "
+        "direction, ±1.25 m/s of wind speed and ±1/6 kg of payload, so its measured mean "
+        "misses the energy at other configurations of the bucket by about 10%, and the "
+        "blended sigma of unknown edges is smaller than their errors. The more a strategy "
+        "flies, the more such edges its learned set relies on: Optimal, which flies the most "
+        "trips to the boundary, has the lowest precision, and precision falls slightly with "
+        "alpha."),
     "frontier-edge_coverage": (
         "Frontier's detours use one in- and one out-edge of the destination; where "
         "ShortestPath's trips already cover the optimal edges, there is little to gain."),
@@ -219,10 +226,10 @@ REASONS = {
         "success falls only when the trips alpha admits are truly over budget; if it does "
         "not, the belief is pessimistic enough that the extra trips are mostly feasible."),
     "alpha-precision": (
-        "precision is near 0.99 for every alpha already (see the figure: it saturates within "
-        "a few hundred requests, for the reason given under Experiment 1), so the extra "
-        "exploration has nothing left to add; the evaluation uses alpha 0 and phi 0.95, so "
-        "alpha changes only which trips were flown, not how the learned set is scored."),
+        "precision is near 0.99 at every alpha and even falls slightly: more accepted flights "
+        "make more edges known with sigma 0, the over-confidence described under Experiment "
+        "1; the learned set is scored at alpha 0 and phi 0.95, so alpha changes only which "
+        "trips were flown, not how the set is judged."),
     "alpha-recall": (
         "alpha does not make our strategies fly other trips, only accept more of the "
         "mean-shortest ones: the risky accepted trips measure edges far from the base, which "
@@ -241,7 +248,8 @@ REASONS = {
 
 
 RESIDUAL_SMALL = (
-    "`residual` changes little here, likely because (1) it only moves the mean of *unknown* "
+    "So `residual` changes little here (a significant difference can be tiny: the runs are "
+    "paired), likely because (1) it only moves the mean of *unknown* "
     "edges near measured ones: a measured edge in a bucket is known (sigma 0) under both "
     "beliefs, and edge coverage passes 0.9 within a thousand requests; (2) it keeps the "
     "regression's sigma, so the acceptance test and the learned set stay as cautious; and "
@@ -322,7 +330,8 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
     history = store.history()
     per_job = pd.concat([fig_points, table_points]).drop_duplicates("job")
     core_s = float(per_job["run_time_s"].sum())
-    cpu_s = float(per_job["cpu_time_s"].sum()) if "cpu_time_s" in per_job else float("nan")
+    cpu_s = (float(per_job["cpu_time_s"].sum(min_count=len(per_job)))
+             if "cpu_time_s" in per_job else float("nan"))
     n_requests = int(per_job["requests"].sum())
     runs = len(plan.maps) * len(plan.seeds)
 
@@ -357,15 +366,19 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
                f"evaluated every {plan.eval_every} requests and after the last (the paper "
                "evaluates at each request's own configuration). Rates count the first "
                f"{plan.table_requests} requests. Intervals: 95% Student-t over runs.")
+    cpu_text = (f" ({format_seconds(cpu_s)} of CPU time, {1e3 * cpu_s / max(n_requests, 1):.2f}"
+                " ms of CPU per request, evaluation included)" if np.isfinite(cpu_s) else "")
     out.append(f"* Compute: {len(per_job)} jobs, {n_requests:,} simulated requests; the jobs "
-               f"ran {format_seconds(core_s)} in total ({format_seconds(cpu_s)} of CPU time), "
-               f"{1e3 * cpu_s / max(n_requests, 1):.2f} ms of CPU per request (evaluation "
-               "included).")
+               f"ran {format_seconds(core_s)} in total{cpu_text}.")
     for entry in history:
         if entry.get("description") in ("report", "figure", "table") and entry.get("ran"):
+            load = entry.get("load_avg")
+            shared = (f"; load average {load:.1f} at the end"
+                      + (", so the machine was shared with other work" if load > 2.5 else "")
+                      if isinstance(load, float) else "")
             out.append(f"* Sweep finished {entry['finished_utc']}: {entry['ran']} jobs in "
                        f"{format_seconds(entry['wall_s'])} wall on {entry['executor']} "
-                       f"({entry.get('machine', '')}).")
+                       f"({entry.get('machine', '')}{shared}).")
     out.append(f"* Report written on: {machine()}.\n")
 
     out.append("## Experiment 1: learning curves (the paper's figure)\n")
@@ -391,13 +404,15 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
 
     out.append("## Experiment 2: the virtual budget increase alpha (the paper's Table I)\n")
     out.append(markdown_table(values, requests=plan.table_requests))
+    out.append(_levels_md(values, plan.table_requests))
     for belief, checks in tab_checks.items():
         if checks:
             out.append(f"Paper's claims, `{belief}` belief:\n")
             out.append(_checks_md(checks) + "\n")
 
     fig_at_table = with_rates(fig_points[fig_points["requests_done"] == plan.table_requests])
-    lines, significant, total = residual_changes(final, fig_at_table, plan.table_requests)
+    lines, significant, total, largest = residual_changes(final, fig_at_table,
+                                                          plan.table_requests)
     if lines:
         out.append("## What the `residual` belief changes\n")
         out.append("`residual` adds to the regression `W` the distance-weighted mean residual "
@@ -406,8 +421,11 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
                    "(mean ± 95% CI):\n")
         out.extend(lines)
         out.append("")
-        out.append(f"{significant} of {total} differences are significant at 95% (bold). "
-                   + (RESIDUAL_SMALL if significant <= total // 4 else RESIDUAL_LARGE) + "\n")
+        out.append(f"{significant} of {total} differences are significant at 95% (bold); the "
+                   f"largest is {largest:.3f} in size. "
+                   + (RESIDUAL_SMALL if largest < 0.01 else RESIDUAL_LARGE) + "\n")
+    out.append("## Belief diagnostic\n")
+    out.append(_diagnostic_md(plan))
     out.append("## Files\n")
     out.append(f"* Raw tidy results: `{Path(folder)}/figure_points.parquet`, "
                f"`{Path(folder)}/table_points.parquet` (one row per run x evaluated request; "
@@ -419,6 +437,89 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
     report_path.parent.mkdir(parents=True, exist_ok=True)
     report_path.write_text("\n".join(out))
     return report_path
+
+
+def belief_diagnostic(spec: str, seed: int, requests: int, belief: str, phi: float,
+                      n_configs: int = 30) -> dict[str, float]:
+    """How well calibrated a belief is after a ShortestPath run of ``requests`` requests.
+
+    On ``n_configs`` random configurations (seeded): the share of (edge, bucket) pairs
+    that are known, the relative error (mean - truth) / truth of known and unknown edges
+    (standard deviation), the z-score (mean - truth) / sigma of unknown edges (its standard
+    deviation is 1 for a calibrated belief), and false positives of the learned set.
+    """
+    from dronerange.belief import bucket_of
+    from dronerange.configuration import random_configurations
+    from dronerange.evaluation import learned_reachable, truth_at
+    from dronerange.maps import load_world
+    from dronerange.sim import SimulationSettings, simulate
+
+    world = load_world(spec)
+    result = simulate(world, SimulationSettings(strategy="shortest-path", belief=belief,
+                                                requests=requests, seed=seed,
+                                                eval_every=requests, panel_size=1))
+    b = result.belief
+    known_err, unknown_err, unknown_z = [], [], []
+    false_pos = learned = 0
+    for config in random_configurations(np.random.default_rng([seed, 0xD1A6]), n_configs):
+        mu, var = b.moments_for(config)
+        true = world.true_energy(config)
+        known = b.known_count[bucket_of(config)] > 0
+        rel = (mu - true) / true
+        known_err.append(rel[known])
+        unknown_err.append(rel[~known])
+        unknown_z.append(((mu - true) / np.sqrt(np.maximum(var, 1e-12)))[~known])
+        mask = learned_reachable(world, b, config, phi)
+        false_pos += int((mask & ~truth_at(world, config).reachable).sum())
+        learned += int(mask.sum())
+    ke, ue, uz = (np.concatenate(x) for x in (known_err, unknown_err, unknown_z))
+    return {"known_share": len(ke) / max(len(ke) + len(ue), 1),
+            "known_rel_sd": float(ke.std()) if len(ke) else float("nan"),
+            "unknown_rel_sd": float(ue.std()), "unknown_z_sd": float(uz.std()),
+            "false_positive_share": false_pos / max(learned, 1)}
+
+
+def _diagnostic_md(plan: Plan) -> str:
+    spec, seed = plan.maps[0], plan.seeds[0]
+    lines = [f"After {plan.table_requests} ShortestPath requests on `{spec}` (seed {seed}), "
+             "on 30 random configurations (computed by the report command):\n",
+             "| belief | known (edge, bucket) pairs | known edges: sd of (mean - truth) / truth "
+             "| unknown edges: sd of (mean - truth) / truth | unknown edges: sd of "
+             "(mean - truth) / sigma (1 if calibrated) | false positives in the learned set |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for belief in plan.beliefs:
+        d = belief_diagnostic(spec, seed, plan.table_requests, belief, plan.phi)
+        lines.append(f"| {belief} | {d['known_share']:.1%} | {d['known_rel_sd']:.3f} | "
+                     f"{d['unknown_rel_sd']:.3f} | {d['unknown_z_sd']:.2f} | "
+                     f"{d['false_positive_share']:.1%} |")
+    lines.append("\nA known edge has sigma 0, so any error it has makes trips over it look "
+                 "certain; an sd of z above 1 means the unknown edges' sigma is too small.")
+    return "\n".join(lines) + "\n"
+
+
+def _levels_md(values: pd.DataFrame, requests: int) -> str:
+    """Our alpha 0 levels beside the paper's, in words."""
+    from dronerange.experiments.table import PAPER_TABLE
+
+    rows = values[(values["alpha"] == 0.0) & (values["belief"] == "paper")].set_index(
+        "strategy")
+    parts = []
+    for strategy in ("shortest-path", "frontier"):
+        if strategy not in rows.index:
+            continue
+        r, p = rows.loc[strategy], PAPER_TABLE[strategy][0.0]
+        parts.append(f"{label(strategy)}: acceptance {r['acceptance_rate']:.3f} (paper "
+                     f"{p[0]:.3f}), success {r['success_rate']:.3f} ({p[1]:.3f}), recall "
+                     f"{r['recall']:.3f} ({p[3]:.3f}), precision {r['precision']:.3f} "
+                     f"({p[4]:.3f})")
+    if not parts:
+        return ""
+    return (f"Levels at alpha 0 after {requests} requests — " + "; ".join(parts) + ". "
+            "Differences of level are expected: the paper's energy constants, shelter model, "
+            "prior noise and regression are not published in full, it evaluates at each "
+            "request's own configuration where we use a fixed panel, and (see Experiment 1) "
+            "our learned sets are close to the truth within a few hundred requests. Compare "
+            "trends, not levels.\n")
 
 
 def _relative(path: Path, start: Path) -> str:

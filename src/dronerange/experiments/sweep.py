@@ -525,7 +525,8 @@ def run_sweep(jobs: Sequence[Job], out: str | Path, *, executor: Executor | None
                        "failed": len(failures), "skipped": len(jobs) - len(pending),
                        "requests": sum(j.requests for j in pending),
                        "executor": executor.kind, "workers": executor.n_workers,
-                       "host": socket.gethostname(), "machine": machine()})
+                       "host": socket.gethostname(), "machine": machine(),
+                       "load_avg": round(os.getloadavg()[0], 2)})
     if failures:
         job, message = failures[0]
         raise SweepError(f"{len(failures)} of {len(pending)} jobs failed (first: {job.strategy}"
