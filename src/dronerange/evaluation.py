@@ -50,8 +50,7 @@ def learned_reachable(world: World, belief: Belief, config: Configuration, phi: 
                       ) -> np.ndarray:
     """The probabilistic reachable set ``D^t`` (alpha = 0) as a node mask."""
     lm, lv, em, ev = belief.trip_moments(config)
-    out = world.kernel.tree(lm, lv, outbound=True)
-    back = world.kernel.tree(em, ev, outbound=False)
+    out, back = world.kernel.trees([(lm, lv, True), (em, ev, False)])
     return probabilistic_reachable(out, back, world.budget_j, phi)
 
 

@@ -130,8 +130,9 @@ class TreeKernel:
         return memo
 
     def _remember(self, memo: _Memo) -> None:
-        memo.dist.setflags(write=False)
-        memo.pred.setflags(write=False)
+        if memo.dist.flags.writeable:
+            memo.dist.setflags(write=False)
+            memo.pred.setflags(write=False)
         cache = self._memo[memo.outbound]
         cache.insert(0, memo)
         del cache[self.MEMO_SIZE:]
@@ -176,7 +177,8 @@ class TreeKernel:
         # Row i's own block, shifted back to node ids 0..n-1 (-9999 stays).
         dists = dist.reshape(k, k, n)[blocks, blocks]
         pred = pred.reshape(k, k, n)[blocks, blocks]
-        preds32 = np.where(pred >= 0, pred - (blocks * n)[:, None], pred).astype(np.int32)
+        # Shift back; -9999 (no predecessor) minus an offset clips back to -9999.
+        preds32 = np.maximum(pred - (blocks * n).astype(np.int32)[:, None], np.int32(-9999))
         preds = preds32.astype(np.int64)
         for array in (dists, preds32, preds):
             array.setflags(write=False)
@@ -211,19 +213,40 @@ class TreeKernel:
     def tree(self, weights: FloatArray, variance: FloatArray | None = None, *,
              outbound: bool) -> Tree:
         """The tree of ``weights`` rooted at the base, with ``variance`` summed along it."""
-        memo = self._solve(weights, outbound)
-        if variance is None:
-            acc = np.zeros(self.graph.n_nodes)
-        elif memo.variance is not None and memo.variance[0] is variance:
-            acc = memo.variance[1]
-        else:
-            acc = self._path_sums(memo, np.asarray(variance, dtype=np.float64))
-            if (isinstance(variance, np.ndarray) and not variance.flags.writeable
-                    and not memo.dist.flags.writeable):
-                acc.setflags(write=False)
-                memo.variance = (variance, acc)
-        return Tree(outbound=outbound, dist=memo.dist, parent=memo.pred,
-                    parent_edge=self._parent_edge(memo), variance=acc)
+        return self.trees([(weights, variance, outbound)])[0]
+
+    def trees(self, jobs: Sequence[tuple[FloatArray, FloatArray | None, bool]]) -> list[Tree]:
+        """``[tree(weights, variance, outbound=outbound) for ...]``, solved together.
+
+        The Dijkstra runs go through :meth:`prefetch`; the variance sums of all
+        trees share one pointer-jumping loop.
+        """
+        if len(jobs) > 1:
+            self.prefetch([(weights, outbound) for weights, _, outbound in jobs])
+        memos = [self._solve(weights, outbound) for weights, _, outbound in jobs]
+        accs: list[FloatArray | None] = []
+        todo: list[tuple[_Memo, FloatArray]] = []
+        for memo, (_, variance, _) in zip(memos, jobs, strict=True):
+            if variance is None:
+                accs.append(np.zeros(self.graph.n_nodes))
+            elif memo.variance is not None and memo.variance[0] is variance:
+                accs.append(memo.variance[1])
+            else:
+                accs.append(None)
+                todo.append((memo, np.asarray(variance, dtype=np.float64)))
+        sums = iter(self._path_sums(todo))
+        out = []
+        for i, (memo, (_, variance, outbound)) in enumerate(zip(memos, jobs, strict=True)):
+            acc = accs[i]
+            if acc is None:
+                acc = next(sums)
+                if (isinstance(variance, np.ndarray) and not variance.flags.writeable
+                        and not memo.dist.flags.writeable):
+                    acc.setflags(write=False)
+                    memo.variance = (variance, acc)
+            out.append(Tree(outbound=outbound, dist=memo.dist, parent=memo.pred,
+                            parent_edge=self._parent_edge(memo), variance=acc))
+        return out
 
     def _parent_edge(self, memo: _Memo) -> IntArray:
         """The tree edge at each node (-1 at the root), found once per tree."""
@@ -238,31 +261,61 @@ class TreeKernel:
             memo.parent_edge = parent_edge
         return memo.parent_edge
 
-    def _ancestors(self, memo: _Memo) -> IntArray:
-        """Tree parents with a sentinel ``n`` (after the root and unreached nodes), length n+1."""
-        if memo.anc is None:
-            n = self.graph.n_nodes
-            anc = np.full(n + 1, n, dtype=np.intp)
-            np.copyto(anc[:n], memo.pred32, where=memo.pred32 >= 0)
-            memo.anc = anc
-        return memo.anc
+    def _stacked_parents(self, memos: Sequence[_Memo]) -> IntArray:
+        """The trees' parents side by side (tree i at ``i n``) and one sentinel at the end.
 
-    def _path_sums(self, memo: _Memo, variance: FloatArray) -> FloatArray:
-        """``variance`` summed along every tree path, by pointer jumping.
+        The root and unreached nodes point at the sentinel, which points at itself.
+        """
+        n = self.graph.n_nodes
+        end = len(memos) * n
+        anc = np.full(end + 1, end, dtype=np.intp)
+        for i, memo in enumerate(memos):
+            np.add(memo.pred32, i * n, out=anc[i * n:(i + 1) * n], where=memo.pred32 >= 0)
+        return anc
+
+    def _path_sums(self, items: Sequence[tuple[_Memo, FloatArray]]) -> list[FloatArray]:
+        """Each ``variance`` summed along every path of its tree, by pointer jumping.
 
         Each round doubles the stretch ``acc[v]`` covers (``v`` up to ``anc[v]``);
         nodes past the root point at a sentinel whose ``acc`` is 0, so a round is
-        four whole-array operations and there are ``log2(depth)`` rounds.
+        four whole-array operations, there are ``log2(depth)`` rounds, and several
+        trees side by side share them.
         """
+        if not items:
+            return []
         n = self.graph.n_nodes
-        parent_edge = self._parent_edge(memo)
-        acc = np.zeros(n + 1)
-        np.copyto(acc[:n], variance[parent_edge], where=parent_edge >= 0)
-        anc = self._ancestors(memo)
-        while np.minimum.reduce(anc) < n:
+        end = len(items) * n
+        acc = np.zeros(end + 1)
+        for i, (memo, variance) in enumerate(items):
+            parent_edge = self._parent_edge(memo)
+            np.copyto(acc[i * n:(i + 1) * n], variance[parent_edge], where=parent_edge >= 0)
+        anc = self._stacked_parents([memo for memo, _ in items])
+        while np.minimum.reduce(anc) < end:
             acc += acc[anc]
             anc = anc[anc]
-        return acc[:n]
+        return [acc[i * n:(i + 1) * n] for i in range(len(items))]
+
+    def _mark_ancestors(self, memos: Sequence[_Memo], targets: IntArray) -> list[np.ndarray]:
+        """For each tree: ``targets`` and all their tree ancestors, as a node mask."""
+        n = self.graph.n_nodes
+        end = len(memos) * n
+        mark = np.zeros(end + 1, dtype=bool)
+        for i in range(len(memos)):
+            mark[targets + i * n] = True
+        anc = self._stacked_parents(memos)
+        # Round j marks every 2^j-th ancestor of a marked node: all ancestors at the end.
+        while np.minimum.reduce(anc) < end:
+            mark[anc[mark]] = True
+            anc = anc[anc]
+        return [mark[i * n:(i + 1) * n] for i in range(len(memos))]
+
+    def _untied_tree(self, tight: np.ndarray, dist: FloatArray, outbound: bool
+                     ) -> _Memo | None:
+        """The memoised tree behind ``dist`` if its edges are exactly the ``tight`` ones."""
+        memo = next((m for m in self._memo[outbound] if m.dist is dist), None)
+        if memo is None or np.count_nonzero(tight) != np.count_nonzero(memo.pred32 >= 0):
+            return None
+        return memo
 
     def reach_tight(self, tight: np.ndarray, targets: IntArray, dist: FloatArray, *,
                     outbound: bool) -> np.ndarray:
@@ -273,18 +326,10 @@ class TreeKernel:
         still memoised, the answer is the targets and their tree ancestors, found
         by pointer jumping instead of one more Dijkstra.
         """
-        memo = next((m for m in self._memo[outbound] if m.dist is dist), None)
-        if memo is None or np.count_nonzero(tight) != np.count_nonzero(memo.pred32 >= 0):
+        memo = self._untied_tree(tight, dist, outbound)
+        if memo is None:
             return self.reach_within(tight, targets, forward=not outbound)
-        n = self.graph.n_nodes
-        mark = np.zeros(n + 1, dtype=bool)
-        mark[targets] = True
-        anc = self._ancestors(memo)
-        # Round j marks every 2^j-th ancestor of a marked node: all ancestors at the end.
-        while np.minimum.reduce(anc) < n:
-            mark[anc[mark]] = True
-            anc = anc[anc]
-        return mark[:n]
+        return self._mark_ancestors([memo], targets)[0]
 
     def reach_within(self, mask: np.ndarray, sources: IntArray, *, forward: bool
                      ) -> np.ndarray:
@@ -310,7 +355,6 @@ class _Memo:
     pred32: np.ndarray
     outbound: bool
     parent_edge: IntArray | None = None
-    anc: IntArray | None = None
     variance: tuple[FloatArray, FloatArray] | None = None
 
 
@@ -400,9 +444,14 @@ def optimal_edges(kernel: TreeKernel, loaded_j: FloatArray, empty_j: FloatArray,
     if not len(targets):
         return np.zeros(g.n_edges, dtype=bool)
     tight_out = _tight(out_dist[g.tail], loaded_j, out_dist[g.head], rtol)
-    leads = kernel.reach_tight(tight_out, targets, out_dist, outbound=True)
     tight_back = _tight(back_dist[g.head], empty_j, back_dist[g.tail], rtol)
-    comes = kernel.reach_tight(tight_back, targets, back_dist, outbound=False)
+    out_tree = kernel._untied_tree(tight_out, out_dist, True)
+    back_tree = kernel._untied_tree(tight_back, back_dist, False)
+    if out_tree is not None and back_tree is not None:
+        leads, comes = kernel._mark_ancestors([out_tree, back_tree], targets)
+    else:
+        leads = kernel.reach_tight(tight_out, targets, out_dist, outbound=True)
+        comes = kernel.reach_tight(tight_back, targets, back_dist, outbound=False)
     return (tight_out & leads[g.head]) | (tight_back & comes[g.tail])
 
 
