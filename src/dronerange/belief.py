@@ -111,6 +111,7 @@ class Belief(ABC):
         self._blend_key: tuple[int, float, float] | None = None
         self._blend = (np.zeros(e), np.ones(e))
         self._fold_cache: dict[object, FloatArray] = {}
+        self._shared_var: tuple[int, FloatArray] = (-1, np.zeros(e))
         # Per bucket: the measured edges and their mean energies (dropped on update).
         self._known: dict[int, tuple[IntArray, FloatArray]] = {}
 
@@ -201,27 +202,42 @@ class Belief(ABC):
     def moments(self, bucket: int) -> tuple[FloatArray, FloatArray]:
         """Mean and variance of every edge's energy in ``bucket`` (read-only arrays)."""
         cached = self._cache.get(bucket)
-        if cached is not None and cached[0] == self.version:
-            return cached[1], cached[2]
-        if self.regression_active:
-            mu, sigma = self._blended(bucket)
-            var = np.multiply(sigma, sigma, out=sigma)
-        else:
-            mu = self.prior_ratio[bucket] * self._prior_scale
-            var = self._prior_sigma * self._prior_sigma
-        known = self._known.get(bucket)
-        if known is None:
-            count = self.known_count[bucket]
-            idx = np.flatnonzero(count)
-            known = (idx, self.known_sum[bucket][idx] / count[idx])
-            self._known[bucket] = known
-        if len(known[0]):  # mu and var are this call's own arrays: overwrite in place
-            mu[known[0]] = known[1]
-            var[known[0]] = 0.0
+        if cached is None or cached[0] != self.version:
+            self._fill([bucket])
+            cached = self._cache[bucket]
+        return cached[1], cached[2]
+
+    def _fill(self, buckets: list[int]) -> None:
+        """Compute and cache the moments of several buckets together."""
+        mu, var = self._moments_rows(buckets)
+        for row, bucket in enumerate(buckets):
+            known = self._known.get(bucket)
+            if known is None:
+                count = self.known_count[bucket]
+                idx = np.flatnonzero(count)
+                known = (idx, self.known_sum[bucket][idx] / count[idx])
+                self._known[bucket] = known
+            if len(known[0]):  # mu and var are this call's own arrays: overwrite in place
+                mu[row, known[0]] = known[1]
+                var[row, known[0]] = 0.0
         np.maximum(mu, self._min_mu, out=mu)
         mu.setflags(write=False)
         var.setflags(write=False)
-        self._cache[bucket] = (self.version, mu, var)
+        for row, bucket in enumerate(buckets):
+            self._cache[bucket] = (self.version, mu[row], var[row])
+
+    def _moments_rows(self, buckets: list[int]) -> tuple[FloatArray, FloatArray]:
+        """Means and variances of ``buckets`` before the measured edges: fresh (k, E) arrays."""
+        if not self.regression_active:
+            mu = self.prior_ratio[buckets] * self._prior_scale
+            var = np.empty_like(mu)
+            var[:] = self._prior_sigma * self._prior_sigma
+            return mu, var
+        mu = np.empty((len(buckets), self.graph.n_edges))
+        var = np.empty_like(mu)
+        for row, bucket in enumerate(buckets):
+            mu[row], sigma = self._blended(bucket)
+            np.multiply(sigma, sigma, out=var[row])
         return mu, var
 
     def moments_for(self, config: Configuration) -> tuple[FloatArray, FloatArray]:
@@ -237,7 +253,12 @@ class Belief(ABC):
         if type(self).moments_for is not Belief.moments_for:
             return (*self.moments_for(config), *self.moments_for(config.empty()))
         bucket = bucket_of(config)
-        return (*self.moments(bucket), *self.moments(bucket % _BUCKETS_PER_PAYLOAD))
+        empty = bucket % _BUCKETS_PER_PAYLOAD
+        stale = [b for b in dict.fromkeys((bucket, empty))
+                 if (c := self._cache.get(b)) is None or c[0] != self.version]
+        if stale:
+            self._fill(stale)
+        return (*self.moments(bucket), *self.moments(empty))
 
     def _blended(self, bucket: int) -> tuple[FloatArray, FloatArray]:
         """``(1 - w) prior + w model`` for the mean and the sigma (fresh arrays)."""
@@ -319,6 +340,32 @@ class PaperBelief(Belief):
         sigma = np.multiply(wl, sigma_per_m)
         sigma += sigma_part
         return mu, sigma
+
+    def _moments_rows(self, buckets: list[int]) -> tuple[FloatArray, FloatArray]:
+        """The blend of :meth:`_blended` for buckets of one wind direction at once (a trip's
+        two legs): the sigma part is the same for every bucket and is cached per update."""
+        if not self.regression_active or len({_CENTRES[b][2] for b in buckets}) != 1:
+            return super()._moments_rows(buckets)
+        _, sigma_per_m = self._fit()
+        prior_part, sigma_part, wl, wl_cos = self._folded(_CENTRES[buckets[0]][2])
+        c = self._coef_list
+        a, b = [], []
+        for bucket in buckets:
+            load, s, _ = _CENTRES[bucket]
+            a.append(c[0] + load * c[1] + s * s * c[2] + load * s * s * c[3])
+            b.append(s * c[4] + load * s * c[5])
+        mu = self.prior_ratio[buckets]
+        mu *= prior_part
+        tmp = np.multiply(wl, np.array(a)[:, None])
+        mu += tmp
+        mu += np.multiply(wl_cos, np.array(b)[:, None], out=tmp)
+        if self._shared_var[0] != self.version:
+            sigma = np.multiply(wl, sigma_per_m)
+            sigma += sigma_part
+            self._shared_var = (self.version, np.multiply(sigma, sigma, out=sigma))
+        var = np.empty_like(mu)
+        var[:] = self._shared_var[1]
+        return mu, var
 
     def _folded(self, direction: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """``(1-w) k L``, ``(1-w) sigma0``, ``w L`` and ``w L cos d`` for this flight."""
