@@ -153,6 +153,13 @@ def table(
 def report(
     profile: ProfileOpt = "quick", maps: MapsOpt = None, maps_per_kind: PerKindOpt = None,
     seeds: SeedsOpt = None, eval_every: EvalOpt = None, panel_size: PanelOpt = None,
+    figure_requests: Annotated[int | None, typer.Option(
+        help="Requests per figure run (paper: 5000).")] = None,
+    table_requests: Annotated[int | None, typer.Option(
+        help="Requests per table run (paper: 2000).")] = None,
+    alphas: Annotated[str | None, typer.Option(
+        help="Comma-separated alphas for the table (default 0,0.1,...,0.5).")] = None,
+    phi: PhiOpt = None, beta: BetaOpt = None,
     belief: Annotated[str, typer.Option(
         "--belief", help="Beliefs to compare (the figure and the table).")
                       ] = "paper,residual",
@@ -173,8 +180,9 @@ def report(
     from dronerange.experiments.report import write_report
 
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
-                     eval_every=eval_every, panel_size=panel_size, beliefs=belief,
-                     table_beliefs=table_belief)
+                     figure_requests=figure_requests, table_requests=table_requests,
+                     alphas=alphas, phi=phi, beta=beta, eval_every=eval_every,
+                     panel_size=panel_size, beliefs=belief, table_beliefs=table_belief)
     folder = _out(out, profile)
     typer.echo(plan.describe(), err=True)
     figure_jobs = plan.figure_jobs()
