@@ -40,7 +40,13 @@ class CleaningReport:
 
 @dataclass(frozen=True, eq=False)
 class Graph:
-    """Directed, strongly connected flight graph; positions in metres (x east, y north)."""
+    """Directed, strongly connected flight graph; positions in metres (x east, y north).
+
+    ``crs`` names the projected frame of ``x``/``y`` (a pyproj string such as
+    ``"EPSG:32633"``, the local UTM zone, for maps read from OpenStreetMap), so they
+    convert back to longitude/latitude; None for generated maps, whose metres are
+    local to the map and have no place on Earth.
+    """
 
     x: FloatArray
     y: FloatArray
@@ -50,6 +56,7 @@ class Graph:
     base: int
     osm_id: IntArray | None = None
     report: CleaningReport = field(default_factory=CleaningReport)
+    crs: str | None = None
     heading_deg: FloatArray = field(init=False)
     mid_x: FloatArray = field(init=False)
     mid_y: FloatArray = field(init=False)
@@ -122,6 +129,7 @@ class Graph:
         min_length_m: float = 0.1,
         source: str = "graph",
         min_nodes: int = MIN_NODES,
+        crs: str | None = None,
     ) -> Graph:
         """Clean raw edges into a Graph.
 
@@ -130,7 +138,8 @@ class Graph:
         flights), keeps the largest strongly connected component, relabels nodes
         ``0..n-1`` and puts the base at the node nearest the centre of the area.
         Fewer than ``min_nodes`` remaining nodes is an error (tests lower it to
-        build hand-checked 4-node graphs).
+        build hand-checked 4-node graphs). ``crs`` is kept as given: the frame of
+        ``x``/``y`` (see :class:`Graph`).
         """
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
@@ -188,4 +197,5 @@ class Graph:
             base=base,
             osm_id=None if osm_id is None else np.asarray(osm_id, dtype=np.int64)[keep],
             report=report,
+            crs=crs,
         )

@@ -12,7 +12,8 @@ Pipeline (each step an option of the spec, defaults in brackets; docs/maps.md):
 1. **read** the ways of the requested ``network`` type [``drive``], using the
    same tag filters as osmnx's ``network_type`` (``drive``, ``drive_service``,
    ``walk``, ``bike``, ``all``, ``all_public``);
-2. **project** node positions to metres in the local UTM zone (pyproj);
+2. **project** node positions to metres in the local UTM zone (pyproj); the
+   zone's CRS becomes :attr:`dronerange.graph.Graph.crs`;
 3. **crop** a square of side ``crop`` metres [2000; ``city`` presets use the
    paper's side] around ``centre=LAT/LON`` [the data's centre]; skipped, with a
    note, when the extract already fits inside the square; ``crop=0`` disables it;
@@ -57,7 +58,8 @@ log = logging.getLogger(__name__)
 
 DATA_DIR_ENV = "DRONERANGE_DATA_DIR"
 CACHE_DIR_ENV = "DRONERANGE_CACHE_DIR"
-CACHE_FORMAT = "dronerange-osm-graph-1"
+CACHE_FORMAT = "dronerange-osm-graph-2"  # 2: stores the graph's crs
+PROJECTED_CRS_KEY = "dronerange_crs"  # networkx graph attribute: the CRS of px/py
 DOWNLOAD_TIMEOUT_S = 10
 DEFAULT_CROP_M = 2000.0
 DEFAULT_NETWORK = "drive"
@@ -468,6 +470,7 @@ def _crop(graph: nx.MultiDiGraph, path: Path, options: LoadOptions,
     for node, px, py in zip(ids, x, y, strict=True):
         graph.nodes[node]["px"] = float(px)
         graph.nodes[node]["py"] = float(py)
+    graph.graph[PROJECTED_CRS_KEY] = utm  # the frame of px/py, kept by subgraph and simplify
     if options.crop_m <= 0:
         return graph
     if options.centre is None:
@@ -523,8 +526,9 @@ def _to_graph(graph: nx.MultiDiGraph, path: Path, options: LoadOptions) -> Graph
         osm_id: np.ndarray | None = np.array([int(n) for n in ids], dtype=np.int64)
     except (TypeError, ValueError):
         osm_id = None
+    crs = graph.graph.get(PROJECTED_CRS_KEY)
     return Graph.from_edges(x, y, tail, head, length_m=length, osm_id=osm_id,
-                            source=str(path))
+                            source=str(path), crs=None if crs is None else str(crs))
 
 
 # --- cache -------------------------------------------------------------------------------------
@@ -570,6 +574,7 @@ def _save_cached(file: Path, graph: Graph, notes: list[str]) -> None:
             head=graph.head, length_m=graph.length_m, base=np.array(graph.base),
             osm_id=graph.osm_id if graph.osm_id is not None else np.zeros(0, np.int64),
             has_osm_id=np.array(graph.osm_id is not None),
+            crs=np.array(graph.crs or ""),
             report=np.array([report.self_loops, report.parallel_edges,
                              report.dropped_nodes, report.dropped_edges]),
             notes=np.array(notes, dtype=str),
@@ -588,6 +593,7 @@ def _load_cached(file: Path) -> tuple[Graph, list[str]] | None:
                 length_m=data["length_m"], base=int(data["base"]),
                 osm_id=data["osm_id"] if bool(data["has_osm_id"]) else None,
                 report=CleaningReport(loops, parallel, nodes, edges),
+                crs=str(data["crs"]) or None,
             )
             return graph, [str(n) for n in data["notes"]]
     except (OSError, ValueError, KeyError):

@@ -183,6 +183,10 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str) -> FastAPI:
     app.state.service = state
 
     base_layout = layout(state.world, Configuration(0.0, 0.0, 0.0))
+    lonlat = node_lonlat(state.graph)  # the graph is immutable: convert once
+    if lonlat is not None:
+        for node, lon, lat in zip(base_layout["nodes"], *lonlat, strict=True):
+            node["lon"], node["lat"] = lon, lat
     map_doc: dict[str, Any] = {
         "map": state.world.spec, "fingerprint": state.world.fingerprint,
         "graph_sha256": graph_digest(state.graph),
@@ -269,9 +273,8 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str) -> FastAPI:
         """Success probability per node, the reachable set ``D^t`` and its frontier."""
         config = Configuration(payload_kg, wind_speed, wind_direction_deg)
         doc = state.coverage(config, phi)
-        geo = geojson(state, doc)
-        if geo is not None:
-            doc["geojson"] = geo
+        if lonlat is not None:
+            doc["geojson"] = coverage_geojson(lonlat, doc)
         return doc
 
     @app.get("/stats")
@@ -293,7 +296,8 @@ def node_lonlat(graph: Any) -> tuple[list[float], list[float]] | None:
     """WGS84 longitude and latitude of every node, when the graph knows them.
 
     A graph may carry ``lon``/``lat`` arrays, or a ``crs`` (any pyproj CRS string) for
-    its ``x``/``y``; the built-in random and grid maps have neither.
+    its ``x``/``y``, as ``osm:`` and ``city:`` maps do (:attr:`dronerange.graph.Graph.crs`);
+    the built-in random and grid maps have neither.
     """
     lon, lat = getattr(graph, "lon", None), getattr(graph, "lat", None)
     if lon is not None and lat is not None:
@@ -312,8 +316,12 @@ def node_lonlat(graph: Any) -> tuple[list[float], list[float]] | None:
 def geojson(state: ServiceState, doc: dict[str, Any]) -> dict[str, Any] | None:
     """Coverage as a GeoJSON FeatureCollection of node points, when there are coordinates."""
     coords = node_lonlat(state.graph)
-    if coords is None:
-        return None
+    return None if coords is None else coverage_geojson(coords, doc)
+
+
+def coverage_geojson(coords: tuple[list[float], list[float]], doc: dict[str, Any]
+                     ) -> dict[str, Any]:
+    """A FeatureCollection of node points (``[lon, lat]``) with the coverage's properties."""
     lon, lat = coords
     reach = set(doc["reachable"])
     front = set(doc["frontier"])
