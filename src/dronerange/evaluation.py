@@ -55,15 +55,22 @@ def learned_reachable(world: World, belief: Belief, config: Configuration, phi: 
 
 
 def metrics_at(world: World, belief: Belief, config: Configuration, phi: float, *,
-               energies: tuple[FloatArray, FloatArray] | None = None) -> Metrics:
+               energies: tuple[FloatArray, FloatArray] | None = None,
+               plan_next: Configuration | None = None) -> Metrics:
     """``score(truth_at(...), learned_reachable(...), belief.flown)`` at one configuration.
 
     The four trees (belief and truth, both legs) go to the kernel together, so
     small graphs pay scipy's fixed cost per call once instead of four times.
+    ``plan_next`` adds the mean trees a planner will ask for at that
+    configuration under this same belief (the next request's), to the same call.
     """
     loaded, empty = true_energies(world, config) if energies is None else energies
     lm, _, em, _ = belief.trip_moments(config)
-    world.kernel.prefetch([(lm, True), (em, False), (loaded, True), (empty, False)])
+    jobs = [(lm, True), (em, False), (loaded, True), (empty, False)]
+    if plan_next is not None:
+        nm, _, nem, _ = belief.trip_moments(plan_next)
+        jobs += [(nm, True), (nem, False)]
+    world.kernel.prefetch(jobs)
     return score(truth_at(world, config, energies=(loaded, empty)),
                  learned_reachable(world, belief, config, phi), belief.flown)
 

@@ -60,7 +60,7 @@ class TreeKernel:
     costs no second Dijkstra.
     """
 
-    MEMO_SIZE = 4  # trees kept per direction
+    MEMO_SIZE = 8  # trees kept per direction
     # prefetch() solves trees in one scipy call while blocks x nodes stays below
     # this: it saves scipy's fixed cost per call (~25 us) on small graphs, and stops
     # paying once the per-source O(blocks x nodes) initialisation outweighs it

@@ -168,6 +168,7 @@ def simulate(world: World, settings: SimulationSettings, *,
     requests = draw_requests(world, streams.requests, settings.requests)
     belief = make_belief(settings.belief, world.graph, streams.prior)
     truth = RequestTruth(world)
+    plan_ahead = strategy.plans_on_mean_trees
     ctx = PlanningContext(world.graph, world.kernel, belief, world.budget_j, settings.params,
                           truth=truth if strategy.needs_truth else None)
     panel = random_configurations(streams.panel, settings.panel_size)
@@ -202,7 +203,9 @@ def simulate(world: World, settings: SimulationSettings, *,
         last_request = i == len(requests) - 1
         if settings.eval_every == 0:
             metrics = metrics_at(world, belief, req.config, settings.phi,
-                                 energies=truth.pair(req.config))
+                                 energies=truth.pair(req.config),
+                                 plan_next=None if last_request or not plan_ahead
+                                 else requests[i + 1].config)
         elif (i + 1) % settings.eval_every == 0 or last_request:
             if not panel_truth:
                 panel_truth = [truth_at(world, c) for c in panel]

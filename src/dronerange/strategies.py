@@ -128,6 +128,9 @@ class Strategy(ABC):
 
     name: ClassVar[str]
     needs_truth: ClassVar[bool] = False
+    # Plans on ctx.mean_trees(config): the simulator may then solve the next
+    # request's trees together with the evaluation's (same belief, one scipy call).
+    plans_on_mean_trees: ClassVar[bool] = False
 
     @abstractmethod
     def decide(self, request: Request, ctx: PlanningContext, rng: np.random.Generator
@@ -155,6 +158,7 @@ class ShortestPath(Strategy):
     """Fly the mean-shortest trip iff its success probability reaches phi."""
 
     name = "shortest-path"
+    plans_on_mean_trees = True
 
     def decide(self, request: Request, ctx: PlanningContext, rng: np.random.Generator
                ) -> Decision:
@@ -167,6 +171,7 @@ class Frontier(Strategy):
     """Algorithm 1 of the paper: the shortest trip, or a frontier expansion."""
 
     name = "frontier"
+    plans_on_mean_trees = True
 
     def decide(self, request: Request, ctx: PlanningContext, rng: np.random.Generator
                ) -> Decision:
