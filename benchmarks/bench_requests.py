@@ -12,9 +12,11 @@ on that graph. One request needs
 * edge coverage: 2 multi-source reachability calls over the tight edges.
 
 The floor counts all 8 calls (``floor8``); ``floor6`` leaves out the two
-reachability calls. ``calls/req`` is what the run actually made (counted in a
-separate short run): below 8 when a rejected request's evaluation reuses the
-planning trees (the belief did not change).
+reachability calls. ``calls`` is the number of scipy calls a request actually
+made (counted in a separate short run): the kernel memoises trees of an
+unchanged belief, finds tight-edge reachability from the trees when there are
+no ties, and on small graphs solves several trees in one call (block-diagonal
+graph), so it is below 8; the floor still counts one full tree per tree needed.
 
 Peak memory is measured with tracemalloc in a separate shorter run (it slows
 Python down) and printed per edge, to show it grows linearly with |E|.
@@ -62,18 +64,19 @@ def pin_one_core() -> str:
     return "not pinned (no sched_setaffinity)"
 
 
-def tree_time_s(world: World, samples: int) -> float:
-    """Median seconds of one scipy Dijkstra tree from the base, fresh weights each call."""
+def tree_times_s(world: World, samples: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU seconds of single scipy Dijkstra trees from the base (fresh weights)."""
     g = world.graph
     matrix = g.csr()
     rng = np.random.default_rng(0)
-    times = []
+    walls, cpus = [], []
     for _ in range(samples):
         matrix.data[:] = rng.uniform(0.5, 1.5, g.n_edges) * g.length_m
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         dijkstra(matrix, directed=True, indices=g.base, return_predecessors=True)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return walls, cpus
 
 
 @contextlib.contextmanager
@@ -93,12 +96,12 @@ def counting_dijkstra() -> Iterator[list[int]]:
         planning.dijkstra = real  # type: ignore[assignment]
 
 
-def run(world: World, requests: int, seed: int) -> tuple[float, dict[str, float]]:
+def run(world: World, requests: int, seed: int) -> tuple[float, float, dict[str, float]]:
+    """Wall and CPU seconds of one whole run (set-up included) and its timings."""
     settings = SimulationSettings(strategy="frontier", requests=requests, seed=seed)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = simulate(world, settings)
-    wall = time.perf_counter() - t0
-    return wall, result.timings_s
+    return time.perf_counter() - t0, time.process_time() - c0, result.timings_s
 
 
 def peak_memory_mib(world: World, requests: int) -> float:
@@ -117,57 +120,71 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="runs per map (median)")
     parser.add_argument("--quick", action="store_true", help="few requests, one repeat")
     parser.add_argument("--maps", nargs="*", default=list(MAPS), help="map specs")
+    parser.add_argument("--pin", action="store_true",
+                        help="pin the process to one CPU (it is single-threaded either way)")
     parser.add_argument("--long", type=int, default=5000,
                         help="requests of the long run on random:n=200 (0 skips it)")
     args = parser.parse_args(argv)
     repeats = 1 if args.quick else args.repeats
-    pinned = pin_one_core()
+    pinned = pin_one_core() if args.pin else "single-threaded (BLAS/OpenMP threads = 1)"
     print(f"# bench_requests: frontier, paper belief, eval after every request; {pinned}")
     print(f"# numpy {np.__version__}, python {sys.version.split()[0]}, repeats {repeats}")
 
-    header = (f"{'map':<26}{'nodes':>6}{'edges':>7}{'req':>6}{'ms/req':>8}{'plan':>7}"
-              f"{'fly':>7}{'upd':>7}{'eval':>7}{'tree_us':>8}{'floor8':>7}{'ratio8':>7}"
-              f"{'ratio6':>7}{'calls/req':>10}{'peakMiB':>8}{'B/edge':>7}")
+    header = (f"{'map':<24}{'nodes':>6}{'edges':>7}{'req':>5}{'ms/req':>8}{'plan':>7}"
+              f"{'fly':>6}{'upd':>6}{'eval':>7}{'tree_us':>8}{'floor8':>7}{'ratio8':>7}"
+              f"{'ratio6':>7}{'cpu8':>6}{'calls':>6}{'peakMiB':>8}{'B/edge':>7}")
     rows = []
     for spec in args.maps:
         world = load_world(spec)
         g = world.graph
         big = g.n_edges > 10_000
         requests = (50 if big else 200) if args.quick else (300 if big else 1000)
-        t_tree = tree_time_s(world, 30 if big else 300)
         run(world, 20, seed=1000)  # warm caches (imports, kernel buffers)
-        walls, parts = [], []
+        walls, cpus, parts, tree_wall, tree_cpu = [], [], [], [], []
         for rep in range(repeats):
-            wall, timings = run(world, requests, seed=rep)
+            # Floor samples between the runs, so both see the same machine load.
+            tw, tc = tree_times_s(world, 20 if big else 200)
+            tree_wall += tw
+            tree_cpu += tc
+            wall, cpu, timings = run(world, requests, seed=rep)
             walls.append(wall / requests)
+            cpus.append(cpu / requests)
             parts.append({key: value / requests for key, value in timings.items()})
         with counting_dijkstra() as calls:
             run(world, min(requests, 200), seed=0)
-        per_req = statistics.median(walls)
+        per_req, per_req_cpu = statistics.median(walls), statistics.median(cpus)
+        t_tree, t_tree_cpu = statistics.median(tree_wall), statistics.median(tree_cpu)
         part = {key: statistics.median(p[key] for p in parts) for key in parts[0]}
         floor8 = (TREES_PER_REQUEST + REACH_PER_REQUEST) * t_tree
         floor6 = TREES_PER_REQUEST * t_tree
+        cpu8 = per_req_cpu / ((TREES_PER_REQUEST + REACH_PER_REQUEST) * t_tree_cpu)
         peak = peak_memory_mib(world, min(requests, 100))
         rows.append((spec, g.n_nodes, g.n_edges, requests, per_req * 1e3, part["plan"] * 1e3,
                      part["fly"] * 1e3, part["update"] * 1e3, part["evaluate"] * 1e3,
-                     t_tree * 1e6, floor8 * 1e3, per_req / floor8, per_req / floor6,
+                     t_tree * 1e6, floor8 * 1e3, per_req / floor8, per_req / floor6, cpu8,
                      calls[0] / min(requests, 200), peak, peak * 2**20 / g.n_edges))
     print()
     print(header)
     for r in rows:
-        print(f"{r[0]:<26}{r[1]:>6}{r[2]:>7}{r[3]:>6}{r[4]:>8.3f}{r[5]:>7.3f}{r[6]:>7.3f}"
-              f"{r[7]:>7.3f}{r[8]:>7.3f}{r[9]:>8.1f}{r[10]:>7.3f}{r[11]:>7.2f}{r[12]:>7.2f}"
-              f"{r[13]:>10.2f}{r[14]:>8.1f}{r[15]:>7.0f}")
-    print("# ms/req: wall time per request (median of repeats); plan/fly/upd/eval: its parts;")
-    print("# tree_us: one scipy Dijkstra tree; floor8 = 8 calls x tree (6 trees + 2 "
-          "reachability); ratio8/6 = ms/req over floor8/floor6")
+        print(f"{r[0]:<24}{r[1]:>6}{r[2]:>7}{r[3]:>5}{r[4]:>8.3f}{r[5]:>7.3f}{r[6]:>6.3f}"
+              f"{r[7]:>6.3f}{r[8]:>7.3f}{r[9]:>8.1f}{r[10]:>7.3f}{r[11]:>7.2f}{r[12]:>7.2f}"
+              f"{r[13]:>6.2f}{r[14]:>6.2f}{r[15]:>8.1f}{r[16]:>7.0f}")
+    print("# ms/req: wall time per request, whole run incl. set-up (median of repeats);")
+    print("#   plan/fly/upd/eval: the simulator's own split (ms/req, excludes set-up);")
+    print("# tree_us: one scipy Dijkstra tree (median, sampled between the runs);")
+    print("# floor8 = 8 calls x tree (6 trees + 2 reachability), ms; ratio8/ratio6 = ms/req")
+    print("#   over floor8/floor6; cpu8: the same as ratio8 in CPU time (robust to other")
+    print("#   load on the machine); calls: scipy Dijkstra calls made per request;")
+    print("# peakMiB: tracemalloc peak of a run beyond the loaded world; B/edge: per edge.")
 
     if args.long:
         long_n = 1000 if args.quick else args.long
         world = load_world("random:n=200")
-        walls = [run(world, long_n, seed=rep)[0] for rep in range(1 if args.quick else 3)]
-        print(f"\n{long_n} requests on random:n=200, one core: {statistics.median(walls):.2f} s "
-              f"(median of {len(walls)}; {statistics.median(walls) / long_n * 1e3:.3f} ms/req)")
+        runs = [run(world, long_n, seed=rep) for rep in range(1 if args.quick else 3)]
+        wall = statistics.median(r[0] for r in runs)
+        cpu = statistics.median(r[1] for r in runs)
+        print(f"\n{long_n} requests on random:n=200, one core: {wall:.2f} s wall, {cpu:.2f} s "
+              f"CPU (median of {len(runs)}; {wall / long_n * 1e3:.3f} ms/req)")
     return 0
 
 
