@@ -54,7 +54,7 @@ def mean_ci(values: Sequence[float] | np.ndarray | pd.Series,
         return Interval(mean, float("nan"), 1)
     sem = float(x.std(ddof=1)) / np.sqrt(n)
     t = float(stats.t.ppf(0.5 + confidence / 2, df=n - 1))
-    return Interval(mean, t * sem, n)
+    return Interval(mean, float(t * sem), n)
 
 
 def with_rates(points: pd.DataFrame) -> pd.DataFrame:

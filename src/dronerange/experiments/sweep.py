@@ -457,6 +457,11 @@ class Progress:
 
 
 def format_seconds(seconds: float) -> str:
+    """``'1h02m03s'``, ``'4m05s'``, or ``'?'`` for an unknown time.
+
+    >>> format_seconds(3723), format_seconds(245.4), format_seconds(float("nan"))
+    ('1h02m03s', '4m05s', '?')
+    """
     if not np.isfinite(seconds):
         return "?"
     seconds = round(seconds)
