@@ -115,6 +115,59 @@ def peak_memory_mib(world: World, requests: int) -> float:
     return (peak - base) / 2**20
 
 
+def check_fast_paths() -> None:
+    """Assert that the kernel's shortcuts give what the plain paths give (a smoke check).
+
+    Batched trees equal trees solved one by one; tight-edge reachability from the
+    trees equals the multi-source Dijkstra; the probability mask equals
+    ``success_probability >= phi``; the paper belief's folded blend equals the
+    base formula to rounding.
+    """
+    from dronerange.belief import Belief
+    from dronerange.configuration import random_configurations
+    from dronerange.evaluation import true_energies, truth_at
+
+    rng = np.random.default_rng(7)
+    for spec in ("random:n=200", "grid:n=15", "grid:n=6,seed=3"):
+        world = load_world(spec)
+        kernel = world.kernel
+        result = simulate(world, SimulationSettings(requests=200, seed=5))
+        belief = result.belief
+        for config in random_configurations(rng, 20):
+            loaded, empty = true_energies(world, config)
+            lm, lv, em, ev = belief.trip_moments(config)
+            jobs = [(lm.copy(), True), (em.copy(), False), (loaded.copy(), True),
+                    (empty.copy(), False)]
+            for weights, _ in jobs:
+                weights.setflags(write=False)
+            kernel.prefetch(jobs)  # batched on these small graphs
+            for weights, outbound in jobs:
+                d0, p0 = kernel.distances(weights.copy(), outbound=outbound)  # not memoised
+                d1, p1 = kernel.distances(weights, outbound=outbound)
+                assert np.array_equal(d0, d1) and np.array_equal(p0, p1), spec
+            t0 = kernel.tree(lm.copy(), lv.copy(), outbound=True)
+            t1 = kernel.trees([(lm, lv, True), (em, ev, False)])[0]
+            assert np.array_equal(t0.variance, t1.variance)
+            assert np.array_equal(t0.parent_edge, t1.parent_edge)
+            slow = truth_at(world, config, energies=(loaded.copy(), empty.copy()))
+            loaded.setflags(write=False)
+            empty.setflags(write=False)
+            fast = truth_at(world, config, energies=(loaded, empty))
+            assert np.array_equal(slow.optimal_edges, fast.optimal_edges), spec
+            assert np.array_equal(slow.reachable, fast.reachable), spec
+        for bucket in range(0, 100, 7):
+            folded = belief._blended(bucket)
+            base = Belief._blended(belief, bucket)
+            for a, b in zip(folded, base, strict=True):
+                assert np.allclose(a, b, rtol=1e-12, atol=0), bucket
+    mean = rng.uniform(0, 2e4, 5000)
+    var = rng.choice([0.0, 1e2, 1e6], 5000) * rng.uniform(0, 1, 5000)
+    for phi in (0.05, 0.5, 0.95, 0.999):
+        slow_mask = planning.success_probability(mean, var, 1e4) >= phi
+        assert np.array_equal(slow_mask, planning._probability_at_least(mean, var, 1e4, phi))
+    print("fast paths agree with the plain paths")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs per map (median)")
@@ -124,7 +177,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="pin the process to one CPU (it is single-threaded either way)")
     parser.add_argument("--long", type=int, default=5000,
                         help="requests of the long run on random:n=200 (0 skips it)")
+    parser.add_argument("--check", action="store_true",
+                        help="only check the kernel's shortcuts against the plain paths")
     args = parser.parse_args(argv)
+    if args.check:
+        check_fast_paths()
+        return 0
     repeats = 1 if args.quick else args.repeats
     pinned = pin_one_core() if args.pin else "single-threaded (BLAS/OpenMP threads = 1)"
     print(f"# bench_requests: frontier, paper belief, eval after every request; {pinned}")
