@@ -82,7 +82,6 @@ class TreeKernel:
         self._keys = graph.tail * n + graph.head
         self._memo: dict[bool, list[_Memo]] = {True: [], False: []}
         self._batches: dict[tuple[bool, ...], csr_matrix] = {}
-        self._batch_ends: dict[tuple[bool, ...], tuple[IntArray, IntArray]] = {}
 
     def _edge_of(self, tails: IntArray, heads: IntArray) -> IntArray:
         return np.searchsorted(self._keys, tails * self.graph.n_nodes + heads)
@@ -181,16 +180,10 @@ class TreeKernel:
         # Shift back; -9999 (no predecessor) minus an offset clips back to -9999.
         preds32 = np.maximum(pred - (blocks * n).astype(np.int32)[:, None], np.int32(-9999))
         preds = preds32.astype(np.int64)
-        # Parent edges of all k trees at once (as _parent_edge does for one).
-        ends, starts = self._batch_ends[tuple(outbound for _, outbound in chunk)]
-        tree_of, edge = np.nonzero(np.take_along_axis(preds32, ends, axis=1) == starts)
-        parent_edges = np.full((k, n), -1, dtype=np.int64)
-        parent_edges[tree_of, ends[tree_of, edge]] = edge
-        for array in (dists, preds32, preds, parent_edges):
+        for array in (dists, preds32, preds):
             array.setflags(write=False)
         for i, (weights, outbound) in enumerate(chunk):
-            self._remember(_Memo(weights, dists[i], preds[i], preds32[i], outbound,
-                                 parent_edges[i]))
+            self._remember(_Memo(weights, dists[i], preds[i], preds32[i], outbound))
 
     def _batch_matrix(self, pattern: tuple[bool, ...]) -> csr_matrix:
         """Block-diagonal CSR matrix: block i is the graph (True) or its reverse (False)."""
@@ -205,10 +198,6 @@ class TreeKernel:
             matrix = csr_matrix((np.zeros(len(pattern) * e), indices.astype(np.int32),
                                  indptr.astype(np.int32)), shape=(size, size))
             self._batches[pattern] = matrix
-            g = self.graph
-            self._batch_ends[pattern] = (
-                np.stack([g.head if outbound else g.tail for outbound in pattern]),
-                np.stack([g.tail if outbound else g.head for outbound in pattern]))
         return matrix
 
     def distances(self, weights: FloatArray, *, outbound: bool, source: int | None = None
