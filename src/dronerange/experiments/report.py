@@ -64,32 +64,45 @@ def _fmt_diff(mean: float, half: float) -> str:
     return f"{mean:+.3f} ± {half:.3f}"
 
 
-def figure_checks(final: pd.DataFrame, belief: str, requests: int) -> list[Check]:
-    """Frontier vs ShortestPath (and Optimal) at the end of the figure's runs."""
+def figure_checks(final: pd.DataFrame, belief: str, requests: int,
+                  earlier: pd.DataFrame | None = None, earlier_requests: int | None = None
+                  ) -> list[Check]:
+    """Frontier vs ShortestPath (and Optimal) at the end of the figure's runs.
+
+    The verdict is taken at the end (``final``, after ``requests``); ``earlier`` (the
+    points after ``earlier_requests``) only adds evidence from mid-run.
+    """
     checks: list[Check] = []
     strategies = set(final["strategy"])
     if not {"frontier", "shortest-path"} <= strategies:
         return checks
     fr = {"strategy": "frontier", "belief": belief}
     sp = {"strategy": "shortest-path", "belief": belief}
+
+    def evidence(metric: str, a: dict[str, str], b: dict[str, str]) -> tuple[float, float, str]:
+        m, h, n = _paired(final, metric, a, b)
+        text = f"after {requests} requests {_fmt_diff(m, h)}"
+        if earlier is not None and earlier_requests is not None and len(earlier):
+            m2, h2, _ = _paired(earlier, metric, a, b)
+            text += f"; after {earlier_requests}: {_fmt_diff(m2, h2)}"
+        return m, h, text + f" ({n} paired runs)"
+
     for metric in ("precision", "edge_coverage"):
-        m, h, n = _paired(final, metric, fr, sp)
+        m, h, text = evidence(metric, fr, sp)
         name = metric.replace("_", " ")
         holds = bool(m - (0 if np.isnan(h) else h) > 0)
         checks.append(Check(f"frontier-{metric}", f"Frontier's {name} is above ShortestPath's",
-                            holds, f"Frontier - ShortestPath after {requests} requests: "
-                                   f"{_fmt_diff(m, h)} over {n} paired runs"))
-    m, h, n = _paired(final, "recall", fr, sp)
+                            holds, f"Frontier - ShortestPath {text}"))
+    m, h, text = evidence("recall", fr, sp)
     checks.append(Check("frontier-recall", "Frontier's recall is about ShortestPath's",
                         bool(abs(m) <= SIMILAR),
-                        f"Frontier - ShortestPath recall: {_fmt_diff(m, h)} over {n} runs "
-                        f"(similar means |difference| <= {SIMILAR})"))
+                        f"Frontier - ShortestPath {text}; similar: the means differ by at "
+                        f"most {SIMILAR}"))
     if "optimal" in strategies:
-        m, h, n = _paired(final, "edge_coverage", {"strategy": "optimal", "belief": belief}, fr)
+        m, h, text = evidence("edge_coverage", {"strategy": "optimal", "belief": belief}, fr)
         checks.append(Check("frontier-optimal", "Frontier's edge coverage is close to "
                             "Optimal's", bool(abs(m) <= 0.05),
-                            f"Optimal - Frontier edge coverage: {_fmt_diff(m, h)} over {n} runs"
-                            " (close means <= 0.05)"))
+                            f"Optimal - Frontier {text}; close: at most 0.05"))
     return checks
 
 
@@ -203,7 +216,8 @@ REASONS = {
         "precision loses comes from over-confidence (see *Belief diagnostic*): a measured edge "
         "becomes *known* in its bucket with sigma 0, although a bucket spans ±36° of wind "
         "direction, ±1.25 m/s of wind speed and ±1/6 kg of payload, so its measured mean "
-        "misses the energy at other configurations of the bucket by about 10%, and the "
+        "misses the energy at other configurations of the bucket by about {known_err} (sd), "
+        "and the "
         "blended sigma of unknown edges is smaller than their errors. The more a strategy "
         "flies, the more such edges its learned set relies on: Optimal, which flies the most "
         "trips to the boundary, has the lowest precision, and precision falls slightly with "
@@ -249,12 +263,15 @@ REASONS = {
 
 RESIDUAL_SMALL = (
     "So `residual` changes little here (a significant difference can be tiny: the runs are "
-    "paired), likely because (1) it only moves the mean of *unknown* "
-    "edges near measured ones: a measured edge in a bucket is known (sigma 0) under both "
-    "beliefs, and edge coverage passes 0.9 within a thousand requests; (2) it keeps the "
-    "regression's sigma, so the acceptance test and the learned set stay as cautious; and "
-    "(3) its residual pools every configuration of an edge, while shelter scales only the "
-    "wind term, so a street's residual is right on average but not per bucket.")
+    "paired). Likely reasons: (1) the error that dominates is not local shelter: a belief "
+    "is read at its bucket's centre, and a bucket spans ±36° of wind direction, ±1.25 m/s "
+    "and ±1/6 kg, so even measured (known) edges miss by about {known_err} (sd; *Belief "
+    "diagnostic*), which no spatial correction removes; (2) its residual pools every "
+    "configuration of an edge, while shelter scales only the wind term, so a street's "
+    "residual is right on average but not per bucket — unknown edges' errors are "
+    "{unknown_err_paper} (sd) under `paper` and {unknown_err_residual} under `residual`; "
+    "(3) it keeps the regression's sigma, so the acceptance test and the learned set stay "
+    "as cautious.")
 RESIDUAL_LARGE = (
     "Where it helps, the local residual corrects `W` on sheltered streets the global "
     "regression cannot explain, before those edges are flown; where it hurts, its "
@@ -266,7 +283,7 @@ def _reason(check: Check) -> str:
     return REASONS.get(check.key, "")
 
 
-def _checks_md(checks: Sequence[Check]) -> str:
+def _checks_md(checks: Sequence[Check], context: Mapping[str, str]) -> str:
     lines = ["| claim (paper) | here | evidence |", "|---|---|---|"]
     for c in checks:
         lines.append(f"| {c.claim} | {'holds' if c.holds else '**does not hold**'} | "
@@ -274,7 +291,7 @@ def _checks_md(checks: Sequence[Check]) -> str:
     by_reason: dict[str, list[str]] = {}
     for c in checks:
         if not c.holds and _reason(c):
-            by_reason.setdefault(_reason(c), []).append(c.claim)
+            by_reason.setdefault(_reason(c).format(**context), []).append(c.claim)
     if by_reason:
         lines.append("")
         lines.append("Likely reasons where a claim does not hold:")
@@ -323,7 +340,19 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
     final = fig_points[fig_points["requests_done"] == plan.figure_requests]
     at_table = with_rates(table_points[table_points["requests_done"] == plan.table_requests])
 
-    fig_checks = {b: figure_checks(final, b, plan.figure_requests) for b in plan.beliefs}
+    diagnostics = {b: belief_diagnostic(plan.maps[0], plan.seeds[0], plan.table_requests, b,
+                                        plan.phi) for b in plan.beliefs}
+    diagnostic_text = _diagnostic_md(plan, diagnostics)
+    first = diagnostics[plan.beliefs[0]]
+    context = {"known_err": f"{first['known_rel_sd']:.0%}",
+               **{f"unknown_err_{b}": f"{d['unknown_rel_sd']:.0%}"
+                  for b, d in diagnostics.items()}}
+    context.setdefault("unknown_err_paper", "?")
+    context.setdefault("unknown_err_residual", "?")
+    mid = plan.table_requests if plan.table_requests < plan.figure_requests else None
+    earlier = fig_points[fig_points["requests_done"] == mid] if mid else None
+    fig_checks = {b: figure_checks(final, b, plan.figure_requests, earlier, mid)
+                  for b in plan.beliefs}
     tab_checks = {b: table_checks(values, at_table, b)
                   for b in (plan.table_beliefs or plan.beliefs)}
 
@@ -400,7 +429,7 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
     for belief, checks in fig_checks.items():
         if checks:
             out.append(f"Paper's claims, `{belief}` belief:\n")
-            out.append(_checks_md(checks) + "\n")
+            out.append(_checks_md(checks, context) + "\n")
 
     out.append("## Experiment 2: the virtual budget increase alpha (the paper's Table I)\n")
     out.append(markdown_table(values, requests=plan.table_requests))
@@ -408,7 +437,7 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
     for belief, checks in tab_checks.items():
         if checks:
             out.append(f"Paper's claims, `{belief}` belief:\n")
-            out.append(_checks_md(checks) + "\n")
+            out.append(_checks_md(checks, context) + "\n")
 
     fig_at_table = with_rates(fig_points[fig_points["requests_done"] == plan.table_requests])
     lines, significant, total, largest = residual_changes(final, fig_at_table,
@@ -423,9 +452,10 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path,
         out.append("")
         out.append(f"{significant} of {total} differences are significant at 95% (bold); the "
                    f"largest is {largest:.3f} in size. "
-                   + (RESIDUAL_SMALL if largest < 0.01 else RESIDUAL_LARGE) + "\n")
+                   + (RESIDUAL_SMALL if largest < 0.01 else RESIDUAL_LARGE).format(**context)
+                   + "\n")
     out.append("## Belief diagnostic\n")
-    out.append(_diagnostic_md(plan))
+    out.append(diagnostic_text)
     out.append("## Files\n")
     out.append(f"* Raw tidy results: `{Path(folder)}/figure_points.parquet`, "
                f"`{Path(folder)}/table_points.parquet` (one row per run x evaluated request; "
@@ -479,7 +509,7 @@ def belief_diagnostic(spec: str, seed: int, requests: int, belief: str, phi: flo
             "false_positive_share": false_pos / max(learned, 1)}
 
 
-def _diagnostic_md(plan: Plan) -> str:
+def _diagnostic_md(plan: Plan, diagnostics: Mapping[str, dict[str, float]]) -> str:
     spec, seed = plan.maps[0], plan.seeds[0]
     lines = [f"After {plan.table_requests} ShortestPath requests on `{spec}` (seed {seed}), "
              "on 30 random configurations (computed by the report command):\n",
@@ -487,8 +517,7 @@ def _diagnostic_md(plan: Plan) -> str:
              "| unknown edges: sd of (mean - truth) / truth | unknown edges: sd of "
              "(mean - truth) / sigma (1 if calibrated) | false positives in the learned set |",
              "|---|---:|---:|---:|---:|---:|"]
-    for belief in plan.beliefs:
-        d = belief_diagnostic(spec, seed, plan.table_requests, belief, plan.phi)
+    for belief, d in diagnostics.items():
         lines.append(f"| {belief} | {d['known_share']:.1%} | {d['known_rel_sd']:.3f} | "
                      f"{d['unknown_rel_sd']:.3f} | {d['unknown_z_sd']:.2f} | "
                      f"{d['false_positive_share']:.1%} |")
