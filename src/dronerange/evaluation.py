@@ -88,11 +88,12 @@ def frontier_set(world: World, learned: np.ndarray) -> np.ndarray:
 
 def score(truth: Truth, learned: np.ndarray, flown: np.ndarray) -> Metrics:
     """Recall, precision and edge coverage of a learned set against the truth."""
-    hit = int((learned & truth.reachable).sum())
-    n_true, n_learned = int(truth.reachable.sum()), int(learned.sum())
-    n_opt = int(truth.optimal_edges.sum())
+    count = np.count_nonzero
+    hit = int(count(learned & truth.reachable))
+    n_true, n_learned = int(count(truth.reachable)), int(count(learned))
+    n_opt = int(count(truth.optimal_edges))
     return Metrics(
         recall=hit / n_true if n_true else 1.0,
         precision=hit / n_learned if n_learned else 1.0,
-        edge_coverage=int((truth.optimal_edges & flown).sum()) / n_opt if n_opt else 1.0,
+        edge_coverage=int(count(truth.optimal_edges & flown)) / n_opt if n_opt else 1.0,
     )
