@@ -572,7 +572,7 @@ class Estimate:
     def describe(self) -> str:
         return (f"{len(self.sample)} samples measured; {self.total_requests:,} requests "
                 f"~ {format_seconds(self.core_seconds)} of one core, "
-                f"~ {format_seconds(self.wall_seconds)} on {self.workers} workers")
+                f"~ {format_seconds(self.wall_seconds)} on {self.workers} idle workers")
 
 
 def estimate(jobs: Sequence[Job], *, workers: int, sample_requests: int = 400,
@@ -580,9 +580,10 @@ def estimate(jobs: Sequence[Job], *, workers: int, sample_requests: int = 400,
     """Estimate the wall time of ``jobs`` from short measured samples.
 
     For every (map family, strategy, belief, evaluation settings) in the jobs
-    one sample job of ``sample_requests`` requests runs here, and its seconds
+    one sample job of ``sample_requests`` requests runs here, and its CPU seconds
     per request (evaluation included) scale to the requests of the jobs in that
-    group. Jobs for which ``done(job)`` is true cost nothing.
+    group; the wall time assumes ``workers`` otherwise idle cores. Jobs for which
+    ``done(job)`` is true cost nothing.
     """
     jobs = [j for j in unique_jobs(jobs) if done is None or not done(j)]
     groups: dict[tuple[Any, ...], list[Job]] = {}
@@ -600,9 +601,9 @@ def estimate(jobs: Sequence[Job], *, workers: int, sample_requests: int = 400,
                      phi=first.phi, eval_every=min(first.eval_every, n),
                      panel_size=first.panel_size)
         load_world(sample.map_spec)  # map building is a one-off per process, not per request
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU time: what other work on the machine does not inflate
         simulate(load_world(sample.map_spec), sample.settings())
-        per_request = (time.perf_counter() - t0) / n
+        per_request = (time.process_time() - t0) / n
         requests = sum(j.requests for j in members)
         core += per_request * requests
         records.append({"family": group[0], "strategy": group[1], "belief": group[2],

@@ -80,6 +80,8 @@ def print_table(values: pd.DataFrame) -> None:
     from rich.table import Table
 
     console = Console()
+    if not console.is_terminal:  # piped or captured: do not wrap the cells at 80 columns
+        console = Console(width=120)
     for (belief, strategy), group in values.groupby(["belief", "strategy"], sort=False):
         runs = int(group["runs"].min())
         table = Table(title=f"{label(str(strategy))} ({belief} belief, {runs} runs, "
