@@ -11,12 +11,14 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from dronerange.experiments.sweep import (
     TIMING_COLUMNS,
     Executor,
     Job,
     Store,
+    SweepError,
     job_grid,
     run_sweep,
 )
@@ -67,10 +69,16 @@ def test_dask_on_a_real_local_cluster(tmp_path: Path) -> None:
     assert hosts["executor"].startswith("dask") and hosts["ran"] == len(jobs)
 
 
-def test_dask_local_option_starts_its_own_cluster(tmp_path: Path) -> None:
-    jobs = small_jobs()[:1]
-    result = run_sweep(jobs, tmp_path, executor=Executor(dask_local=1), progress=False)
-    assert result.ran == 1 and result.executor == "dask local (1 workers)"
+def test_dask_local_option_starts_its_own_cluster_and_reports_failures(tmp_path: Path
+                                                                      ) -> None:
+    good = small_jobs()[0]
+    bad = Job(map_spec="random:n=3,k=2,seed=1", seed=1, requests=10, eval_every=5)
+    with pytest.raises(SweepError, match=r"1 of 2 jobs failed.*MapDataError"):
+        run_sweep([good, bad], tmp_path, executor=Executor(dask_local=1), progress=False)
+    assert Store(tmp_path).done(good) and not Store(tmp_path).done(bad)
+    log = Store(tmp_path).history()[-1]
+    assert log["executor"] == "dask local (1 workers)" and log["ran"] == 1
+    assert log["failed"] == 1
 
 
 def test_resume_after_killing_the_sweep(tmp_path: Path) -> None:
