@@ -64,19 +64,38 @@ def pin_one_core() -> str:
     return "not pinned (no sched_setaffinity)"
 
 
-def tree_times_s(world: World, samples: int) -> tuple[list[float], list[float]]:
-    """Wall and CPU seconds of single scipy Dijkstra trees from the base (fresh weights)."""
-    g = world.graph
-    matrix = g.csr()
-    rng = np.random.default_rng(0)
-    walls, cpus = [], []
-    for _ in range(samples):
-        matrix.data[:] = rng.uniform(0.5, 1.5, g.n_edges) * g.length_m
+class TreeSampler:
+    """Times single scipy Dijkstra trees from the base, with fresh weights each call.
+
+    Called from the simulator's progress hook every ``every`` requests, so the
+    floor is sampled under the same machine load as the run it is compared with;
+    ``spent_*`` is the sampling's own cost, taken off the run's time.
+    """
+
+    def __init__(self, world: World, every: int) -> None:
+        self.graph = world.graph
+        self.matrix = world.graph.csr()
+        self.rng = np.random.default_rng(0)
+        self.every, self.count = every, 0
+        self.walls: list[float] = []
+        self.cpus: list[float] = []
+        self.spent_wall = self.spent_cpu = 0.0
+
+    def sample(self) -> None:
+        s0, p0 = time.perf_counter(), time.process_time()
+        g = self.graph
+        self.matrix.data[:] = self.rng.uniform(0.5, 1.5, g.n_edges) * g.length_m
         t0, c0 = time.perf_counter(), time.process_time()
-        dijkstra(matrix, directed=True, indices=g.base, return_predecessors=True)
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    return walls, cpus
+        dijkstra(self.matrix, directed=True, indices=g.base, return_predecessors=True)
+        self.walls.append(time.perf_counter() - t0)
+        self.cpus.append(time.process_time() - c0)
+        self.spent_wall += time.perf_counter() - s0
+        self.spent_cpu += time.process_time() - p0
+
+    def __call__(self, done: int) -> None:
+        self.count += done
+        if self.count % self.every == 0:
+            self.sample()
 
 
 @contextlib.contextmanager
@@ -96,12 +115,22 @@ def counting_dijkstra() -> Iterator[list[int]]:
         planning.dijkstra = real  # type: ignore[assignment]
 
 
-def run(world: World, requests: int, seed: int) -> tuple[float, float, dict[str, float]]:
-    """Wall and CPU seconds of one whole run (set-up included) and its timings."""
+def run(world: World, requests: int, seed: int, sampler: TreeSampler | None = None
+        ) -> tuple[float, float, dict[str, float]]:
+    """Wall and CPU seconds of one whole run (set-up included) and its timings.
+
+    With a ``sampler``, floor trees are timed during the run and their cost is
+    taken off the run's times.
+    """
     settings = SimulationSettings(strategy="frontier", requests=requests, seed=seed)
-    t0, c0 = time.perf_counter(), time.process_time()
-    result = simulate(world, settings)
-    return time.perf_counter() - t0, time.process_time() - c0, result.timings_s
+    w0, c0 = (sampler.spent_wall, sampler.spent_cpu) if sampler else (0.0, 0.0)
+    t0, p0 = time.perf_counter(), time.process_time()
+    result = simulate(world, settings, progress=sampler)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - p0
+    if sampler:
+        wall -= sampler.spent_wall - w0
+        cpu -= sampler.spent_cpu - c0
+    return wall, cpu, result.timings_s
 
 
 def peak_memory_mib(world: World, requests: int) -> float:
@@ -198,20 +227,18 @@ def main(argv: list[str] | None = None) -> int:
         big = g.n_edges > 10_000
         requests = (50 if big else 200) if args.quick else (300 if big else 1000)
         run(world, 20, seed=1000)  # warm caches (imports, kernel buffers)
-        walls, cpus, parts, tree_wall, tree_cpu = [], [], [], [], []
+        walls, cpus, parts = [], [], []
+        # Floor samples during the runs (every 10th/3rd request), under the same load.
+        sampler = TreeSampler(world, 10 if big else 3)
         for rep in range(repeats):
-            # Floor samples between the runs, so both see the same machine load.
-            tw, tc = tree_times_s(world, 20 if big else 200)
-            tree_wall += tw
-            tree_cpu += tc
-            wall, cpu, timings = run(world, requests, seed=rep)
+            wall, cpu, timings = run(world, requests, seed=rep, sampler=sampler)
             walls.append(wall / requests)
             cpus.append(cpu / requests)
             parts.append({key: value / requests for key, value in timings.items()})
         with counting_dijkstra() as calls:
             run(world, min(requests, 200), seed=0)
         per_req, per_req_cpu = statistics.median(walls), statistics.median(cpus)
-        t_tree, t_tree_cpu = statistics.median(tree_wall), statistics.median(tree_cpu)
+        t_tree, t_tree_cpu = statistics.median(sampler.walls), statistics.median(sampler.cpus)
         part = {key: statistics.median(p[key] for p in parts) for key in parts[0]}
         floor8 = (TREES_PER_REQUEST + REACH_PER_REQUEST) * t_tree
         floor6 = TREES_PER_REQUEST * t_tree
@@ -229,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r[13]:>6.2f}{r[14]:>6.2f}{r[15]:>8.1f}{r[16]:>7.0f}")
     print("# ms/req: wall time per request, whole run incl. set-up (median of repeats);")
     print("#   plan/fly/upd/eval: the simulator's own split (ms/req, excludes set-up);")
-    print("# tree_us: one scipy Dijkstra tree (median, sampled between the runs);")
+    print("# tree_us: one scipy Dijkstra tree (median, sampled during the runs);")
     print("# floor8 = 8 calls x tree (6 trees + 2 reachability), ms; ratio8/ratio6 = ms/req")
     print("#   over floor8/floor6; cpu8: the same as ratio8 in CPU time (robust to other")
     print("#   load on the machine); calls: scipy Dijkstra calls made per request;")
