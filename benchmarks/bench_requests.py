@@ -98,6 +98,14 @@ class TreeSampler:
             self.sample()
 
 
+def warm_tree_times_s(world: World, samples: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU seconds of back-to-back trees (warm caches): the optimistic floor."""
+    sampler = TreeSampler(world, 1)
+    for _ in range(samples):
+        sampler.sample()
+    return sampler.walls, sampler.cpus
+
+
 @contextlib.contextmanager
 def counting_dijkstra() -> Iterator[list[int]]:
     """Count the scipy Dijkstra calls the planning kernel makes."""
@@ -219,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
 
     header = (f"{'map':<24}{'nodes':>6}{'edges':>7}{'req':>5}{'ms/req':>8}{'plan':>7}"
               f"{'fly':>6}{'upd':>6}{'eval':>7}{'tree_us':>8}{'floor8':>7}{'ratio8':>7}"
-              f"{'ratio6':>7}{'cpu8':>6}{'calls':>6}{'peakMiB':>8}{'B/edge':>7}")
+              f"{'ratio6':>7}{'cpu8':>6}{'run_us':>7}{'rrun8':>6}{'calls':>6}{'peakMiB':>8}"
+              f"{'B/edge':>7}")
     rows = []
     for spec in args.maps:
         world = load_world(spec)
@@ -227,10 +236,14 @@ def main(argv: list[str] | None = None) -> int:
         big = g.n_edges > 10_000
         requests = (50 if big else 200) if args.quick else (300 if big else 1000)
         run(world, 20, seed=1000)  # warm caches (imports, kernel buffers)
-        walls, cpus, parts = [], [], []
-        # Floor samples during the runs (every 10th/3rd request), under the same load.
+        walls, cpus, parts, tree_wall, tree_cpu = [], [], [], [], []
+        # Floor samples during the runs (every 10th/3rd request): the same load and cache
+        # state as the requests; and back to back between the runs (warm, optimistic).
         sampler = TreeSampler(world, 10 if big else 3)
         for rep in range(repeats):
+            tw, tc = warm_tree_times_s(world, 20 if big else 200)
+            tree_wall += tw
+            tree_cpu += tc
             wall, cpu, timings = run(world, requests, seed=rep, sampler=sampler)
             walls.append(wall / requests)
             cpus.append(cpu / requests)
@@ -238,7 +251,8 @@ def main(argv: list[str] | None = None) -> int:
         with counting_dijkstra() as calls:
             run(world, min(requests, 200), seed=0)
         per_req, per_req_cpu = statistics.median(walls), statistics.median(cpus)
-        t_tree, t_tree_cpu = statistics.median(sampler.walls), statistics.median(sampler.cpus)
+        t_tree, t_tree_cpu = statistics.median(tree_wall), statistics.median(tree_cpu)
+        t_run = statistics.median(sampler.walls)
         part = {key: statistics.median(p[key] for p in parts) for key in parts[0]}
         floor8 = (TREES_PER_REQUEST + REACH_PER_REQUEST) * t_tree
         floor6 = TREES_PER_REQUEST * t_tree
@@ -247,19 +261,22 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((spec, g.n_nodes, g.n_edges, requests, per_req * 1e3, part["plan"] * 1e3,
                      part["fly"] * 1e3, part["update"] * 1e3, part["evaluate"] * 1e3,
                      t_tree * 1e6, floor8 * 1e3, per_req / floor8, per_req / floor6, cpu8,
+                     t_run * 1e6, per_req / (8 * t_run),
                      calls[0] / min(requests, 200), peak, peak * 2**20 / g.n_edges))
     print()
     print(header)
     for r in rows:
         print(f"{r[0]:<24}{r[1]:>6}{r[2]:>7}{r[3]:>5}{r[4]:>8.3f}{r[5]:>7.3f}{r[6]:>6.3f}"
               f"{r[7]:>6.3f}{r[8]:>7.3f}{r[9]:>8.1f}{r[10]:>7.3f}{r[11]:>7.2f}{r[12]:>7.2f}"
-              f"{r[13]:>6.2f}{r[14]:>6.2f}{r[15]:>8.1f}{r[16]:>7.0f}")
+              f"{r[13]:>6.2f}{r[14]:>7.1f}{r[15]:>6.2f}{r[16]:>6.2f}{r[17]:>8.1f}{r[18]:>7.0f}")
     print("# ms/req: wall time per request, whole run incl. set-up (median of repeats);")
     print("#   plan/fly/upd/eval: the simulator's own split (ms/req, excludes set-up);")
-    print("# tree_us: one scipy Dijkstra tree (median, sampled during the runs);")
-    print("# floor8 = 8 calls x tree (6 trees + 2 reachability), ms; ratio8/ratio6 = ms/req")
-    print("#   over floor8/floor6; cpu8: the same as ratio8 in CPU time (robust to other")
-    print("#   load on the machine); calls: scipy Dijkstra calls made per request;")
+    print("# tree_us: one scipy Dijkstra tree, back to back between the runs (warm caches);")
+    print("# floor8 = 8 calls x tree_us (6 trees + 2 reachability), ms; ratio8/ratio6 =")
+    print("#   ms/req over floor8/floor6; cpu8: ratio8 in CPU time (less disturbed by other")
+    print("#   load); run_us: one tree timed between requests during the runs (same load and")
+    print("#   caches as the requests); rrun8 = ms/req over 8 x run_us;")
+    print("# calls: scipy Dijkstra calls made per request;")
     print("# peakMiB: tracemalloc peak of a run beyond the loaded world; B/edge: per edge.")
 
     if args.long:
