@@ -101,9 +101,8 @@ class PlanningContext:
     def mean_trees(self, config: Configuration) -> tuple[Tree, Tree]:
         """Mean-shortest outbound (loaded) and return (empty) trees under the belief."""
         loaded, _, empty, _ = self.belief.trip_moments(config)
-        self.kernel.prefetch([(loaded, True), (empty, False)])
-        return (self.kernel.tree(loaded, outbound=True),
-                self.kernel.tree(empty, outbound=False))
+        out, back = self.kernel.trees([(loaded, None, True), (empty, None, False)])
+        return out, back
 
     def moments(self, config: Configuration, outbound: list[int], back: list[int]
                 ) -> tuple[float, float]:
