@@ -126,9 +126,9 @@ class Belief(ABC):
             raise ValueError("edges and energy_j must have the same length")
         if not len(edges):
             return
-        if edges.min() < 0 or edges.max() >= self.graph.n_edges:
+        if np.minimum.reduce(edges) < 0 or np.maximum.reduce(edges) >= self.graph.n_edges:
             raise ValueError(f"edge ids must be in [0, {self.graph.n_edges})")
-        if not np.isfinite(energy).all() or (energy < 0).any():
+        if not np.logical_and.reduce(np.isfinite(energy)) or np.minimum.reduce(energy) < 0:
             raise ValueError("energies must be finite and non-negative")
         bucket = bucket_of(config)
         np.add.at(self.known_sum[bucket], edges, energy)

@@ -70,6 +70,7 @@ class TreeKernel:
     def __init__(self, graph: Graph) -> None:
         self.graph = graph
         n = graph.n_nodes
+        self._n, self._e = n, graph.n_edges
         self._forward = graph.csr()
         order = np.lexsort((graph.tail, graph.head))
         indptr = np.zeros(n + 1, dtype=np.int64)
@@ -84,7 +85,7 @@ class TreeKernel:
         self._batches: dict[tuple[bool, ...], csr_matrix] = {}
 
     def _edge_of(self, tails: IntArray, heads: IntArray) -> IntArray:
-        return np.searchsorted(self._keys, tails * self.graph.n_nodes + heads)
+        return np.searchsorted(self._keys, tails * self._n + heads)
 
     def predecessors(self, node: int) -> IntArray:
         """Tails of the edges into ``node``, ascending (as ``Graph.predecessors``)."""
@@ -93,7 +94,7 @@ class TreeKernel:
 
     def edge_id(self, tail: int, head: int) -> int:
         """The id of edge ``tail -> head`` (as ``Graph.edge_ids``, for one pair)."""
-        key = tail * self.graph.n_nodes + head
+        key = tail * self._n + head
         pos = int(np.searchsorted(self._keys, key))
         if pos >= len(self._keys) or self._keys[pos] != key:
             raise KeyError(f"no edge {tail} -> {head}")
@@ -151,7 +152,7 @@ class TreeKernel:
                     and self._lookup(weights, outbound) is None
                     and not any(w is weights and o == outbound for w, o in todo)):
                 todo.append((weights, outbound))
-        per_call = min(self.MEMO_SIZE, max(1, self.BATCH_NODES // self.graph.n_nodes))
+        per_call = min(self.MEMO_SIZE, max(1, self.BATCH_NODES // self._n))
         for start in range(0, len(todo), per_call):
             chunk = todo[start:start + per_call]
             if len(chunk) == 1:
@@ -161,7 +162,7 @@ class TreeKernel:
 
     def _solve_batch(self, chunk: list[tuple[FloatArray, bool]]) -> None:
         g = self.graph
-        n, e = g.n_nodes, g.n_edges
+        n, e = self._n, self._e
         matrix = self._batch_matrix(tuple(outbound for _, outbound in chunk))
         for i, (weights, outbound) in enumerate(chunk):
             block = matrix.data[i * e:(i + 1) * e]
@@ -189,7 +190,7 @@ class TreeKernel:
         """Block-diagonal CSR matrix: block i is the graph (True) or its reverse (False)."""
         matrix = self._batches.get(pattern)
         if matrix is None:
-            n, e = self.graph.n_nodes, self.graph.n_edges
+            n, e = self._n, self._e
             blocks = [self._forward if outbound else self._reverse for outbound in pattern]
             indices = np.concatenate([b.indices + i * n for i, b in enumerate(blocks)])
             indptr = np.concatenate([np.zeros(1, dtype=np.int64)]
@@ -228,7 +229,7 @@ class TreeKernel:
         todo: list[tuple[_Memo, FloatArray]] = []
         for memo, (_, variance, _) in zip(memos, jobs, strict=True):
             if variance is None:
-                accs.append(np.zeros(self.graph.n_nodes))
+                accs.append(np.zeros(self._n))
             elif memo.variance is not None and memo.variance[0] is variance:
                 accs.append(memo.variance[1])
             else:
@@ -255,7 +256,7 @@ class TreeKernel:
             # The tree edge at v: (pred[v], v) outbound, (v, pred[v]) on the return tree.
             ends, starts = (g.head, g.tail) if memo.outbound else (g.tail, g.head)
             hit = np.flatnonzero(memo.pred32[ends] == starts)
-            parent_edge = np.full(g.n_nodes, -1, dtype=np.int64)
+            parent_edge = np.full(self._n, -1, dtype=np.int64)
             parent_edge[ends[hit]] = hit
             parent_edge.setflags(write=memo.dist.flags.writeable)
             memo.parent_edge = parent_edge
@@ -266,7 +267,7 @@ class TreeKernel:
 
         The root and unreached nodes point at the sentinel, which points at itself.
         """
-        n = self.graph.n_nodes
+        n = self._n
         end = len(memos) * n
         anc = np.full(end + 1, end, dtype=np.intp)
         for i, memo in enumerate(memos):
@@ -283,7 +284,7 @@ class TreeKernel:
         """
         if not items:
             return []
-        n = self.graph.n_nodes
+        n = self._n
         end = len(items) * n
         acc = np.zeros(end + 1)
         for i, (memo, variance) in enumerate(items):
@@ -297,7 +298,7 @@ class TreeKernel:
 
     def _mark_ancestors(self, memos: Sequence[_Memo], targets: IntArray) -> list[np.ndarray]:
         """For each tree: ``targets`` and all their tree ancestors, as a node mask."""
-        n = self.graph.n_nodes
+        n = self._n
         end = len(memos) * n
         mark = np.zeros(end + 1, dtype=bool)
         for i in range(len(memos)):
@@ -338,7 +339,7 @@ class TreeKernel:
         ``forward=False`` follows edges backwards (nodes that can reach a source).
         """
         if not len(sources):
-            return np.zeros(self.graph.n_nodes, dtype=bool)
+            return np.zeros(self._n, dtype=bool)
         weights = np.where(mask, 1.0, np.inf)
         matrix = self._load(weights, forward)
         dist = dijkstra(matrix, directed=True, indices=sources, min_only=True)
