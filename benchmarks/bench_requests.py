@@ -282,11 +282,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.long:
         long_n = 1000 if args.quick else args.long
         world = load_world("random:n=200")
-        runs = [run(world, long_n, seed=rep) for rep in range(1 if args.quick else 3)]
+        runs, trees = [], []
+        for rep in range(1 if args.quick else 3):
+            trees += warm_tree_times_s(world, 200)[0]
+            runs.append(run(world, long_n, seed=rep))
         wall = statistics.median(r[0] for r in runs)
         cpu = statistics.median(r[1] for r in runs)
+        tree = statistics.median(trees)
         print(f"\n{long_n} requests on random:n=200, one core: {wall:.2f} s wall, {cpu:.2f} s "
-              f"CPU (median of {len(runs)}; {wall / long_n * 1e3:.3f} ms/req)")
+              f"CPU (median of {len(runs)}; {wall / long_n * 1e3:.3f} ms/req = "
+              f"{wall / long_n / tree:.1f} warm trees of {tree * 1e6:.1f} us)")
     return 0
 
 
