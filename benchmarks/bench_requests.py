@@ -5,7 +5,9 @@ request's own configuration, the default) is timed, split into plan / fly /
 update / evaluate (``SimulationResult.timings_s``), and set beside the floor
 measured in the same process: the scipy Dijkstra calls one request needs times
 the median time of one scipy ``dijkstra`` tree (one source, with predecessors)
-on that graph. One request needs
+on that graph, timed back to back between the runs (warm caches; the strict
+floor) and, as a second reference, between requests during the runs. One
+request needs
 
 * plan: 2 trees (belief means, loaded outbound and empty return),
 * evaluate: 2 belief trees (with variance) + 2 true trees,
@@ -21,7 +23,9 @@ graph), so it is below 8; the floor still counts one full tree per tree needed.
 Peak memory is measured with tracemalloc in a separate shorter run (it slows
 Python down) and printed per edge, to show it grows linearly with |E|.
 
-Finally 5,000 requests on the 200-node map, wall time on one core.
+Finally 5,000 requests on the 200-node map, wall time on one core (single
+thread; ``--pin`` also pins it to one CPU). ``--check`` instead asserts that the
+kernel's shortcuts agree with the plain paths.
 
     .venv/bin/python benchmarks/bench_requests.py            # full (a few minutes)
     .venv/bin/python benchmarks/bench_requests.py --quick    # a smoke run (~20 s)
