@@ -112,6 +112,8 @@ class Belief(ABC):
         self._blend = (np.zeros(e), np.ones(e))
         self._fold_cache: dict[object, FloatArray] = {}
         self._shared_var: tuple[int, FloatArray] = (-1, np.zeros(e))
+        self._trips: dict[int, tuple[Configuration, int,
+                                     tuple[FloatArray, FloatArray, FloatArray, FloatArray]]] = {}
         # Per bucket: the measured edges and their mean energies (dropped on update).
         self._known: dict[int, tuple[IntArray, FloatArray]] = {}
 
@@ -252,13 +254,21 @@ class Belief(ABC):
         """
         if type(self).moments_for is not Belief.moments_for:
             return (*self.moments_for(config), *self.moments_for(config.empty()))
+        # A request asks several times with the same (immutable) configuration object.
+        hit = self._trips.get(id(config))
+        if hit is not None and hit[0] is config and hit[1] == self.version:
+            return hit[2]
         bucket = bucket_of(config)
         empty = bucket % _BUCKETS_PER_PAYLOAD
         stale = [b for b in dict.fromkeys((bucket, empty))
                  if (c := self._cache.get(b)) is None or c[0] != self.version]
         if stale:
             self._fill(stale)
-        return (*self.moments(bucket), *self.moments(empty))
+        result = (*self.moments(bucket), *self.moments(empty))
+        if len(self._trips) >= 4:
+            self._trips.clear()
+        self._trips[id(config)] = (config, self.version, result)
+        return result
 
     def _blended(self, bucket: int) -> tuple[FloatArray, FloatArray]:
         """``(1 - w) prior + w model`` for the mean and the sigma (fresh arrays)."""

@@ -72,12 +72,29 @@ def _per_kg(graph: Graph, shelter: FloatArray, config: Configuration) -> FloatAr
     """
     cos_h, sin_h = _heading_trig(graph)
     toward = math.radians(config.wind_direction_deg + 180.0)
-    cos_d = math.cos(toward) * cos_h + math.sin(toward) * sin_h
-    s_eff = config.wind_speed * (1.0 - shelter)
-    along = k.AIRSPEED_MAX - s_eff * cos_d
-    va2 = along * along + s_eff * s_eff * (1.0 - cos_d * cos_d)
-    cos_beta = along / np.sqrt(va2)
-    return np.asarray((va2 * k.B_C + k.C_C) * graph.length_m / cos_beta, dtype=np.float64)
+    # The same arithmetic as the formulas in the docstring, in place on a few buffers.
+    cos_d = math.cos(toward) * cos_h
+    tmp = math.sin(toward) * sin_h
+    cos_d += tmp
+    s_eff = np.subtract(1.0, shelter, dtype=np.float64)
+    if s_eff.shape != cos_d.shape:  # a scalar shelter: one value for every edge
+        s_eff = np.broadcast_to(s_eff, cos_d.shape).copy()
+    s_eff *= config.wind_speed
+    along = np.multiply(s_eff, cos_d)
+    np.subtract(k.AIRSPEED_MAX, along, out=along)
+    np.multiply(cos_d, cos_d, out=tmp)
+    np.subtract(1.0, tmp, out=tmp)
+    s_eff *= s_eff
+    s_eff *= tmp
+    va2 = along * along
+    va2 += s_eff
+    np.sqrt(va2, out=tmp)
+    np.divide(along, tmp, out=along)  # cos(beta)
+    va2 *= k.B_C
+    va2 += k.C_C
+    va2 *= graph.length_m
+    va2 /= along
+    return va2
 
 
 def edge_energy(

@@ -372,14 +372,20 @@ def _ndtr(z: float) -> float:
     return 1.0 - y if x > 0 else y
 
 
+def trip_probability(mean: float, variance: float, budget_j: float, alpha: float = 0.0
+                     ) -> float:
+    """``success_probability`` of one trip, as a Python float."""
+    bound = (1.0 + alpha) * budget_j
+    if variance > 0:
+        return _ndtr((bound - mean) / math.sqrt(variance))
+    return 1.0 if mean <= bound else 0.0
+
+
 def success_probability(mean: FloatArray | float, variance: FloatArray | float,
                         budget_j: float, alpha: float = 0.0) -> FloatArray:
     """``Phi(((1+alpha) B - mean) / sqrt(variance))``, with the zero-variance rule."""
     if isinstance(mean, float) and isinstance(variance, float):  # one trip: skip numpy
-        bound = (1.0 + alpha) * budget_j
-        if variance > 0:
-            return np.asarray(_ndtr((bound - mean) / math.sqrt(variance)))
-        return np.asarray(1.0 if mean <= bound else 0.0)
+        return np.asarray(trip_probability(mean, variance, budget_j, alpha))
     mean = np.asarray(mean, dtype=np.float64)
     variance = np.asarray(variance, dtype=np.float64)
     limit = (1.0 + alpha) * budget_j

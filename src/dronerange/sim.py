@@ -142,7 +142,7 @@ class RequestTruth:
 
     def pair(self, config: Configuration) -> tuple[FloatArray, FloatArray]:
         """(loaded, empty) energies under ``config``."""
-        if self._pair is None or config != self._config:
+        if self._pair is None or (config is not self._config and config != self._config):
             loaded, empty = true_energies(self.world, config)
             loaded.setflags(write=False)
             empty.setflags(write=False)

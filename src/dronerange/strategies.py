@@ -21,7 +21,7 @@ from dronerange.belief import Belief
 from dronerange.configuration import Configuration
 from dronerange.errors import ParameterError, UnknownNameError
 from dronerange.graph import FloatArray, Graph
-from dronerange.planning import Tree, TreeKernel, success_probability
+from dronerange.planning import Tree, TreeKernel, trip_probability
 
 TRIP_KINDS = ("direct", "frontier")
 
@@ -114,7 +114,7 @@ class PlanningContext:
 
     def probability(self, mean: float, var: float, *, alpha: float | None = None) -> float:
         a = self.params.alpha if alpha is None else alpha
-        return float(success_probability(mean, var, self.budget_j, a))
+        return trip_probability(float(mean), float(var), self.budget_j, a)
 
 
 def nodes_of(graph: Graph, edges: list[int], start: int) -> tuple[int, ...]:
