@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
+from scipy.linalg.lapack import dgesv
 from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
@@ -28,6 +29,7 @@ from dronerange.errors import BeliefFileError, UnknownNameError
 from dronerange.graph import FloatArray, Graph, IntArray
 
 N_FEATURES = 6
+_EYE = np.eye(N_FEATURES)
 _BUCKETS_PER_PAYLOAD = k.N_BUCKETS // len(k.BUCKET_PAYLOADS_KG)
 BELIEF_FORMAT = "dronerange-belief/1"
 
@@ -186,8 +188,11 @@ class Belief(ABC):
     def _fit(self) -> tuple[FloatArray, float]:
         """Ridge coefficients and RMS residual per metre; O(features^3)."""
         if self._fit_version != self.version:
-            a = self.xtx + self.ridge * np.eye(N_FEATURES)
-            coef = np.asarray(np.linalg.solve(a, self.xty), dtype=np.float64)
+            a = self.xtx + self.ridge * _EYE
+            _, _, solved, info = dgesv(a, self.xty)  # LAPACK gesv, as np.linalg.solve
+            if info != 0:
+                solved = np.linalg.solve(a, self.xty)  # raises the usual LinAlgError
+            coef = np.asarray(solved, dtype=np.float64)
             rss = float(self.yty - 2 * coef @ self.xty + coef @ self.xtx @ coef)
             self._coef = coef
             self._coef_list = coef.tolist()
