@@ -141,3 +141,46 @@ def _private_map_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     import os
 
     os.environ.setdefault("DRONERANGE_CACHE_DIR", str(tmp_path_factory.mktemp("map-cache")))
+
+
+def t_square_moments() -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """Hand-chosen beliefs on the T-square, shared by the planning and strategy tests.
+
+    Loaded: 100 J per edge (0->2: 120, 4<->5: 150), var 400 except 0->1 (known).
+    Empty: 50 J per edge (3->1: 60), var 0 except 3->2 (100).
+    """
+    g = make_graph(T_SQUARE_XY, T_SQUARE_LINKS)
+    lm, lv = np.full(g.n_edges, 100.0), np.full(g.n_edges, 400.0)
+    lm[edge(g, 0, 2)] = 120.0
+    lm[edge(g, 4, 5)] = lm[edge(g, 5, 4)] = 150.0
+    lv[edge(g, 0, 1)] = 0.0
+    em, ev = np.full(g.n_edges, 50.0), np.zeros(g.n_edges)
+    em[edge(g, 3, 1)] = 60.0
+    ev[edge(g, 3, 2)] = 100.0
+    return (lm, lv), (em, ev)
+
+
+def rebuild_from_log(db: object, spec: str, belief_name: str, seed: int) -> Belief:
+    """An independent replay of a service log with plain SQL.
+
+    Reports in commit order, legs in index order; the prior comes from the
+    service's documented stream for ``seed``.
+    """
+    import sqlite3
+
+    from dronerange.belief import make_belief
+    from dronerange.maps import load_world
+    from dronerange.service.state import prior_rng
+
+    belief = make_belief(belief_name, load_world(spec).graph, prior_rng(seed))
+    conn = sqlite3.connect(str(db))
+    for delivery_id, p, s, d in conn.execute(
+            "SELECT t.delivery_id, payload_kg, wind_speed, wind_direction_deg FROM telemetry t"
+            " JOIN deliveries ON deliveries.id = t.delivery_id ORDER BY t.seq"):
+        config = Configuration(p, s, d)
+        for leg, leg_config in (("outbound", config), ("return", config.empty())):
+            rows = conn.execute("SELECT edge, energy_j FROM measurements WHERE delivery_id = ?"
+                                " AND leg = ? ORDER BY idx", (delivery_id, leg)).fetchall()
+            belief.update(leg_config, [r[0] for r in rows], [r[1] for r in rows])
+    conn.close()
+    return belief

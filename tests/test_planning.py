@@ -19,6 +19,7 @@ from conftest import (
     ref_dijkstra,
     ref_probability,
     ref_truly_reachable,
+    t_square_moments,
 )
 from dronerange import constants as k
 from dronerange.configuration import Configuration
@@ -35,20 +36,8 @@ G = make_graph(T_SQUARE_XY, T_SQUARE_LINKS)
 CALM_LOADED = Configuration(1.0, 0.0, 0.0)  # 1665 J per 100 m loaded, 999 J empty
 
 
-def stub_moments() -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    """Hand-chosen beliefs on the T-square (see the module's tests for the sums)."""
-    lm, lv = np.full(G.n_edges, 100.0), np.full(G.n_edges, 400.0)
-    lm[edge(G, 0, 2)] = 120.0
-    lm[edge(G, 4, 5)] = lm[edge(G, 5, 4)] = 150.0
-    lv[edge(G, 0, 1)] = 0.0
-    em, ev = np.full(G.n_edges, 50.0), np.zeros(G.n_edges)
-    em[edge(G, 3, 1)] = 60.0
-    ev[edge(G, 3, 2)] = 100.0
-    return (lm, lv), (em, ev)
-
-
 def stub_trees(world: World):  # type: ignore[no-untyped-def]
-    (lm, lv), (em, ev) = stub_moments()
+    (lm, lv), (em, ev) = t_square_moments()
     return (world.kernel.tree(lm, lv, outbound=True), world.kernel.tree(em, ev, outbound=False))
 
 

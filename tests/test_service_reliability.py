@@ -22,10 +22,9 @@ from typing import Any
 import httpx
 import pytest
 
-from dronerange.belief import Belief, make_belief
+from conftest import rebuild_from_log
 from dronerange.configuration import Configuration
-from dronerange.maps import load_world
-from dronerange.service.state import ServiceSettings, ServiceState, belief_digest, prior_rng
+from dronerange.service.state import ServiceSettings, ServiceState, belief_digest
 
 SPEC = "random:n=60,seed=4"
 SEED = 11
@@ -107,20 +106,6 @@ def run_cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
     return code, out, err
 
 
-def rebuild_from_log(db: Path) -> Belief:
-    """An independent replay with plain SQL: reports in commit order, legs in index order."""
-    belief = make_belief("paper", load_world(SPEC).graph, prior_rng(SEED))
-    conn = sqlite3.connect(db)
-    for delivery_id, p, s, d in conn.execute(
-            "SELECT t.delivery_id, payload_kg, wind_speed, wind_direction_deg FROM telemetry t"
-            " JOIN deliveries ON deliveries.id = t.delivery_id ORDER BY t.seq"):
-        config = Configuration(p, s, d)
-        for leg, leg_config in (("outbound", config), ("return", config.empty())):
-            rows = conn.execute("SELECT edge, energy_j FROM measurements WHERE delivery_id = ?"
-                                " AND leg = ? ORDER BY idx", (delivery_id, leg)).fetchall()
-            belief.update(leg_config, [r[0] for r in rows], [r[1] for r in rows])
-    conn.close()
-    return belief
 
 
 def test_sigkill_mid_stream_loses_no_acknowledged_measurement(
@@ -170,7 +155,7 @@ def test_sigkill_mid_stream_loses_no_acknowledged_measurement(
     assert stored >= sum(r["measurements"] for r in acked)
     # The restarted belief is the one the log rebuilds, array for array.
     assert httpx.get(f"{second.url}/belief").json()["digest"] == belief_digest(
-        rebuild_from_log(db))
+        rebuild_from_log(db, SPEC, "paper", SEED))
     # A consistent copy of the live log (SQLite's backup API) replays into the same coverage.
     copy = tmp_path / "copy.sqlite3"
     with sqlite3.connect(db) as src, sqlite3.connect(copy) as dst:

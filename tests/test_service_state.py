@@ -12,17 +12,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dronerange.belief import Belief, make_belief
+from conftest import rebuild_from_log
+from dronerange.belief import Belief
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.constants import N_BUCKETS
-from dronerange.maps import load_world
 from dronerange.service.client import telemetry_for
 from dronerange.service.state import (
     ServiceSettings,
     ServiceState,
     TelemetryReport,
     belief_digest,
-    prior_rng,
 )
 from dronerange.service.store import Measurement
 
@@ -53,21 +52,6 @@ def drive(state: ServiceState, rng: np.random.Generator, count: int) -> list[dic
     return answers
 
 
-def rebuild_from_log(db: Path, belief_name: str, seed: int) -> Belief:
-    """An independent replay with plain SQL: reports in commit order, legs in index order."""
-    graph = load_world(SPEC).graph
-    belief = make_belief(belief_name, graph, prior_rng(seed))
-    conn = sqlite3.connect(db)
-    for delivery_id, p, s, d in conn.execute(
-            "SELECT t.delivery_id, payload_kg, wind_speed, wind_direction_deg FROM telemetry t"
-            " JOIN deliveries ON deliveries.id = t.delivery_id ORDER BY t.seq"):
-        config = Configuration(p, s, d)
-        for leg, leg_config in (("outbound", config), ("return", config.empty())):
-            rows = conn.execute("SELECT edge, energy_j FROM measurements WHERE delivery_id = ?"
-                                " AND leg = ? ORDER BY idx", (delivery_id, leg)).fetchall()
-            belief.update(leg_config, [r[0] for r in rows], [r[1] for r in rows])
-    conn.close()
-    return belief
 
 
 def assert_same_belief(a: Belief, b: Belief) -> None:
@@ -92,7 +76,7 @@ def test_restart_rebuilds_the_same_belief_and_decisions(tmp_path: Path, belief: 
     assert second == first
     assert sum(a["accepted"] for a in first) >= 10
     assert_same_belief(restarted.belief, steady.belief)
-    assert_same_belief(restarted.belief, rebuild_from_log(tmp_path / "restart.db", belief, 7))
+    assert_same_belief(restarted.belief, rebuild_from_log(tmp_path / "restart.db", SPEC, belief, 7))
     assert restarted.stats() == steady.stats()
     # A fresh service on the log, stopped at any point, equals the live one.
     steady.close()
@@ -168,7 +152,7 @@ def test_concurrent_clients_never_tear_the_belief(tmp_path: Path) -> None:
     conn.close()
     assert ids == list(range(1, 49))
     assert n_measurements == stats["measurements"] == state.belief.n_measurements
-    assert_same_belief(state.belief, rebuild_from_log(db, "paper", 7))
+    assert_same_belief(state.belief, rebuild_from_log(db, SPEC, "paper", 7))
     # Every read saw a consistent belief: probabilities in [0, 1] with the base certain.
     assert coverages
     for cov in coverages:

@@ -17,6 +17,7 @@ from conftest import (
     ref_phi,
     ref_probability,
     stub_context,
+    t_square_moments,
 )
 from dronerange.belief import make_belief
 from dronerange.configuration import Configuration
@@ -40,21 +41,8 @@ G = make_graph(T_SQUARE_XY, T_SQUARE_LINKS)
 CFG = Configuration(1.0, 0.0, 0.0)
 
 
-def moments() -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    """Loaded: 100 J per edge (0->2: 120, 4<->5: 150), var 400 except 0->1 (known).
-    Empty: 50 J per edge (3->1: 60), var 0 except 3->2 (100)."""
-    lm, lv = np.full(G.n_edges, 100.0), np.full(G.n_edges, 400.0)
-    lm[edge(G, 0, 2)] = 120.0
-    lm[edge(G, 4, 5)] = lm[edge(G, 5, 4)] = 150.0
-    lv[edge(G, 0, 1)] = 0.0
-    em, ev = np.full(G.n_edges, 50.0), np.zeros(G.n_edges)
-    em[edge(G, 3, 1)] = 60.0
-    ev[edge(G, 3, 2)] = 100.0
-    return (lm, lv), (em, ev)
-
-
 def ctx(budget: float, **params: float) -> PlanningContext:
-    loaded, empty = moments()
+    loaded, empty = t_square_moments()
     return stub_context(make_world(G, budget), CFG, loaded, empty, StrategyParams(**params))
 
 
@@ -181,7 +169,7 @@ def test_optimal_uses_the_truth() -> None:
 
 def test_random_strategy_uses_the_common_test() -> None:
     context = ctx(1000.0)
-    (lm, lv), (em, ev) = moments()
+    (lm, lv), (em, ev) = t_square_moments()
     for seed in range(10):
         d = RandomTrip().decide(Request(3, CFG), context, np.random.default_rng(seed))
         assert d.trip is not None
