@@ -1,0 +1,630 @@
+"""The performance shortcuts (docs/performance.md, "What was done") against plain paths.
+
+Each shortcut is compared with a computation that does not go through it:
+
+1. batched / memoised trees (``TreeKernel.trees``, ``prefetch``) against scipy
+   Dijkstra on a freshly built CSR matrix, one tree at a time, and variance sums
+   along each tree path in plain Python;
+2. edge coverage from the trees (no ties: pointer jumping) against the
+   reachability-Dijkstra fallback and a brute force over all-pairs distances
+   (Floyd-Warshall in numpy);
+3. ``trip_probability`` and the probability masks against ``success_probability``
+   on arrays (and the zero-variance rule);
+4. ``Belief.trip_moments`` against ``moments_for`` and the blend formula written out;
+5. the simulator (next-request tree prefetch on and off, and a plain loop over
+   ``decide`` / ``update`` / metrics computed here).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.special import ndtr, ndtri
+
+from conftest import ref_probability
+from dronerange import constants as k
+from dronerange.belief import Belief, bucket_of, make_belief
+from dronerange.configuration import Configuration, random_configurations
+from dronerange.evaluation import true_energies
+from dronerange.graph import FloatArray, Graph, IntArray
+from dronerange.maps import World, load_world
+from dronerange.planning import (
+    Tree,
+    TreeKernel,
+    _probability_at_least,
+    optimal_edges,
+    probabilistic_reachable,
+    success_probability,
+    trip_probability,
+    truly_reachable,
+)
+from dronerange.sim import SimulationSettings, draw_requests, run_streams, simulate
+from dronerange.strategies import Frontier, PlanningContext, ShortestPath, Strategy, make_strategy
+
+RANDOM = "random:n=200"
+GRID = "grid:n=15"
+SMALL_GRID = "grid:n=8"
+
+# --- plain references ------------------------------------------------------------------
+
+
+def ref_tree(graph: Graph, weights: FloatArray, outbound: bool) -> tuple[FloatArray, IntArray]:
+    """scipy Dijkstra from the base on a CSR matrix built here (reversed for return trees)."""
+    n = graph.n_nodes
+    rows, cols = (graph.tail, graph.head) if outbound else (graph.head, graph.tail)
+    matrix = csr_matrix((np.array(weights, dtype=np.float64), (rows, cols)), shape=(n, n))
+    dist, pred = dijkstra(matrix, directed=True, indices=graph.base, return_predecessors=True)
+    return dist, pred.astype(np.int64)
+
+
+def ref_path_variance(graph: Graph, pred: IntArray, dist: FloatArray, variance: FloatArray,
+                      outbound: bool) -> FloatArray:
+    """Variance summed along each tree path, nodes visited in order of distance."""
+    acc = np.zeros(graph.n_nodes)
+    for v in np.argsort(dist, kind="stable").tolist():
+        u = int(pred[v])
+        if u < 0:
+            continue
+        e = graph.edge_ids([u], [v])[0] if outbound else graph.edge_ids([v], [u])[0]
+        acc[v] = acc[u] + variance[e]
+    return acc
+
+
+def floyd_warshall(graph: Graph, weights: FloatArray) -> FloatArray:
+    """All-pairs shortest distances, ``D[i, j]`` from i to j (plain numpy, O(n^3))."""
+    n = graph.n_nodes
+    d = np.full((n, n), np.inf)
+    d[graph.tail, graph.head] = weights
+    np.fill_diagonal(d, 0.0)
+    for m in range(n):
+        np.minimum(d, d[:, m:m + 1] + d[m:m + 1, :], out=d)
+    return d
+
+
+def brute_optimal_edges(graph: Graph, loaded: FloatArray, empty: FloatArray, budget_j: float
+                        ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Reachable mask and edges on some optimal walk, from all-pairs distances.
+
+    Edge ``u -> v`` is on an optimal outbound walk to ``t`` iff
+    ``out[u] + w + D(v, t) == out[t]``, on an optimal return from ``t`` iff
+    ``D'(t, u) + w' + back[v] == back[t]``. Also returns the smallest relative gap
+    above 1e-11 (how far the instance is from a borderline tie).
+    """
+    b = graph.base
+    dl, de = floyd_warshall(graph, loaded), floyd_warshall(graph, empty)
+    out, back = dl[b], de[:, b]
+    reachable = out + back <= budget_j
+    reachable[b] = False
+    targets = np.flatnonzero(reachable)
+    u, v = graph.tail, graph.head
+    scale_out = np.maximum(out[targets], 1.0)
+    scale_back = np.maximum(back[targets], 1.0)
+    gap_out = (out[u][:, None] + loaded[:, None] + dl[v][:, targets] - out[targets]) / scale_out
+    gap_back = (de[targets][:, u].T + empty[:, None] + back[v][:, None] - back[targets]
+                ) / scale_back
+    gaps = np.concatenate([gap_out.ravel(), gap_back.ravel()])
+    above = gaps[gaps > 1e-11]
+    smallest = float(above.min()) if len(above) else math.inf
+    edges = (gap_out.min(axis=1, initial=np.inf) <= 1e-8) | (
+        gap_back.min(axis=1, initial=np.inf) <= 1e-8)
+    return reachable, edges, smallest
+
+
+def read_only(a: FloatArray) -> FloatArray:
+    b = np.array(a, dtype=np.float64)
+    b.setflags(write=False)
+    return b
+
+
+def assert_tree_is(tree: Tree, graph: Graph, weights: FloatArray, variance: FloatArray | None,
+                   outbound: bool) -> None:
+    """``tree`` equals the plain tree of ``weights``: dist, parents, parent edges, variance."""
+    dist, pred = ref_tree(graph, weights, outbound)
+    assert tree.outbound is outbound
+    np.testing.assert_array_equal(tree.dist, dist)
+    np.testing.assert_array_equal(tree.parent, pred)
+    has = pred >= 0
+    assert np.array_equal(tree.parent_edge >= 0, has)
+    pe = tree.parent_edge[has]
+    nodes = np.flatnonzero(has)
+    near, far = (graph.tail, graph.head) if outbound else (graph.head, graph.tail)
+    np.testing.assert_array_equal(near[pe], pred[has])
+    np.testing.assert_array_equal(far[pe], nodes)
+    np.testing.assert_array_equal(dist[pred[has]] + weights[pe], dist[has])
+    if variance is None:
+        np.testing.assert_array_equal(tree.variance, np.zeros(graph.n_nodes))
+    else:
+        expected = ref_path_variance(graph, pred, dist, variance, outbound)
+        np.testing.assert_allclose(tree.variance, expected, rtol=1e-12, atol=0)
+
+
+def world(spec: str) -> World:
+    return load_world(spec)
+
+
+# --- 1. batched and memoised trees ------------------------------------------------------
+
+job_st = st.tuples(st.booleans(), st.booleans(), st.sampled_from(["none", "ro", "rw"]),
+                   st.sampled_from(["random", "ties"]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(spec=st.sampled_from([RANDOM, GRID, SMALL_GRID]), seed=st.integers(0, 2**32 - 1),
+       specs=st.lists(job_st, min_size=1, max_size=11), repeat=st.booleans())
+def test_batched_trees_equal_one_by_one_dijkstra(spec: str, seed: int,
+                                                 specs: list[tuple[bool, bool, str, str]],
+                                                 repeat: bool) -> None:
+    """``trees`` / ``prefetch`` on (read-only or not) weights equal one-by-one Dijkstra.
+
+    More than 8 jobs spill into a second block-diagonal call; "ties" weights are
+    small integer multiples of the edge lengths (many equal paths on grids).
+    """
+    g = world(spec).graph
+    kernel = TreeKernel(g)
+    rng = np.random.default_rng(seed)
+    jobs: list[tuple[FloatArray, FloatArray | None, bool]] = []
+    for outbound, ro_weights, var_kind, kind in specs:
+        if kind == "random":
+            w = rng.uniform(0.5, 1.5, g.n_edges) * g.length_m
+        else:
+            w = rng.integers(1, 3, g.n_edges) * g.length_m
+        w = read_only(w) if ro_weights else w
+        var: FloatArray | None = None
+        if var_kind != "none":
+            var = rng.uniform(0.0, 1e4, g.n_edges)
+            var = read_only(var) if var_kind == "ro" else var
+        jobs.append((w, var, outbound))
+    if repeat:  # the same read-only arrays again, both directions: memo hits inside a call
+        jobs += [(w, v, not o) for w, v, o in jobs[:3]] + jobs[:2]
+    kernel.prefetch([(w, o) for w, _, o in jobs[::2]])
+    trees = kernel.trees(jobs)
+    assert len(trees) == len(jobs)
+    for tree, (w, var, outbound) in zip(trees, jobs, strict=True):
+        assert_tree_is(tree, g, w, var, outbound)
+        single = TreeKernel(g).tree(np.array(w), None if var is None else np.array(var),
+                                    outbound=outbound)  # writable: no memo, no batch
+        np.testing.assert_array_equal(tree.variance, single.variance)
+        np.testing.assert_array_equal(tree.parent_edge, single.parent_edge)
+        dist, pred = kernel.distances(w, outbound=outbound)
+        np.testing.assert_array_equal(dist, single.dist)
+        np.testing.assert_array_equal(pred, single.parent)
+        if not w.flags.writeable:  # memoised arrays are handed out read-only
+            assert not tree.dist.flags.writeable and not tree.parent_edge.flags.writeable
+
+
+@pytest.mark.parametrize("spec", [RANDOM, GRID])
+def test_memoised_trees_follow_new_weight_arrays(spec: str) -> None:
+    """Read-only weights are memoised by identity: a new array (changed weights) gets its
+    own tree; old arrays still get theirs, also after eviction from the memo."""
+    g = world(spec).graph
+    kernel = TreeKernel(g)
+    rng = np.random.default_rng(11)
+    arrays = [read_only(rng.uniform(0.5, 1.5, g.n_edges) * g.length_m) for _ in range(20)]
+    var = read_only(rng.uniform(0, 100, g.n_edges))
+    for outbound in (True, False):
+        first = kernel.tree(arrays[0], var, outbound=outbound)
+        assert_tree_is(first, g, arrays[0], var, outbound)
+        for w in arrays[1:]:  # changed weights in a new array: a fresh tree each time
+            assert_tree_is(kernel.tree(w, var, outbound=outbound), g, w, var, outbound)
+        kernel.prefetch([(w, outbound) for w in arrays[:10]])  # evicts and refills
+        for w in arrays:
+            assert_tree_is(kernel.tree(w, var, outbound=outbound), g, w, var, outbound)
+    # Same weights, a different variance array: the sums follow the new variance.
+    other = read_only(var * 3.0 + 1.0)
+    assert_tree_is(kernel.tree(arrays[0], other, outbound=True), g, arrays[0], other, True)
+    # A writable variance changed in place between calls is summed afresh.
+    live = np.array(var)
+    kernel.tree(arrays[0], live, outbound=True)
+    live *= 2.0
+    assert_tree_is(kernel.tree(arrays[0], live, outbound=True), g, arrays[0], live, True)
+    # Writable weights changed in place are never taken from the memo.
+    w = np.array(arrays[0])
+    kernel.tree(w, outbound=False)
+    w[: g.n_edges // 2] *= 5.0
+    assert_tree_is(kernel.tree(w, outbound=False), g, w, None, False)
+
+
+def test_belief_moment_trees_follow_updates() -> None:
+    """The belief's read-only moment arrays are replaced on update, and the kernel's
+    memo never serves the tree of the old moments for the new ones."""
+    w = world(RANDOM)
+    g = w.graph
+    kernel = TreeKernel(g)
+    belief = make_belief("paper", g, np.random.default_rng(3))
+    rng = np.random.default_rng(4)
+    configs = random_configurations(rng, 6)
+    for step in range(30):
+        config = configs[step % len(configs)]
+        lm, lv, em, ev = belief.trip_moments(config)
+        out, back = kernel.trees([(lm, lv, True), (em, ev, False)])
+        assert_tree_is(out, g, lm, lv, True)
+        assert_tree_is(back, g, em, ev, False)
+        path = out.edges_to(int(g.destinations[step]))
+        belief.update(config, path, w.true_energy(config)[path])
+
+
+# --- 2. edge coverage from the trees -------------------------------------------------
+
+
+class CountCalls:
+    """Wraps a function and counts its calls."""
+
+    def __init__(self, func: Callable[..., np.ndarray]) -> None:
+        self.func, self.calls = func, 0
+
+    def __call__(self, *args: object, **kwargs: object) -> np.ndarray:
+        self.calls += 1
+        return self.func(*args, **kwargs)
+
+
+def coverage_three_ways(w: World, config: Configuration) -> int:
+    """Tree path (read-only energies), Dijkstra path (writable) and brute force agree.
+
+    Returns the number of reachability-Dijkstra calls the tree path made.
+    """
+    g = w.graph
+    loaded, empty = true_energies(w, config)
+    reachable_bf, edges_bf, smallest_gap = brute_optimal_edges(g, loaded, empty, w.budget_j)
+    assume(smallest_gap > 1e-6)  # no near-tie between the tolerances compared
+    results = {}
+    for name, (lw, ew) in {"dijkstra": (np.array(loaded), np.array(empty)),
+                           "trees": (read_only(loaded), read_only(empty))}.items():
+        kernel = TreeKernel(g)
+        counter = CountCalls(kernel.reach_within)
+        kernel.reach_within = counter  # type: ignore[method-assign]
+        mask, out, back = truly_reachable(kernel, lw, ew, w.budget_j)
+        edges = optimal_edges(kernel, lw, ew, mask, out, back, k.TIE_RTOL)
+        results[name] = (mask, edges, counter.calls)
+    mask_d, edges_d, calls_d = results["dijkstra"]
+    mask_t, edges_t, calls_t = results["trees"]
+    if mask_d.any():
+        assert calls_d == 2  # writable weights: no memoised tree, the plain fallback
+    np.testing.assert_array_equal(mask_t, mask_d)
+    np.testing.assert_array_equal(mask_d, reachable_bf)
+    np.testing.assert_array_equal(edges_t, edges_d)
+    np.testing.assert_array_equal(edges_d, edges_bf)
+    assert edges_bf.any()
+    return calls_t
+
+
+@settings(max_examples=20, deadline=None)
+@given(payload=st.floats(0.0, 1.0), speed=st.floats(1.0, 10.0), direction=st.floats(0, 359.9))
+def test_coverage_on_tie_free_random_map(payload: float, speed: float, direction: float) -> None:
+    """Windy air on the random map has no ties: the pointer-jumping path is taken."""
+    w = world(RANDOM)
+    assert coverage_three_ways(w, Configuration(payload, speed, direction)) == 0
+
+
+@settings(max_examples=10, deadline=None)
+@given(payload=st.floats(0.0, 1.0), direction=st.floats(0, 359.9),
+       spec=st.sampled_from([GRID, SMALL_GRID]))
+def test_coverage_on_calm_grid_with_ties(payload: float, direction: float, spec: str) -> None:
+    """Calm air on a uniform grid: many equal walks, the Dijkstra fallback runs and the
+    edge set is the union over all optimal walks (the brute force)."""
+    w = world(spec)
+    config = Configuration(payload, 0.0, direction)
+    loaded, _ = true_energies(w, config)
+    assert len(np.unique(loaded)) == 1  # every edge costs the same: ties everywhere
+    assert coverage_three_ways(w, config) == 2  # ties: the trees alone would miss edges
+
+
+def test_coverage_tie_free_edges_are_tree_edges() -> None:
+    """On the tie-free map the optimal edges of each leg are exactly tree edges into
+    ancestors of reachable destinations (what the shortcut computes), by a Python walk."""
+    w = world(RANDOM)
+    g = w.graph
+    config = Configuration(0.7, 6.0, 123.0)
+    loaded, empty = (read_only(a) for a in true_energies(w, config))
+    mask, out, back = truly_reachable(w.kernel, loaded, empty, w.budget_j)
+    edges = optimal_edges(w.kernel, loaded, empty, mask, out, back, k.TIE_RTOL)
+    out_tree = TreeKernel(g).tree(np.array(loaded), outbound=True)
+    back_tree = TreeKernel(g).tree(np.array(empty), outbound=False)
+    expected = np.zeros(g.n_edges, dtype=bool)
+    for t in np.flatnonzero(mask).tolist():
+        expected[out_tree.edges_to(t)] = True
+        expected[back_tree.edges_to(t)] = True
+    np.testing.assert_array_equal(edges, expected)
+
+
+# --- 3. probabilities -----------------------------------------------------------------
+
+# math.erf/erfc against scipy's ndtr: 1 ulp near the centre, up to ~1e-14 relative in the
+# far tails (P ~ 1e-259 at z = -34); see the xfail test below.
+REL_TOL = 1e-13
+
+
+@settings(max_examples=300, deadline=None)
+@given(mean=st.floats(0.0, 5e4), var=st.one_of(st.just(0.0), st.floats(1e-6, 1e8)),
+       budget=st.floats(1.0, 3e4), alpha=st.floats(0.0, 0.5), phi=st.floats(0.0, 1.0))
+def test_trip_probability_equals_success_probability(mean: float, var: float, budget: float,
+                                                     alpha: float, phi: float) -> None:
+    """``trip_probability`` (Python floats, ``math.erf``) against ``success_probability``
+    on arrays (scipy ``ndtr``) and the conftest reference; zero variance is a step."""
+    fast = trip_probability(mean, var, budget, alpha)
+    plain = float(success_probability(np.array([mean]), np.array([var]), budget, alpha)[0])
+    assert isinstance(fast, float)
+    assert fast == pytest.approx(plain, rel=REL_TOL, abs=1e-300)
+    assert fast == pytest.approx(ref_probability(mean, var, budget, alpha), rel=1e-12, abs=1e-15)
+    if var == 0.0:
+        assert fast == plain == (1.0 if mean <= (1.0 + alpha) * budget else 0.0)
+    if abs(plain - phi) > REL_TOL * plain:
+        assert (fast >= phi) == (plain >= phi)
+    # The float overload of success_probability is the same shortcut.
+    assert float(success_probability(mean, var, budget, alpha)) == fast
+
+
+@pytest.mark.xfail(strict=True, reason="trip_probability uses math.erf/erfc, which differs "
+                   "from scipy's ndtr by 1 ulp for about half of all z (scipy 1.17): "
+                   "P >= phi can flip when P is within 1 ulp of phi")
+def test_trip_probability_is_bitwise_scipy_ndtr() -> None:
+    z = np.linspace(-8.0, 8.0, 2001)
+    budget, var = 1e4, 4.0e6
+    mean = budget - z * math.sqrt(var)
+    plain = success_probability(mean, np.full(len(z), var), budget)
+    fast = np.array([trip_probability(float(m), var, budget) for m in mean])
+    np.testing.assert_array_equal(fast, plain)
+
+
+phi_st = st.one_of(st.floats(0.0, 1.0, exclude_min=True, exclude_max=True),
+                   st.sampled_from([5e-324, 1e-320, 1e-300, 1e-12, 0.05, 0.5, 0.95, 0.999,
+                                    1 - 1e-9, 1 - 1e-11, 1 - 1e-13, 1 - 2**-53]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(phi=phi_st, seed=st.integers(0, 2**32 - 1), budget=st.floats(100.0, 3e4))
+def test_probability_mask_equals_threshold(phi: float, seed: int, budget: float) -> None:
+    """``_probability_at_least`` (``Phi`` only near ``Phi^-1(phi)``) equals
+    ``success_probability >= phi``, with points placed on and around the threshold,
+    zero variance and unreached (infinite) means; also for ``phi`` next to 1 or
+    subnormal, where one double ``phi`` is ``Phi`` of a wide band of ``z``."""
+    rng = np.random.default_rng(seed)
+    m = 400
+    var = rng.choice([0.0, 1.0, 1e2, 1e6, 1e8], m) * rng.uniform(0.0, 1.0, m)
+    var[:20] = 0.0
+    t = float(ndtri(phi))
+    offsets = np.concatenate([np.zeros(60), rng.choice([-1, 1], 140) * 10.0 ** rng.uniform(
+        -17, -3, 140), rng.normal(0, 3, m - 200)])
+    sd = np.sqrt(var)
+    mean = budget - (t + offsets) * sd
+    mean[:20] = budget + rng.choice([-1.0, 0.0, 1.0], 20) * rng.uniform(0, 10, 20)
+    mean[20:25] = np.inf
+    mean = np.where(np.isfinite(mean), np.maximum(mean, 0.0), mean)
+    plain = success_probability(mean, var, budget) >= phi
+    fast = _probability_at_least(mean, var, budget, phi)
+    np.testing.assert_array_equal(fast, plain)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        exact = np.where(var > 0, ndtr((budget - mean) / sd) >= phi, mean <= budget)
+    np.testing.assert_array_equal(fast, exact)
+
+
+@settings(max_examples=25, deadline=None)
+@given(phi=st.one_of(st.sampled_from([0.0, 1.0, 0.5, 0.95]), st.floats(0.0, 1.0)),
+       factor=st.floats(0.3, 1.5), seed=st.integers(0, 3))
+def test_probabilistic_reachable_equals_threshold(phi: float, factor: float, seed: int) -> None:
+    """The learned set from belief trees equals ``success_probability >= phi`` on the
+    trip moments, without the base; known (zero-variance) edges included."""
+    w = world(RANDOM)
+    g = w.graph
+    result = simulate(w, SimulationSettings(requests=40, seed=seed))
+    belief = result.belief
+    config = random_configurations(np.random.default_rng(seed), 1)[0]
+    lm, lv, em, ev = belief.trip_moments(config)
+    out, back = w.kernel.trees([(lm, lv, True), (em, ev, False)])
+    budget = w.budget_j * factor
+    mask = probabilistic_reachable(out, back, budget, phi)
+    expected = success_probability(out.dist + back.dist, out.variance + back.variance,
+                                   budget) >= phi
+    expected[g.base] = False
+    np.testing.assert_array_equal(mask, expected)
+
+
+# --- 4. trip moments -------------------------------------------------------------------
+
+
+def ref_moments(belief: Belief, measurements: list[tuple[Configuration, IntArray, FloatArray]],
+                bucket: int) -> tuple[FloatArray, FloatArray]:
+    """The blend of DESIGN §5 written out from the raw measurements."""
+    g = belief.graph
+    length = g.length_m
+    scale = k.PRIOR_K_J_PER_M * length
+    prior_mu = belief.prior_ratio[bucket] * scale
+    prior_sigma = k.PRIOR_SIGMA_FACTOR * scale
+    n = sum(len(e) for _, e, _ in measurements)
+    if n >= belief.min_measurements:
+        rows, ys = [], []
+        for config, edges, energy in measurements:
+            rows.append(basis(config.payload_kg, config.wind_speed, config.wind_direction_deg,
+                              g.heading_deg[edges]))
+            ys.append(energy / length[edges])
+        x, y = np.concatenate(rows), np.concatenate(ys)
+        coef = np.linalg.solve(x.T @ x + belief.ridge * np.eye(x.shape[1]), x.T @ y)
+        sigma_per_m = math.sqrt(float(np.sum((y - x @ coef) ** 2)) / n)
+        flown = np.unique(np.concatenate([e for _, e, _ in measurements]))
+        near = np.hypot(g.mid_x[:, None] - g.mid_x[flown], g.mid_y[:, None] - g.mid_y[flown])
+        wgt = np.minimum(1.0, belief.c1 * np.exp(-belief.c2 * near.min(axis=1)))
+        p, rest = divmod(bucket, 25)
+        s, d = divmod(rest, 5)
+        per_m = basis(k.BUCKET_PAYLOADS_KG[p], k.BUCKET_WIND_SPEEDS[s],
+                      k.BUCKET_DIRECTIONS_DEG[d], g.heading_deg) @ coef
+        if belief.name == "residual":
+            per_m = per_m + belief.residual_field()  # type: ignore[attr-defined]
+        mu = (1 - wgt) * prior_mu + wgt * per_m * length
+        sigma = (1 - wgt) * prior_sigma + wgt * sigma_per_m * length
+    else:
+        mu, sigma = prior_mu, prior_sigma
+    var = sigma * sigma
+    sums, counts = np.zeros(g.n_edges), np.zeros(g.n_edges)
+    for config, edges, energy in measurements:
+        if bucket_of(config) == bucket:
+            np.add.at(sums, edges, energy)
+            np.add.at(counts, edges, 1)
+    known = counts > 0
+    mu = np.where(known, sums / np.maximum(counts, 1), mu)
+    var = np.where(known, 0.0, var)
+    return np.maximum(mu, k.MIN_WEIGHT_PER_M * length), var
+
+
+def basis(load: float, speed: float, direction: float, heading: FloatArray) -> FloatArray:
+    cos_d = np.cos(np.radians(direction + 180.0) - np.radians(heading))
+    one = np.ones_like(cos_d)
+    return np.column_stack([one, load * one, speed**2 * one, load * speed**2 * one,
+                            speed * cos_d, load * speed * cos_d])
+
+
+@pytest.mark.parametrize("name", ["paper", "residual"])
+def test_trip_moments_equal_moments_for_and_formula(name: str) -> None:
+    """``trip_moments`` (both buckets filled together, cached per configuration object and
+    version) equals ``moments_for(config)`` + ``moments_for(config.empty())`` on a twin
+    belief asked in the other order, and the blend formula; before and after the
+    regression switches on, and again after each update for the same objects."""
+    w = world(RANDOM)
+    g = w.graph
+    a = make_belief(name, g, np.random.default_rng(21))
+    b = make_belief(name, g, np.random.default_rng(21))
+    rng = np.random.default_rng(22)
+    edge_configs = [Configuration(0.0, 0.0, 0.0), Configuration(1.0, 10.0, 359.99),
+                    Configuration(1 / 6, 1.25, 36.0), Configuration(0.5, 5.0, 180.0)]
+    configs = edge_configs + random_configurations(rng, 8)
+    measurements: list[tuple[Configuration, IntArray, FloatArray]] = []
+    for step in range(14):
+        if step:
+            for _ in range(2 if step < 3 else 3):
+                config = random_configurations(rng, 1)[0]
+                edges = rng.choice(g.n_edges, int(rng.integers(1, 6)), replace=False)
+                energy = w.true_energy(config)[edges]
+                measurements.append((config, edges, energy))
+                a.update(config, edges, energy)
+                b.update(config, edges, energy)
+        for config in configs[step % 3::3]:
+            fast = a.trip_moments(config)
+            again = a.trip_moments(config)
+            assert all(x is y for x, y in zip(fast, again, strict=True))
+            plain = (*b.moments_for(config), *b.moments_for(config.empty()))
+            own = (*a.moments_for(config), *a.moments_for(config.empty()))
+            assert bucket_of(config.empty()) == bucket_of(config) % 25
+            for f, p, o in zip(fast, plain, own, strict=True):
+                np.testing.assert_array_equal(f, p)
+                np.testing.assert_array_equal(f, o)
+                assert not f.flags.writeable
+            for leg, bucket in ((0, bucket_of(config)), (2, bucket_of(config.empty()))):
+                mu, var = ref_moments(a, measurements, bucket)
+                np.testing.assert_allclose(fast[leg], mu, rtol=1e-9, atol=1e-9)
+                np.testing.assert_allclose(fast[leg + 1], var, rtol=1e-7, atol=1e-6)
+    assert a.regression_active
+
+
+# --- 5. the simulator ------------------------------------------------------------------
+
+
+class NoPrefetchFrontier(Frontier):
+    plans_on_mean_trees = False
+
+
+class NoPrefetchShortestPath(ShortestPath):
+    plans_on_mean_trees = False
+
+
+@pytest.mark.parametrize(("spec", "strategy", "plain", "belief"), [
+    (RANDOM, Frontier, NoPrefetchFrontier, "paper"),
+    (GRID, ShortestPath, NoPrefetchShortestPath, "residual"),
+])
+def test_sim_rows_equal_without_next_request_prefetch(spec: str, strategy: type[Strategy],
+                                                      plain: type[Strategy],
+                                                      belief: str) -> None:
+    """``plans_on_mean_trees`` switches the next request's tree prefetch off: same rows."""
+    w = world(spec)
+    settings_ = SimulationSettings(requests=150, seed=8, belief=belief)
+    with_prefetch = simulate(w, settings_, strategy=strategy()).rows
+    without = simulate(w, settings_, strategy=plain()).rows
+    pd.testing.assert_frame_equal(with_prefetch, without, check_exact=True)
+    assert with_prefetch["accepted"].any() and (~with_prefetch["accepted"]).any()
+
+
+def plain_rows(w: World, settings_: SimulationSettings) -> pd.DataFrame:
+    """The simulator's loop written out: decide, fly on ``world.true_energy``, update, and
+    metrics from trees of copied (writable) arrays on a kernel of its own."""
+    g = w.graph
+    strategy = make_strategy(settings_.strategy)
+    streams = run_streams(w.seed, settings_.seed)
+    requests = draw_requests(w, streams.requests, settings_.requests)
+    belief = make_belief(settings_.belief, g, streams.prior)
+    ctx = PlanningContext(g, TreeKernel(g), belief, w.budget_j, settings_.params,
+                          truth=w.true_energy if strategy.needs_truth else None)
+    eval_kernel = TreeKernel(g)
+    flown = np.zeros(g.n_edges, dtype=bool)
+    rows = []
+    for i, req in enumerate(requests):
+        decision = strategy.decide(req, ctx, streams.strategy)
+        loaded, empty = w.true_energy(req.config), w.true_energy(req.config.empty())
+        true_energy, success = math.nan, None
+        if decision.accepted:
+            assert decision.trip is not None
+            out_e = list(decision.trip.outbound_edges)
+            back_e = list(decision.trip.return_edges)
+            true_energy = float(loaded[out_e].sum() + empty[back_e].sum())
+            success = true_energy <= w.budget_j
+            belief.update(req.config, out_e, loaded[out_e])
+            belief.update(req.config.empty(), back_e, empty[back_e])
+            flown[out_e] = True
+            flown[back_e] = True
+        # Truth: plain trees, the Dijkstra fallback for ties (writable arrays).
+        out_d, _ = ref_tree(g, loaded, True)
+        back_d, _ = ref_tree(g, empty, False)
+        truth = out_d + back_d <= w.budget_j
+        truth[g.base] = False
+        optimal = optimal_edges(eval_kernel, np.array(loaded), np.array(empty), truth, out_d,
+                                back_d, k.TIE_RTOL)
+        # Learned set: plain trees of the belief's moments, variance by a Python walk.
+        lm, lv = (np.array(a) for a in belief.moments_for(req.config))
+        em, ev = (np.array(a) for a in belief.moments_for(req.config.empty()))
+        od, op = ref_tree(g, lm, True)
+        bd, bp = ref_tree(g, em, False)
+        mean = od + bd
+        var = ref_path_variance(g, op, od, lv, True) + ref_path_variance(g, bp, bd, ev, False)
+        learned = success_probability(mean, var, w.budget_j) >= settings_.phi
+        learned[g.base] = False
+        hit, n_true, n_learned = (int(np.count_nonzero(m)) for m in
+                                  (learned & truth, truth, learned))
+        n_opt = int(np.count_nonzero(optimal))
+        rows.append((i, req.destination, decision.accepted, decision.trip_kind,
+                     decision.predicted_energy_j, decision.decision_probability,
+                     decision.success_probability, true_energy, success,
+                     hit / n_true if n_true else 1.0, hit / n_learned if n_learned else 1.0,
+                     int(np.count_nonzero(optimal & flown)) / n_opt if n_opt else 1.0))
+    return pd.DataFrame(rows, columns=[
+        "request", "destination", "accepted", "trip_kind", "predicted_energy_j",
+        "decision_probability", "success_probability", "true_energy_j", "success", "recall",
+        "precision", "edge_coverage"])
+
+
+@pytest.mark.parametrize(("spec", "strategy", "belief", "requests"), [
+    (RANDOM, "frontier", "paper", 100),
+    (GRID, "shortest-path", "residual", 100),
+    (RANDOM, "optimal", "paper", 50),
+])
+def test_sim_rows_equal_plain_loop(spec: str, strategy: str, belief: str, requests: int) -> None:
+    """Evaluation after every request: the simulator's rows (shared true energies, batched
+    and memoised trees, next-request prefetch, tree-based coverage) equal the plain loop."""
+    w = world(spec)
+    settings_ = SimulationSettings(strategy=strategy, belief=belief, requests=requests, seed=3)
+    fast = simulate(w, settings_).rows
+    plain = plain_rows(w, settings_)
+    for column in plain.columns:
+        got, want = map(_cells, (fast[column].tolist(), plain[column].tolist()))
+        bad = [i for i, (x, y) in enumerate(zip(got, want, strict=True)) if x != y]
+        assert not bad, (column, bad[:5], [(got[i], want[i]) for i in bad[:3]])
+    assert fast["accepted"].sum() > 5
+
+
+def _cells(values: list[object]) -> list[object]:
+    """Missing values (None, NaN, pd.NA) as one marker, so rows compare with ``==``."""
+    return ["missing" if v is None or v is pd.NA or (isinstance(v, float) and v != v) else v
+            for v in values]
