@@ -414,7 +414,11 @@ def _probability_at_least(mean: FloatArray, variance: FloatArray, budget_j: floa
 
     ``Phi`` is increasing, so only nodes whose ``z`` lies within a hair of
     ``Phi^-1(phi)`` need ``Phi`` itself (same answer, without ``ndtr`` on every node).
+    Within about 1e-10 of 1 (or for subnormal ``phi``) one double ``phi`` is ``Phi`` of
+    a band of ``z`` wider than the margin, so there every node gets ``Phi``.
     """
+    if not 1e-300 < phi < 1.0 - 1e-10:
+        return success_probability(mean, variance, budget_j) >= phi
     positive = variance > 0
     with np.errstate(divide="ignore", invalid="ignore"):
         z = (budget_j - mean) / np.sqrt(variance)
