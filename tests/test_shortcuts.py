@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import lru_cache
 
 import numpy as np
 import pandas as pd
@@ -31,11 +32,12 @@ from scipy.special import ndtr, ndtri
 
 from conftest import ref_probability
 from dronerange import constants as k
+from dronerange import planning
 from dronerange.belief import Belief, bucket_of, make_belief
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.evaluation import true_energies
 from dronerange.graph import FloatArray, Graph, IntArray
-from dronerange.maps import World, load_world
+from dronerange.maps import World, load_world, map_streams, world_from_graph
 from dronerange.planning import (
     Tree,
     TreeKernel,
@@ -52,6 +54,7 @@ from dronerange.strategies import Frontier, PlanningContext, ShortestPath, Strat
 RANDOM = "random:n=200"
 GRID = "grid:n=15"
 SMALL_GRID = "grid:n=8"
+ONE_WAY = "one-way"  # see one_way_world
 
 # --- plain references ------------------------------------------------------------------
 
@@ -89,9 +92,12 @@ def floyd_warshall(graph: Graph, weights: FloatArray) -> FloatArray:
     return d
 
 
-def brute_optimal_edges(graph: Graph, loaded: FloatArray, empty: FloatArray, budget_j: float
+def brute_optimal_edges(graph: Graph, loaded: FloatArray, empty: FloatArray, budget_j: float,
+                        chosen: np.ndarray | None = None
                         ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Reachable mask and edges on some optimal walk, from all-pairs distances.
+    """Reachable mask and edges on some optimal walk to a target, from all-pairs distances.
+
+    The targets are the reachable destinations, or the ``chosen`` node mask.
 
     Edge ``u -> v`` is on an optimal outbound walk to ``t`` iff
     ``out[u] + w + D(v, t) == out[t]``, on an optimal return from ``t`` iff
@@ -103,7 +109,7 @@ def brute_optimal_edges(graph: Graph, loaded: FloatArray, empty: FloatArray, bud
     out, back = dl[b], de[:, b]
     reachable = out + back <= budget_j
     reachable[b] = False
-    targets = np.flatnonzero(reachable)
+    targets = np.flatnonzero(reachable if chosen is None else chosen)
     u, v = graph.tail, graph.head
     scale_out = np.maximum(out[targets], 1.0)
     scale_back = np.maximum(back[targets], 1.0)
@@ -146,8 +152,20 @@ def assert_tree_is(tree: Tree, graph: Graph, weights: FloatArray, variance: Floa
         np.testing.assert_allclose(tree.variance, expected, rtol=1e-12, atol=0)
 
 
+@lru_cache(maxsize=1)
+def one_way_world() -> World:
+    """The random map with a quarter of its edges dropped: one-way streets, so the
+    reverse graph differs from the graph (generated maps are symmetric)."""
+    g = load_world(RANDOM).graph
+    keep = np.random.default_rng(17).random(g.n_edges) >= 0.25
+    graph = Graph.from_edges(g.x, g.y, g.tail[keep], g.head[keep], source="one-way map")
+    assert graph.n_nodes > 150
+    _, buildings, panel = map_streams(17)
+    return world_from_graph("test:one-way", 17, graph, buildings, panel)
+
+
 def world(spec: str) -> World:
-    return load_world(spec)
+    return one_way_world() if spec == ONE_WAY else load_world(spec)
 
 
 # --- 1. batched and memoised trees ------------------------------------------------------
@@ -157,7 +175,7 @@ job_st = st.tuples(st.booleans(), st.booleans(), st.sampled_from(["none", "ro", 
 
 
 @settings(max_examples=40, deadline=None)
-@given(spec=st.sampled_from([RANDOM, GRID, SMALL_GRID]), seed=st.integers(0, 2**32 - 1),
+@given(spec=st.sampled_from([RANDOM, GRID, SMALL_GRID, ONE_WAY]), seed=st.integers(0, 2**32 - 1),
        specs=st.lists(job_st, min_size=1, max_size=11), repeat=st.booleans())
 def test_batched_trees_equal_one_by_one_dijkstra(spec: str, seed: int,
                                                  specs: list[tuple[bool, bool, str, str]],
@@ -200,7 +218,7 @@ def test_batched_trees_equal_one_by_one_dijkstra(spec: str, seed: int,
             assert not tree.dist.flags.writeable and not tree.parent_edge.flags.writeable
 
 
-@pytest.mark.parametrize("spec", [RANDOM, GRID])
+@pytest.mark.parametrize("spec", [RANDOM, GRID, ONE_WAY])
 def test_memoised_trees_follow_new_weight_arrays(spec: str) -> None:
     """Read-only weights are memoised by identity: a new array (changed weights) gets its
     own tree; old arrays still get theirs, also after eviction from the memo."""
@@ -230,6 +248,26 @@ def test_memoised_trees_follow_new_weight_arrays(spec: str) -> None:
     kernel.tree(w, outbound=False)
     w[: g.n_edges // 2] *= 5.0
     assert_tree_is(kernel.tree(w, outbound=False), g, w, None, False)
+
+
+def test_prefetch_is_one_block_diagonal_call(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a 200-node map 4 (and up to 8) read-only trees cost one scipy call, the trees
+    asked for afterwards none; 9 trees take two calls."""
+    g = world(RANDOM).graph
+    counter = CountCalls(planning.dijkstra)
+    monkeypatch.setattr(planning, "dijkstra", counter)
+    rng = np.random.default_rng(5)
+    for count, calls in ((4, 1), (8, 1), (9, 2)):
+        kernel = TreeKernel(g)
+        jobs = [(read_only(rng.uniform(0.5, 1.5, g.n_edges) * g.length_m), bool(i % 2))
+                for i in range(count)]
+        counter.calls = 0
+        kernel.prefetch(jobs)
+        assert counter.calls == calls
+        trees = kernel.trees([(wt, None, o) for wt, o in jobs[-8:]])
+        assert counter.calls == calls
+        for tree, (wt, o) in zip(trees, jobs[-8:], strict=True):
+            assert_tree_is(tree, g, wt, None, o)
 
 
 def test_belief_moment_trees_follow_updates() -> None:
@@ -265,14 +303,23 @@ class CountCalls:
         return self.func(*args, **kwargs)
 
 
-def coverage_three_ways(w: World, config: Configuration) -> int:
+def coverage_three_ways(w: World, config: Configuration, target_seed: int | None = None
+                        ) -> int:
     """Tree path (read-only energies), Dijkstra path (writable) and brute force agree.
 
+    The targets are the truly reachable destinations, or (``target_seed``) a few random
+    nodes: reachable sets are nearly closed under tree ancestors, so a few scattered
+    targets are what tells "targets and all their ancestors" from "targets and a few".
     Returns the number of reachability-Dijkstra calls the tree path made.
     """
     g = w.graph
     loaded, empty = true_energies(w, config)
-    reachable_bf, edges_bf, smallest_gap = brute_optimal_edges(g, loaded, empty, w.budget_j)
+    chosen = None
+    if target_seed is not None:
+        chosen = np.zeros(g.n_nodes, dtype=bool)
+        chosen[np.random.default_rng(target_seed).choice(g.destinations, 4, replace=False)] = True
+    reachable_bf, edges_bf, smallest_gap = brute_optimal_edges(g, loaded, empty, w.budget_j,
+                                                               chosen)
     assume(smallest_gap > 1e-6)  # no near-tie between the tolerances compared
     results = {}
     for name, (lw, ew) in {"dijkstra": (np.array(loaded), np.array(empty)),
@@ -281,7 +328,8 @@ def coverage_three_ways(w: World, config: Configuration) -> int:
         counter = CountCalls(kernel.reach_within)
         kernel.reach_within = counter  # type: ignore[method-assign]
         mask, out, back = truly_reachable(kernel, lw, ew, w.budget_j)
-        edges = optimal_edges(kernel, lw, ew, mask, out, back, k.TIE_RTOL)
+        targets = mask if chosen is None else chosen
+        edges = optimal_edges(kernel, lw, ew, targets, out, back, k.TIE_RTOL)
         results[name] = (mask, edges, counter.calls)
     mask_d, edges_d, calls_d = results["dijkstra"]
     mask_t, edges_t, calls_t = results["trees"]
@@ -296,24 +344,29 @@ def coverage_three_ways(w: World, config: Configuration) -> int:
 
 
 @settings(max_examples=20, deadline=None)
-@given(payload=st.floats(0.0, 1.0), speed=st.floats(1.0, 10.0), direction=st.floats(0, 359.9))
-def test_coverage_on_tie_free_random_map(payload: float, speed: float, direction: float) -> None:
-    """Windy air on the random map has no ties: the pointer-jumping path is taken."""
-    w = world(RANDOM)
-    assert coverage_three_ways(w, Configuration(payload, speed, direction)) == 0
+@given(payload=st.floats(0.0, 1.0), speed=st.floats(1.0, 10.0), direction=st.floats(0, 359.9),
+       target_seed=st.one_of(st.none(), st.integers(0, 2**32 - 1)),
+       spec=st.sampled_from([RANDOM, ONE_WAY]))
+def test_coverage_on_tie_free_random_map(payload: float, speed: float, direction: float,
+                                         target_seed: int | None, spec: str) -> None:
+    """Windy air on the random maps has no ties: the pointer-jumping path is taken."""
+    w = world(spec)
+    assert coverage_three_ways(w, Configuration(payload, speed, direction), target_seed) == 0
 
 
 @settings(max_examples=10, deadline=None)
 @given(payload=st.floats(0.0, 1.0), direction=st.floats(0, 359.9),
-       spec=st.sampled_from([GRID, SMALL_GRID]))
-def test_coverage_on_calm_grid_with_ties(payload: float, direction: float, spec: str) -> None:
+       spec=st.sampled_from([GRID, SMALL_GRID]),
+       target_seed=st.one_of(st.none(), st.integers(0, 2**32 - 1)))
+def test_coverage_on_calm_grid_with_ties(payload: float, direction: float, spec: str,
+                                         target_seed: int | None) -> None:
     """Calm air on a uniform grid: many equal walks, the Dijkstra fallback runs and the
     edge set is the union over all optimal walks (the brute force)."""
     w = world(spec)
     config = Configuration(payload, 0.0, direction)
     loaded, _ = true_energies(w, config)
     assert len(np.unique(loaded)) == 1  # every edge costs the same: ties everywhere
-    assert coverage_three_ways(w, config) == 2  # ties: the trees alone would miss edges
+    assert coverage_three_ways(w, config, target_seed) == 2  # ties: the Dijkstra fallback
 
 
 def test_coverage_tie_free_edges_are_tree_edges() -> None:
@@ -537,13 +590,18 @@ class NoPrefetchShortestPath(ShortestPath):
     (GRID, ShortestPath, NoPrefetchShortestPath, "residual"),
 ])
 def test_sim_rows_equal_without_next_request_prefetch(spec: str, strategy: type[Strategy],
-                                                      plain: type[Strategy],
-                                                      belief: str) -> None:
+                                                      plain: type[Strategy], belief: str,
+                                                      monkeypatch: pytest.MonkeyPatch
+                                                      ) -> None:
     """``plans_on_mean_trees`` switches the next request's tree prefetch off: same rows."""
     w = world(spec)
     settings_ = SimulationSettings(requests=150, seed=8, belief=belief)
+    counter = CountCalls(planning.dijkstra)
+    monkeypatch.setattr(planning, "dijkstra", counter)
     with_prefetch = simulate(w, settings_, strategy=strategy()).rows
+    calls_with, counter.calls = counter.calls, 0
     without = simulate(w, settings_, strategy=plain()).rows
+    assert calls_with < counter.calls  # the switch does change what the kernel runs
     pd.testing.assert_frame_equal(with_prefetch, without, check_exact=True)
     assert with_prefetch["accepted"].any() and (~with_prefetch["accepted"]).any()
 
@@ -609,6 +667,7 @@ def plain_rows(w: World, settings_: SimulationSettings) -> pd.DataFrame:
     (RANDOM, "frontier", "paper", 100),
     (GRID, "shortest-path", "residual", 100),
     (RANDOM, "optimal", "paper", 50),
+    (ONE_WAY, "frontier", "residual", 60),
 ])
 def test_sim_rows_equal_plain_loop(spec: str, strategy: str, belief: str, requests: int) -> None:
     """Evaluation after every request: the simulator's rows (shared true energies, batched
