@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -33,7 +34,7 @@ from scipy.special import ndtr, ndtri
 from conftest import ref_probability
 from dronerange import constants as k
 from dronerange import planning
-from dronerange.belief import Belief, bucket_of, make_belief
+from dronerange.belief import Belief, bucket_of, load_belief, make_belief, save_belief
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.evaluation import true_energies
 from dronerange.graph import FloatArray, Graph, IntArray
@@ -572,6 +573,20 @@ def test_trip_moments_equal_moments_for_and_formula(name: str) -> None:
                 np.testing.assert_allclose(fast[leg], mu, rtol=1e-9, atol=1e-9)
                 np.testing.assert_allclose(fast[leg + 1], var, rtol=1e-7, atol=1e-6)
     assert a.regression_active
+
+
+@pytest.mark.parametrize("name", ["paper", "residual"])
+def test_trip_moments_after_reload_equal_original(name: str, tmp_path: Path) -> None:
+    """A reloaded belief (fresh caches, restored arrays) gives the same trip moments."""
+    w = world(RANDOM)
+    result = simulate(w, SimulationSettings(requests=60, seed=2, belief=name))
+    path = tmp_path / "belief.npz"
+    save_belief(result.belief, path, map_fingerprint=w.fingerprint, spec=w.spec)
+    loaded = load_belief(path, w.graph, map_fingerprint=w.fingerprint)
+    for config in random_configurations(np.random.default_rng(6), 5):
+        for x, y in zip(result.belief.trip_moments(config), loaded.trip_moments(config),
+                        strict=True):
+            np.testing.assert_array_equal(y, x)
 
 
 # --- 5. the simulator ------------------------------------------------------------------
