@@ -390,8 +390,8 @@ def test_coverage_tie_free_edges_are_tree_edges() -> None:
 
 # --- 3. probabilities -----------------------------------------------------------------
 
-# math.erf/erfc against scipy's ndtr: 1 ulp near the centre, up to ~1e-14 relative in the
-# far tails (P ~ 1e-259 at z = -34); see the xfail test below.
+# trip_probability is scipy's ndtr on a scalar: the tolerance only absorbs the
+# conftest reference's math.erf.
 REL_TOL = 1e-13
 
 
@@ -400,7 +400,7 @@ REL_TOL = 1e-13
        budget=st.floats(1.0, 3e4), alpha=st.floats(0.0, 0.5), phi=st.floats(0.0, 1.0))
 def test_trip_probability_equals_success_probability(mean: float, var: float, budget: float,
                                                      alpha: float, phi: float) -> None:
-    """``trip_probability`` (Python floats, ``math.erf``) against ``success_probability``
+    """``trip_probability`` (one Python float) against ``success_probability``
     on arrays (scipy ``ndtr``) and the conftest reference; zero variance is a step."""
     fast = trip_probability(mean, var, budget, alpha)
     plain = float(success_probability(np.array([mean]), np.array([var]), budget, alpha)[0])
@@ -415,9 +415,6 @@ def test_trip_probability_equals_success_probability(mean: float, var: float, bu
     assert float(success_probability(mean, var, budget, alpha)) == fast
 
 
-@pytest.mark.xfail(strict=True, reason="trip_probability uses math.erf/erfc, which differs "
-                   "from scipy's ndtr by 1 ulp for about half of all z (scipy 1.17): "
-                   "P >= phi can flip when P is within 1 ulp of phi")
 def test_trip_probability_is_bitwise_scipy_ndtr() -> None:
     z = np.linspace(-8.0, 8.0, 2001)
     budget, var = 1e4, 4.0e6

@@ -359,17 +359,6 @@ class _Memo:
     variance: tuple[FloatArray, FloatArray] | None = None
 
 
-_SQRT1_2 = math.sqrt(0.5)
-
-
-def _ndtr(z: float) -> float:
-    """``Phi(z)`` for one Python float, as scipy's (cephes) ``ndtr`` computes it."""
-    x = z * _SQRT1_2
-    ax = abs(x)
-    if ax < _SQRT1_2:
-        return 0.5 + 0.5 * math.erf(x)
-    y = 0.5 * math.erfc(ax)
-    return 1.0 - y if x > 0 else y
 
 
 def trip_probability(mean: float, variance: float, budget_j: float, alpha: float = 0.0
@@ -377,7 +366,9 @@ def trip_probability(mean: float, variance: float, budget_j: float, alpha: float
     """``success_probability`` of one trip, as a Python float."""
     bound = (1.0 + alpha) * budget_j
     if variance > 0:
-        return _ndtr((bound - mean) / math.sqrt(variance))
+        # scipy's ndtr on a scalar (~1 us) rather than math.erf: bitwise the same
+        # probability as the array path, so P >= phi never depends on which path ran.
+        return float(ndtr((bound - mean) / math.sqrt(variance)))
     return 1.0 if mean <= bound else 0.0
 
 
