@@ -31,7 +31,6 @@ from dronerange.evaluation import (
 from dronerange.graph import FloatArray
 from dronerange.maps import World
 from dronerange.strategies import (
-    Decision,
     PlanningContext,
     Request,
     Strategy,
@@ -116,15 +115,6 @@ def draw_requests(world: World, rng: np.random.Generator, count: int) -> list[Re
     return [Request(int(dest[i]), Configuration(float(p * k.PAYLOAD_MAX_KG),
                                                 float(s * k.WIND_SPEED_MAX), float(d * 360.0)))
             for i, p, s, d in zip(index, u[:, 1], u[:, 2], u[:, 3], strict=True)]
-
-
-def trip_true_energy(world: World, decision: Decision, config: Configuration
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """True joules of each edge flown, outbound (loaded) and return (empty)."""
-    assert decision.trip is not None
-    out = np.asarray(decision.trip.outbound_edges, dtype=np.int64)
-    back = np.asarray(decision.trip.return_edges, dtype=np.int64)
-    return world.true_energy(config)[out], world.true_energy(config.empty())[back]
 
 
 class RequestTruth:
