@@ -166,7 +166,7 @@ def check_fast_paths() -> None:
     """
     from dronerange.belief import Belief
     from dronerange.configuration import random_configurations
-    from dronerange.evaluation import true_energies, truth_at
+    from dronerange.evaluation import truth_at
 
     rng = np.random.default_rng(7)
     for spec in ("random:n=200", "grid:n=15", "grid:n=6,seed=3"):
@@ -175,7 +175,7 @@ def check_fast_paths() -> None:
         result = simulate(world, SimulationSettings(requests=200, seed=5))
         belief = result.belief
         for config in random_configurations(rng, 20):
-            loaded, empty = true_energies(world, config)
+            loaded, empty = world.true_energies(config)
             lm, lv, em, ev = belief.trip_moments(config)
             jobs = [(lm.copy(), True), (em.copy(), False), (loaded.copy(), True),
                     (empty.copy(), False)]

@@ -36,7 +36,6 @@ from dronerange import constants as k
 from dronerange import planning
 from dronerange.belief import Belief, bucket_of, load_belief, make_belief, save_belief
 from dronerange.configuration import Configuration, random_configurations
-from dronerange.evaluation import true_energies
 from dronerange.graph import FloatArray, Graph, IntArray
 from dronerange.maps import World, load_world, map_streams, world_from_graph
 from dronerange.planning import (
@@ -314,7 +313,7 @@ def coverage_three_ways(w: World, config: Configuration, target_seed: int | None
     Returns the number of reachability-Dijkstra calls the tree path made.
     """
     g = w.graph
-    loaded, empty = true_energies(w, config)
+    loaded, empty = w.true_energies(config)
     chosen = None
     if target_seed is not None:
         chosen = np.zeros(g.n_nodes, dtype=bool)
@@ -365,7 +364,7 @@ def test_coverage_on_calm_grid_with_ties(payload: float, direction: float, spec:
     edge set is the union over all optimal walks (the brute force)."""
     w = world(spec)
     config = Configuration(payload, 0.0, direction)
-    loaded, _ = true_energies(w, config)
+    loaded, _ = w.true_energies(config)
     assert len(np.unique(loaded)) == 1  # every edge costs the same: ties everywhere
     assert coverage_three_ways(w, config, target_seed) == 2  # ties: the Dijkstra fallback
 
@@ -376,7 +375,7 @@ def test_coverage_tie_free_edges_are_tree_edges() -> None:
     w = world(RANDOM)
     g = w.graph
     config = Configuration(0.7, 6.0, 123.0)
-    loaded, empty = (read_only(a) for a in true_energies(w, config))
+    loaded, empty = (read_only(a) for a in w.true_energies(config))
     mask, out, back = truly_reachable(w.kernel, loaded, empty, w.budget_j)
     edges = optimal_edges(w.kernel, loaded, empty, mask, out, back, k.TIE_RTOL)
     out_tree = TreeKernel(g).tree(np.array(loaded), outbound=True)

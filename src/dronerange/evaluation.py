@@ -11,7 +11,6 @@ from dronerange.belief import Belief
 from dronerange.configuration import Configuration
 from dronerange.graph import FloatArray
 from dronerange.maps import World
-from dronerange.physics import edge_energies
 from dronerange.planning import optimal_edges, probabilistic_reachable, truly_reachable
 
 
@@ -30,17 +29,10 @@ class Metrics:
     edge_coverage: float
 
 
-def true_energies(world: World, config: Configuration) -> tuple[FloatArray, FloatArray]:
-    """``world.true_energy`` under ``config`` and ``config.empty()``, computed together."""
-    if type(world).true_energy is World.true_energy:
-        return edge_energies(world.graph, world.shelter, config)
-    return world.true_energy(config), world.true_energy(config.empty())
-
-
 def truth_at(world: World, config: Configuration, *,
              energies: tuple[FloatArray, FloatArray] | None = None) -> Truth:
     """The truth at ``config``; ``energies`` (loaded, empty) if already computed."""
-    loaded, empty = true_energies(world, config) if energies is None else energies
+    loaded, empty = world.true_energies(config) if energies is None else energies
     mask, out, back = truly_reachable(world.kernel, loaded, empty, world.budget_j)
     edges = optimal_edges(world.kernel, loaded, empty, mask, out, back, k.TIE_RTOL)
     return Truth(mask, edges)
@@ -64,7 +56,7 @@ def metrics_at(world: World, belief: Belief, config: Configuration, phi: float, 
     ``plan_next`` adds the mean trees a planner will ask for at that
     configuration under this same belief (the next request's), to the same call.
     """
-    loaded, empty = true_energies(world, config) if energies is None else energies
+    loaded, empty = world.true_energies(config) if energies is None else energies
     lm, _, em, _ = belief.trip_moments(config)
     jobs = [(lm, True), (em, False), (loaded, True), (empty, False)]
     if plan_next is not None:

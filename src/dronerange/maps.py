@@ -21,7 +21,7 @@ from dronerange import constants as k
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.errors import MapSpecError
 from dronerange.graph import FloatArray, Graph
-from dronerange.physics import edge_energy, place_shelter
+from dronerange.physics import edge_energies, edge_energy, place_shelter
 from dronerange.planning import TreeKernel
 
 
@@ -195,6 +195,10 @@ class World:
     def true_energy(self, config: Configuration) -> FloatArray:
         """Ground-truth joules per edge under ``config`` (hidden from learners)."""
         return edge_energy(self.graph, self.shelter, config)
+
+    def true_energies(self, config: Configuration) -> tuple[FloatArray, FloatArray]:
+        """Ground truth under ``config`` and ``config.empty()`` (the two legs), together."""
+        return edge_energies(self.graph, self.shelter, config)
 
 
 def map_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator,

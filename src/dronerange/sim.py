@@ -25,7 +25,6 @@ from dronerange.evaluation import (
     learned_reachable,
     metrics_at,
     score,
-    true_energies,
     truth_at,
 )
 from dronerange.graph import FloatArray
@@ -133,7 +132,7 @@ class RequestTruth:
     def pair(self, config: Configuration) -> tuple[FloatArray, FloatArray]:
         """(loaded, empty) energies under ``config``."""
         if self._pair is None or (config is not self._config and config != self._config):
-            loaded, empty = true_energies(self.world, config)
+            loaded, empty = self.world.true_energies(config)
             loaded.setflags(write=False)
             empty.setflags(write=False)
             self._config, self._pair = config, (loaded, empty)
