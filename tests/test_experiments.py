@@ -314,6 +314,47 @@ def test_zero_is_a_value_not_the_profiles_default(
     assert message in err and len(err.splitlines()) == 1, err
 
 
+@pytest.mark.parametrize("command", ["figure", "table", "report", "curves"])
+@pytest.mark.parametrize("bad", ["0", "-5", "nan", "inf"])
+def test_reproduce_refuses_a_bad_budget(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                        command: str, bad: str) -> None:
+    from dronerange.cli import main
+
+    out = tmp_path / "results"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["reproduce", command, "--profile", "smoke", "--out", str(out), "--no-progress",
+              "--budget-j", bad])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and not out.exists(), err
+    assert "--budget-j" in err and len(err.splitlines()) == 1, err
+
+
+def test_a_physical_budget_reaches_every_job_of_a_plan() -> None:
+    calibrated = make_plan("smoke")
+    battery = make_plan("smoke", budget_j=30000.0)
+    assert "calibrated" in calibrated.describe() and "30000 J" in battery.describe()
+    jobs = battery.figure_jobs() + battery.early_jobs() + battery.table_jobs(reuse_figure=False)
+    assert jobs and all("budget_j=30000.0" in job.map_spec for job in jobs)
+    assert not any("budget_j" in job.map_spec for job in calibrated.figure_jobs())
+    world = load_world(battery.maps[0])
+    assert world.budget_j == 30000.0
+    assert load_world(calibrated.maps[0]).budget_j != 30000.0
+
+
+def test_reproduce_figure_with_a_budget_records_it(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from dronerange.cli import main
+
+    out = tmp_path / "results"
+    main(["reproduce", "figure", "--profile", "smoke", "--out", str(out), "--no-progress",
+          "--workers", "1", "--seeds", "1", "--requests", "20", "--eval-every", "10",
+          "--budget-j", "25000"])
+    points = pd.read_parquet(out / "figure_points.parquet")
+    assert set(points["budget_j"]) == {25000.0}
+    assert points["map"].str.contains("budget_j=25000.0").all()
+    assert "budget 25000 J on every map" in capsys.readouterr().err
+
+
 # --- the smoke profile end to end -------------------------------------------------------------
 
 

@@ -137,6 +137,7 @@ def figure(
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, figure_format: FormatOpt = "png",
     data_dir: opt.DataDirOption = None,
+    budget_j: opt.BudgetOption = None,
 ) -> None:
     """Experiment 1: recall, precision, edge coverage vs requests (figure.png + tidy data)."""
     opt.apply_data_dir(data_dir)
@@ -148,7 +149,8 @@ def figure(
 
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
-                     phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief)
+                     phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
+                     budget_j=budget_j)
     folder = _out(out, profile)
     jobs, executor = plan.figure_jobs(), _executor(workers, scheduler, dask_local)
     typer.echo(plan.describe(), err=True)  # after the checks: an error is the only line
@@ -176,6 +178,7 @@ def table(
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, data_dir: opt.DataDirOption = None,
+    budget_j: opt.BudgetOption = None,
 ) -> None:
     """Experiment 2 (Table I): rates, recall, precision per alpha, beside the paper's."""
     opt.apply_data_dir(data_dir)
@@ -186,7 +189,7 @@ def table(
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      table_requests=requests, eval_every=eval_every, panel_size=panel_size,
                      phi=phi, beta=beta, alphas=alphas, table_strategies=strategies,
-                     beliefs=belief)
+                     beliefs=belief, budget_j=budget_j)
     folder = _out(out, profile)
     reusable = plan.table_jobs(reuse_figure=True)  # checks the settings before any file
     executor = _executor(workers, scheduler, dask_local)
@@ -240,6 +243,7 @@ def report(
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, figure_format: FormatOpt = "png",
     data_dir: opt.DataDirOption = None,
+    budget_j: opt.BudgetOption = None,
     early: Annotated[str, typer.Option(
         help="EVERY:UNTIL: the per-map-family figure also evaluates every EVERY requests "
              "for the first UNTIL (extra short runs), e.g. 10:500; 0:0 for none.")] = "0:0",
@@ -265,7 +269,7 @@ def report(
                      figure_requests=figure_requests, table_requests=table_requests,
                      alphas=alphas, phi=phi, beta=beta, eval_every=eval_every,
                      panel_size=panel_size, beliefs=belief, table_beliefs=table_belief,
-                     early=None if early in ("0:0", "") else early)
+                     early=None if early in ("0:0", "") else early, budget_j=budget_j)
     folder = _out(out, profile)
     from dronerange.cli_paths import check_output, check_output_dir
 
@@ -387,6 +391,7 @@ def curves(
                                         help="Requests on a log axis (shows the start).")
                      ] = True,
     data_dir: opt.DataDirOption = None,
+    budget_j: opt.BudgetOption = None,
 ) -> None:
     """The figure readers expect: recall, precision, coverage; one row per map family.
 
@@ -403,7 +408,7 @@ def curves(
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
                      phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
-                     early=None if early in ("0:0", "") else early)
+                     early=None if early in ("0:0", "") else early, budget_j=budget_j)
     folder = _out(out, profile)
     main_jobs, early_jobs = plan.figure_jobs(), plan.early_jobs()
     executor = _executor(workers, scheduler, dask_local)

@@ -312,6 +312,7 @@ class PlanOverrides(TypedDict, total=False):
     table_beliefs: str | None
     data_dir: str | Path | None
     early: str | None
+    budget_j: float | None
 
 
 # Overrides parsed from their command-line text: plan field(s) and parser.
@@ -347,6 +348,13 @@ def make_plan(profile: str, **overrides: Unpack[PlanOverrides]) -> Plan:
     chosen = first_of_each_kind(specs, per_kind)
     if len(chosen) < len(specs):
         note += f"; the first {per_kind} of each kind"
+    if "budget_j" in o:  # a physical battery on every map instead of the calibrated share
+        from dronerange.maps import spec_with_budget
+
+        chosen = [spec_with_budget(spec, o["budget_j"]) for spec in chosen]
+        note += f"; budget {float(o['budget_j']):g} J on every map"
+    else:
+        note += "; budget calibrated per map (about 60% of destinations reachable)"
     plan = Plan(profile=p.name, maps=tuple(chosen), maps_note=note,
                 seeds=parse_seeds(o["seeds"]) if o.get("seeds") else p.seeds,
                 figure_requests=o.get("figure_requests") or p.figure_requests,
