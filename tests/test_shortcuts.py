@@ -845,6 +845,11 @@ def test_bounded_kernel_gives_today_s_rows(spec: str, strategy: str, belief: str
     runs = {bounded: simulate(dataclasses.replace(w, kernel=TreeKernel(w.graph, bounded=bounded)),
                               settings_).rows for bounded in (True, False)}
     fast, plain = runs[True], runs[False]
+    regional = TreeKernel(w.graph, bounded=True)
+    assert regional.regions is not None
+    regional.regions.MIN_NODES = 16  # regions that must grow during the run
+    grown = simulate(dataclasses.replace(w, kernel=regional), settings_).rows
+    pd.testing.assert_frame_equal(grown, fast, check_exact=True)
     same = [c for c in plain.columns if c not in PREDICTION_COLUMNS]
     pd.testing.assert_frame_equal(fast[same], plain[same], check_exact=True)
     beyond = np.isinf(fast["predicted_energy_j"].to_numpy())
@@ -859,22 +864,64 @@ def test_bounded_kernel_gives_today_s_rows(spec: str, strategy: str, belief: str
     assert fast["accepted"].any()
 
 
-@pytest.mark.parametrize("spec", [RANDOM, ONE_WAY, GRID])
-def test_parent_edges_by_search_equal_the_gather(spec: str) -> None:
-    """Parent edges of a small bounded tree by binary search (one per reached node) equal
-    the gather over all edges, in both directions."""
-    from dronerange.planning.jumping import parent_edges
+@settings(max_examples=60, deadline=None)
+@given(spec=st.sampled_from([RANDOM, GRID, SMALL_GRID, ONE_WAY]), seed=st.integers(0, 2**32 - 1),
+       share=st.floats(0.0, 1.2), outbound=st.booleans(), first=st.integers(1, 64),
+       kind=st.sampled_from(["random", "ties", "detour"]))
+def test_region_tree_equals_scipy_on_the_whole_map(spec: str, seed: int, share: float,
+                                                   outbound: bool, first: int,
+                                                   kind: str) -> None:
+    """A bounded tree solved on a region around the base (growing from ``first`` nodes)
+    is bit for bit scipy's bounded run on the whole map: distances, predecessors (ties
+    included), parent edges by the whole-map gather and variance sums by whole-map
+    pointer jumping. "detour" weights make straight-line-near nodes expensive, so the
+    region's check on edges leaving it must make it grow."""
+    from dronerange.planning._kernel import CsrBuffers, solve_trees
+    from dronerange.planning._region import RegionSolver
+    from dronerange.planning.jumping import parent_edges, path_sums
 
     g = world(spec).graph
-    keys = g.tail * g.n_nodes + g.head
+    rng = np.random.default_rng(seed)
+    if kind == "random":
+        w = rng.uniform(0.5, 1.5, g.n_edges) * g.length_m
+    elif kind == "ties":
+        w = rng.integers(1, 3, g.n_edges) * g.length_m
+    else:  # cheap far away, dear near the base: Dijkstra's ball is not a disc
+        r = np.hypot(g.mid_x - g.x[g.base], g.mid_y - g.y[g.base])
+        w = g.length_m * np.where(r < np.quantile(r, 0.3), 20.0, 0.5)
+    var = rng.uniform(0.0, 1e4, g.n_edges)
+    buffers = CsrBuffers(g)
+    whole = solve_trees(buffers, [(w, outbound)], g.base)[0]
+    limit = share * float(np.max(whole.dist))
+    plain = solve_trees(buffers, [(w, outbound)], g.base, limit)[0]
+    solver = RegionSolver(g, buffers.reverse_order)
+    solver.MIN_NODES = first
+    solution, edge, local = solver.solve(w, outbound, limit)
+    np.testing.assert_array_equal(solution.dist, plain.dist)
+    np.testing.assert_array_equal(solution.pred32, plain.pred32)
+    np.testing.assert_array_equal(solution.pred, plain.pred)
+    np.testing.assert_array_equal(edge, parent_edges(g, plain.pred32, outbound))
+    expected = path_sums([plain.pred32], [edge], [var], g.n_nodes)[0]
+    np.testing.assert_array_equal(local.path_sums(var, g.n_nodes), expected)
+    for array in (solution.dist, solution.pred, solution.pred32, edge):
+        assert not array.flags.writeable
+
+
+def test_region_grows_only_when_an_edge_leaves_it_within_the_limit() -> None:
+    """The first region holds the bounded tree of a short limit; a longer limit makes it
+    grow (and it stays grown); the largest region is the whole map."""
+    from dronerange.planning._kernel import CsrBuffers
+    from dronerange.planning._region import RegionSolver
+
+    g = world(RANDOM).graph
     w = np.random.default_rng(8).uniform(0.5, 1.5, g.n_edges) * g.length_m
-    kernel = TreeKernel(g, bounded=True)
-    for outbound in (True, False):
-        whole = kernel.tree(w, outbound=outbound)
-        small = kernel.tree(w, outbound=outbound, limit=float(np.quantile(whole.dist, 0.05)))
-        assert 0 < np.count_nonzero(small.parent >= 0) * 3 < g.n_nodes
-        for tree in (small, whole):
-            np.testing.assert_array_equal(parent_edges(g, tree.parent, outbound, keys),
-                                          parent_edges(g, tree.parent, outbound))
-        np.testing.assert_array_equal(small.parent_edge[small.parent >= 0],
-                                      whole.parent_edge[small.parent >= 0])
+    buffers = CsrBuffers(g)
+    solver = RegionSolver(g, buffers.reverse_order)
+    solver.MIN_NODES = 16
+    solver.solve(w, True, 1.0)  # the base only
+    assert solver.size(True) == 16 and solver.grown == 0 and solver.size(False) == 0
+    solver.solve(w, True, np.inf)
+    assert solver.size(True) == g.n_nodes and solver.grown > 0
+    grown = solver.grown
+    solver.solve(w, True, 1.0)
+    assert solver.size(True) == g.n_nodes and solver.grown == grown

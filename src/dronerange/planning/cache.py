@@ -15,16 +15,22 @@ from dataclasses import dataclass
 
 from dronerange.graph import FloatArray, IntArray
 from dronerange.planning._kernel import Solution
+from dronerange.planning._region import LocalTree
 
 
 @dataclass(eq=False)
 class CachedTree:
-    """A solved tree and what was derived from it on demand (parent edges, variance sums)."""
+    """A solved tree and what was derived from it on demand (parent edges, variance sums).
+
+    ``local`` is the tree in region ids when it was solved on a region around the base
+    (:mod:`dronerange.planning._region`): variance sums then cost the region, not the map.
+    """
 
     solution: Solution
     limit: float = float("inf")
     parent_edge: IntArray | None = None
     variance: FloatArray | None = None
+    local: LocalTree | None = None
 
 
 class TreeCache:

@@ -14,25 +14,14 @@ import numpy as np
 from dronerange.graph import FloatArray, Graph, IntArray
 
 
-def parent_edges(graph: Graph, parent: np.ndarray, outbound: bool,
-                 keys: IntArray | None = None) -> IntArray:
+def parent_edges(graph: Graph, parent: np.ndarray, outbound: bool) -> IntArray:
     """The tree edge at each node: ``parent[v] -> v`` outbound, ``v -> parent[v]`` returning.
 
-    -1 at the root and at unreached nodes. Read-only. One gather over all edges; or,
-    given the sorted edge ``keys`` (``tail n + head``) and a tree that reached under a
-    third of the nodes (a bounded tree on a big map), one binary search per reached
-    node. Both give the same array (there are no parallel edges).
+    -1 at the root and at unreached nodes. Read-only. One gather over all edges (there
+    are no parallel edges); bounded trees on big maps get theirs from their region
+    (:mod:`dronerange.planning._region`) instead.
     """
     edge = np.full(graph.n_nodes, -1, dtype=np.int64)
-    if keys is not None:
-        nodes = np.flatnonzero(parent >= 0)
-        if len(nodes) * 3 < graph.n_nodes:
-            n = graph.n_nodes
-            ups = parent[nodes].astype(np.int64)
-            wanted = ups * n + nodes if outbound else nodes * n + ups
-            edge[nodes] = np.searchsorted(keys, wanted)
-            edge.setflags(write=False)
-            return edge
     ends, starts = (graph.head, graph.tail) if outbound else (graph.tail, graph.head)
     hit = np.flatnonzero(parent[ends] == starts)
     edge[ends[hit]] = hit

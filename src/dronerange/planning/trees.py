@@ -17,6 +17,7 @@ import numpy as np
 from dronerange.configuration import Configuration
 from dronerange.graph import FloatArray, Graph, IntArray
 from dronerange.planning import _kernel
+from dronerange.planning._region import RegionSolver
 from dronerange.planning.cache import CachedTree, TreeCache
 from dronerange.planning.jumping import parent_edges, path_sums
 
@@ -136,6 +137,9 @@ class TreeKernel:
         self._n = graph.n_nodes
         self._buffers = _kernel.CsrBuffers(graph)
         self._keys = graph.tail * self._n + graph.head
+        # Bounded trees on a region around the base (identical to the whole map's).
+        self.regions = (RegionSolver(graph, self._buffers.reverse_order)
+                        if self.bounded else None)
         self.cache = TreeCache(cache_size)
         self._zeros = np.zeros(self._n)
         self._zeros.setflags(write=False)
@@ -180,9 +184,14 @@ class TreeKernel:
             slots.append([i])
         if todo:
             limit = max(max(limits[i] for i in where) for where in slots)
-            solved = _kernel.solve_trees(self._buffers, todo, self.graph.base, limit)
-            for solution, where in zip(solved, slots, strict=True):
-                entry = CachedTree(solution, limit)
+            if self.regions is not None and limit < np.inf:
+                entries = [CachedTree(solution, limit, edge, local=local)
+                           for solution, edge, local in (self.regions.solve(w, outbound, limit)
+                                                         for w, outbound in todo)]
+            else:
+                entries = [CachedTree(solution, limit) for solution in
+                           _kernel.solve_trees(self._buffers, todo, self.graph.base, limit)]
+            for entry, where in zip(entries, slots, strict=True):
                 for i in where:
                     out[i] = entry
                 key = jobs[where[0]][2]
@@ -216,18 +225,25 @@ class TreeKernel:
         g = self.graph
         for entry, job in zip(entries, jobs, strict=False):
             if entry.parent_edge is None:
-                entry.parent_edge = parent_edges(g, entry.solution.pred32, job.outbound,
-                                                 self._keys)
+                entry.parent_edge = parent_edges(g, entry.solution.pred32, job.outbound)
         todo = [i for i, (entry, job) in enumerate(zip(entries, jobs, strict=False))
                 if job.variance is not None and (job.key is None or entry.variance is None)]
-        sums = path_sums([entries[i].solution.pred32 for i in todo],
-                         [entries[i].parent_edge for i in todo],  # type: ignore[misc]
-                         [np.asarray(jobs[i].variance, dtype=np.float64) for i in todo],
-                         self._n)
+        whole = [i for i in todo if entries[i].local is None]
+        sums = dict(zip(whole, path_sums(
+            [entries[i].solution.pred32 for i in whole],
+            [entries[i].parent_edge for i in whole],  # type: ignore[misc]
+            [np.asarray(jobs[i].variance, dtype=np.float64) for i in whole], self._n),
+            strict=True))
+        for i in todo:
+            local = entries[i].local
+            if local is not None:
+                sums[i] = local.path_sums(np.asarray(jobs[i].variance, dtype=np.float64),
+                                          self._n)
         variances: list[FloatArray] = [
             self._zeros if job.variance is None else entry.variance  # type: ignore[misc]
             for entry, job in zip(entries, jobs, strict=False)]
-        for i, acc in zip(todo, sums, strict=True):
+        for i in todo:
+            acc = sums[i]
             acc.setflags(write=False)
             variances[i] = acc
             if jobs[i].key is not None:
