@@ -536,3 +536,32 @@ def test_big_map_storage_gives_the_same_belief(name: str, tmp_path: Path) -> Non
             np.testing.assert_array_equal(x, y)
     for key, value in dense.state().items():
         np.testing.assert_array_equal(lazy.state()[key], value)
+
+
+def test_zone_fold_equals_the_whole_map_fold() -> None:
+    """On big maps the paper belief adds the model's terms on the learning zone (edges with
+    w > 0) only; everywhere else they add exactly zero, so the moments are bitwise those of
+    the whole-array fold, through the regression's activation, new zones and known edges."""
+
+    class Big(PaperBelief):
+        SPATIAL_MIN_EDGES = 0  # the big-map layout (lazy prior, k-d tree) on a small map
+
+    zoned = Big(RANDOM_G, np.random.default_rng(21), c2=0.3)
+    zoned.ZONE_MAX_SHARE = 1.0  # always the zone path
+    whole = Big(RANDOM_G, np.random.default_rng(21), c2=0.3)
+    whole.ZONE_MAX_SHARE = -1.0  # never
+    g = RANDOM_G
+    near_base = np.argsort(np.hypot(g.mid_x - g.x[g.base], g.mid_y - g.y[g.base]))[:40]
+    rng = np.random.default_rng(22)
+    panel = random_configurations(rng, 6)
+    shares = []
+    for step, config in enumerate(random_configurations(rng, 30)):
+        edges = rng.choice(near_base, 4, replace=False)
+        for b in (zoned, whole):
+            b.update(config, edges, WORLD_R.true_energy(config)[edges])
+        for c in (config, *panel[: 1 + step % 6]):
+            for x, y in zip(zoned.trip_moments(c), whole.trip_moments(c), strict=True):
+                np.testing.assert_array_equal(x, y)
+        if zoned.regression_active:
+            shares.append(len(zoned._zone()) / g.n_edges)  # type: ignore[arg-type]
+    assert shares and min(shares) > 0 and max(shares) < 0.5  # the zone path did run

@@ -6,14 +6,14 @@ the CSR buffers, initialising every node, and afterwards parent edges and varian
 over every node. On a metropolitan map with a physical battery that is most of a request.
 
 :class:`RegionSolver` runs the same Dijkstra on the subgraph induced by the ``m`` nodes
-nearest the base (straight-line metres), and checks the result: every edge leaving the
-region must start at a node whose distance plus the edge's weight exceeds ``limit``. Then
-scipy's bounded run on the whole map never puts an outside node into its heap (it inserts
-a node only at ``dist + w <= limit``), so it performs the same heap operations in the same
-order: local node ids keep the global order, so adjacency lists are scanned in the same
-order, and distances and predecessors are identical, ties included. When the check fails
-the region doubles and the tree is solved again; the region only grows (it is what the
-budget reaches under the beliefs seen so far).
+nearest the base (street metres, in the tree's direction), and checks the result: every
+edge leaving the region must start at a node whose distance plus the edge's weight exceeds
+``limit``. Then scipy's bounded run on the whole map never puts an outside node into its
+heap (it inserts a node only at ``dist + w <= limit``), so it performs the same heap
+operations in the same order: local node ids keep the global order, so adjacency lists are
+scanned in the same order, and distances and predecessors are identical, ties included.
+When the check fails the region doubles and the tree is solved again; the region only
+grows (it is what the budget reaches under the beliefs seen so far).
 
 Private to :mod:`dronerange.planning`; :class:`~dronerange.planning.trees.TreeKernel` uses
 it for finite limits on maps of ``BOUNDED_MIN_NODES`` or more.
@@ -111,9 +111,8 @@ class RegionSolver:
 
     def __init__(self, graph: Graph, reverse_order: IntArray) -> None:
         self.graph = graph
-        dx, dy = graph.x - graph.x[graph.base], graph.y - graph.y[graph.base]
-        self._by_distance = np.argsort(dx * dx + dy * dy, kind="stable")
         self._reverse_order = reverse_order
+        self._by_distance: dict[bool, IntArray] = {}
         self._regions: dict[bool, _Region] = {}
         self.grown = 0  # regions built beyond the first (for the benchmark)
 
@@ -122,12 +121,27 @@ class RegionSolver:
         region = self._regions.get(outbound)
         return 0 if region is None else len(region.nodes)
 
+    def _nearest_first(self, outbound: bool) -> IntArray:
+        """Nodes by street distance from (outbound) or to the base; unreachable ones last.
+
+        Energy trees follow the streets, so a ball in street metres holds a bounded tree
+        with less slack than a disc in straight-line metres.
+        """
+        order = self._by_distance.get(outbound)
+        if order is None:
+            g = self.graph
+            matrix = g.csr() if outbound else g.csr().T.tocsr()
+            dist = dijkstra(matrix, directed=True, indices=g.base)
+            order = np.argsort(dist, kind="stable")
+            self._by_distance[outbound] = order
+        return order
+
     def _region(self, outbound: bool, m: int) -> _Region:
         region = self._regions.get(outbound)
         if region is None or len(region.nodes) < m:
             if region is not None:
                 self.grown += 1
-            nodes = np.sort(self._by_distance[:m])
+            nodes = np.sort(self._nearest_first(outbound)[:m])
             region = _Region(self.graph, self._reverse_order, nodes, outbound)
             self._regions[outbound] = region
         return region
