@@ -103,6 +103,20 @@ def test_configuration_outside_the_box(payload: float, speed: float, message: st
         Configuration(payload, speed, 0.0)
 
 
+@given(payload=st.floats(0.0, k.PAYLOAD_MAX_KG), speed=st.floats(0.0, k.WIND_SPEED_MAX),
+       direction=st.floats(-720.0, 720.0))
+def test_empty_equals_a_validated_configuration(payload: float, speed: float,
+                                                direction: float) -> None:
+    """``empty()`` skips validation; it must still be the configuration the constructor
+    builds (same fields, types, equality and hash, so trees and caches key alike)."""
+    c = Configuration(payload, speed, direction)
+    built = Configuration(0.0, c.wind_speed, c.wind_direction_deg)
+    assert c.empty() == built and hash(c.empty()) == hash(built)
+    assert [type(v) for v in (c.empty().payload_kg, c.empty().wind_speed,
+                              c.empty().wind_direction_deg)] == [float, float, float]
+    assert c.empty().empty() == built
+
+
 def test_configuration_direction_normalised_and_empty() -> None:
     c = Configuration(0.7, 4.0, -90.0)
     assert c.wind_direction_deg == 270.0

@@ -46,8 +46,16 @@ class Configuration:
         object.__setattr__(self, "wind_direction_deg", float(self.wind_direction_deg) % 360.0)
 
     def empty(self) -> Configuration:
-        """The same wind with no payload: the configuration of a return leg."""
-        return Configuration(0.0, self.wind_speed, self.wind_direction_deg)
+        """The same wind with no payload: the configuration of a return leg.
+
+        Built without re-validating: this configuration's wind already passed, and a
+        simulated request asks for its return leg several times.
+        """
+        empty = object.__new__(Configuration)
+        object.__setattr__(empty, "payload_kg", 0.0)
+        object.__setattr__(empty, "wind_speed", self.wind_speed)
+        object.__setattr__(empty, "wind_direction_deg", self.wind_direction_deg)
+        return empty
 
 
 def random_configurations(rng: np.random.Generator, count: int) -> list[Configuration]:
