@@ -115,11 +115,13 @@ def test_empty_equals_a_validated_configuration(payload: float, speed: float,
     assert [type(v) for v in (c.empty().payload_kg, c.empty().wind_speed,
                               c.empty().wind_direction_deg)] == [float, float, float]
     assert c.empty().empty() == built
+    assert 0.0 <= c.wind_direction_deg < 360.0
 
 
 def test_configuration_direction_normalised_and_empty() -> None:
     c = Configuration(0.7, 4.0, -90.0)
     assert c.wind_direction_deg == 270.0
+    assert Configuration(0.7, 4.0, -1e-17).wind_direction_deg == 0.0  # not 360.0
     assert c.empty() == Configuration(0.0, 4.0, 270.0)
     with pytest.raises(ConfigurationError, match="wind_direction_deg"):
         Configuration(0.5, 1.0, float("nan"))

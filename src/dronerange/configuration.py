@@ -43,7 +43,8 @@ class Configuration:
             )
         object.__setattr__(self, "payload_kg", float(self.payload_kg))
         object.__setattr__(self, "wind_speed", float(self.wind_speed))
-        object.__setattr__(self, "wind_direction_deg", float(self.wind_direction_deg) % 360.0)
+        direction = float(self.wind_direction_deg) % 360.0  # -1e-17 % 360 rounds to 360
+        object.__setattr__(self, "wind_direction_deg", 0.0 if direction == 360.0 else direction)
 
     def empty(self) -> Configuration:
         """The same wind with no payload: the configuration of a return leg.
