@@ -61,3 +61,30 @@ def test_levels_text_states_what_was_measured() -> None:
     assert "at most 0.01" in LEVELS_MEASURED and "line 560" in LEVELS_MEASURED
     assert "-0.0025" in REASONS["frontier-precision"]
     assert "understated sigma" in REASONS["alpha-precision"]
+
+
+def test_city_table_measures_each_extract_against_the_paper_square(
+        tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A hand-made 3 x 4 block town (300 x 200 m) standing in for Berlin's file is reported
+    smaller than the paper's 2 km square, with its measured extent and size; synthetic
+    maps are left out, and a plan without cities gets no table."""
+    import shutil
+
+    from dronerange import osm
+    from dronerange.experiments.report._cities import city_extracts_md
+    from dronerange.maps import load_world
+
+    fixture = Path(__file__).parent / "fixtures" / "osm" / "town.osm"
+    (tmp_path / "osm").mkdir()
+    shutil.copy(fixture, tmp_path / "osm" / osm.CITIES["berlin"].file)
+    monkeypatch.setenv(osm.DATA_DIR_ENV, str(tmp_path))
+    monkeypatch.setenv(osm.CACHE_DIR_ENV, str(tmp_path / "cache"))
+    g = load_world("city:berlin").graph
+    text = city_extracts_md(["random:n=20", "city:berlin"])
+    rows = [line for line in text.splitlines() if line.startswith("| Berlin")]
+    assert len(rows) == 1, text
+    width, height = (g.x.max() - g.x.min()) / 1000, (g.y.max() - g.y.min()) / 1000
+    share = width * height / 4.0
+    assert f"| {width:.1f} x {height:.1f} | 2 | {g.n_nodes:,} | {g.n_edges:,} |" in rows[0]
+    assert f"smaller than the paper's 2 km square ({share:.0%} of its area)" in rows[0]
+    assert city_extracts_md(["random:n=20", "grid:n=4"]) == ""

@@ -46,6 +46,7 @@ from dronerange.experiments.report._checks import (
     residual_changes,
     table_checks,
 )
+from dronerange.experiments.report._cities import city_extracts_md
 from dronerange.experiments.report._diagnostic import _diagnostic_md, belief_diagnostic
 from dronerange.experiments.report._prose import TEMPLATE, ReportFacts, render
 from dronerange.experiments.sweep import ResultStore
@@ -157,7 +158,8 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path | No
         residual=residual_changes(final, fig_at_table, plan.table_requests),
         figures=figures, compute=_compute(fig_points, table_points),
         history=store.history(), command=command,
-        extra_md=included_sections(sections, report.parent))
+        extra_md=included_sections(sections, report.parent),
+        cities_md=city_extracts_md(plan.maps))
     report.parent.mkdir(parents=True, exist_ok=True)
     report.write_text(render(facts))
     written.append(report)

@@ -83,6 +83,7 @@ class ReportFacts:
     history: Sequence[Mapping[str, Any]] = field(default_factory=list)
     command: str = ""
     extra_md: str = ""  # sections from other commands (sensitivity, theorem), verbatim
+    cities_md: str = ""  # the city extracts against the paper's squares
 
 
 SWEEP_KINDS = ("report", "figure", "table")  # the sweeps whose wall time is the profile's
@@ -143,6 +144,8 @@ def _settings_md(f: ReportFacts) -> str:
                        f"{format_seconds(entry['wall_s'])} wall on {entry['executor']} "
                        f"({entry.get('machine', '')}{shared}).")
     out.append(f"* Report written on: {machine()}.")
+    if f.cities_md:
+        out += ["", f.cities_md]
     return "\n".join(out)
 
 
@@ -249,9 +252,13 @@ def render(f: ReportFacts) -> str:
     plan = f.plan
     tested = [(f"figure, {b}", c) for b, cs in f.fig_checks.items() for c in cs]
     tested += [(f"table, {b}", c) for b, cs in f.tab_checks.items() for c in cs]
+    runs = len(plan.maps) * len(plan.seeds)
     size_note = (" — a reduced version of the paper's experiments (fewer maps and seeds than "
                  "the paper's 600 runs a point; the paper's request counts)."
-                 if plan.profile != "paper" else " — the paper's size.")
+                 if plan.profile != "paper" else
+                 f" — the paper's size: {len(plan.maps)} maps x {len(plan.seeds)} seeds = "
+                 f"{runs} runs a point (the paper averages 600 numbers a point), the paper's "
+                 "request counts.")
     return TEMPLATE.substitute(
         command=f.command or f"dronerange reproduce report --profile {plan.profile}",
         generated=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
