@@ -565,3 +565,24 @@ def test_zone_fold_equals_the_whole_map_fold() -> None:
         if zoned.regression_active:
             shares.append(len(zoned._zone()) / g.n_edges)  # type: ignore[arg-type]
     assert shares and min(shares) > 0 and max(shares) < 0.5  # the zone path did run
+
+
+def test_blend_weights_near_flown_edges_only_equal_the_whole_formula() -> None:
+    """On big maps w is computed only where ``nearest_flown_m`` is finite; elsewhere the
+    formula gives exactly 0, so both weights are bitwise the whole-array formula's."""
+
+    class Big(PaperBelief):
+        SPATIAL_MIN_EDGES = 0
+
+    b = Big(RANDOM_G, np.random.default_rng(3), c2=0.3)
+    g = RANDOM_G
+    rng = np.random.default_rng(4)
+    near_base = np.argsort(np.hypot(g.mid_x - g.x[g.base], g.mid_y - g.y[g.base]))[:30]
+    for config in random_configurations(rng, 5):
+        edges = rng.choice(near_base, 3, replace=False)
+        b.update(config, edges, WORLD_R.true_energy(config)[edges])
+        w, one_minus_w = b.blend_weights()
+        whole = np.minimum(1.0, b.c1 * np.exp(-b.c2 * b.nearest_flown_m))
+        np.testing.assert_array_equal(w, whole)
+        np.testing.assert_array_equal(one_minus_w, 1 - whole)
+        assert 0 < np.count_nonzero(w) < g.n_edges  # some edges are beyond the radius

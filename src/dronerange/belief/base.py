@@ -263,7 +263,15 @@ class Belief(ABC):
         """``w = min(1, C1 exp(-C2 d))`` of every edge and ``1 - w``; cached per flight."""
         key = (self._flown_version, self.c1, self.c2)
         if key != self._blend_key:
-            w = np.minimum(1.0, self.c1 * np.exp(-self.c2 * self.nearest_flown_m))
+            d = self.nearest_flown_m
+            if self.graph.n_edges >= self.SPATIAL_MIN_EDGES and self.c1 >= 0 and self.c2 > 0:
+                # Big maps: d is inf beyond the learning radius, where w is exactly 0;
+                # the exponential runs on the edges near a flown one only.
+                near = np.flatnonzero(d != np.inf)
+                w = np.zeros(len(d))
+                w[near] = np.minimum(1.0, self.c1 * np.exp(-self.c2 * d[near]))
+            else:
+                w = np.minimum(1.0, self.c1 * np.exp(-self.c2 * d))
             self._blend = (w, 1 - w)
             self._blend_key = key
         return self._blend
