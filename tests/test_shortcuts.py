@@ -200,7 +200,7 @@ def test_batched_trees_equal_one_by_one_dijkstra(spec: str, seed: int,
     kernel.prefetch([(j.weights, j.outbound, j.key) for j in jobs[::2]])
     trees = kernel.trees(jobs)
     assert len(trees) == len(jobs)
-    for tree, (w, var, outbound, _, _) in zip(trees, jobs, strict=True):
+    for tree, (w, var, outbound, _, _, _) in zip(trees, jobs, strict=True):
         assert_tree_is(tree, g, w, var, outbound)
         single = TreeKernel(g).tree(np.array(w), None if var is None else np.array(var),
                                     outbound=outbound)  # no key: no cache, no batch
@@ -925,3 +925,5 @@ def test_region_grows_only_when_an_edge_leaves_it_within_the_limit() -> None:
     grown = solver.grown
     solver.solve(w, True, 1.0)
     assert solver.size(True) == g.n_nodes and solver.grown == grown
+    solver.solve(w, True, 1.0, "truth")  # a named region keeps a size of its own
+    assert solver.size(True, "truth") == 16 and solver.size(True) == g.n_nodes

@@ -49,13 +49,15 @@ def truth_at(world: World, config: Configuration, *,
 
 
 def _truth_jobs(loaded: FloatArray, empty: FloatArray, budget_j: float) -> list[TreeJob]:
-    """The two true trees, bounded at ``B``.
+    """The two true trees, bounded at ``B``, on regions of their own (big maps).
 
     No leg beyond it ends a reachable trip, and the edges on optimal walks to reachable
-    destinations all lie within it.
+    destinations all lie within it. True energies are higher than an optimistic prior's,
+    so these trees reach less far than a belief's.
     """
     limit = max(budget_j, 0.0)
-    return [TreeJob(loaded, None, True, None, limit), TreeJob(empty, None, False, None, limit)]
+    return [TreeJob(loaded, None, True, None, limit, "truth"),
+            TreeJob(empty, None, False, None, limit, "truth")]
 
 
 def _truth(world: World, loaded: FloatArray, empty: FloatArray, out: Tree, back: Tree,

@@ -113,12 +113,12 @@ class RegionSolver:
         self.graph = graph
         self._reverse_order = reverse_order
         self._by_distance: dict[bool, IntArray] = {}
-        self._regions: dict[bool, _Region] = {}
+        self._regions: dict[tuple[bool, str], _Region] = {}
         self.grown = 0  # regions built beyond the first (for the benchmark)
 
-    def size(self, outbound: bool) -> int:
-        """Nodes in the current region of that direction (0 before the first tree)."""
-        region = self._regions.get(outbound)
+    def size(self, outbound: bool, name: str = "") -> int:
+        """Nodes in the current region of that direction and name (0 before its first tree)."""
+        region = self._regions.get((outbound, name))
         return 0 if region is None else len(region.nodes)
 
     def _nearest_first(self, outbound: bool) -> IntArray:
@@ -136,28 +136,29 @@ class RegionSolver:
             self._by_distance[outbound] = order
         return order
 
-    def _region(self, outbound: bool, m: int) -> _Region:
-        region = self._regions.get(outbound)
+    def _region(self, outbound: bool, name: str, m: int) -> _Region:
+        region = self._regions.get((outbound, name))
         if region is None or len(region.nodes) < m:
             if region is not None:
                 self.grown += 1
             nodes = np.sort(self._nearest_first(outbound)[:m])
             region = _Region(self.graph, self._reverse_order, nodes, outbound)
-            self._regions[outbound] = region
+            self._regions[(outbound, name)] = region
         return region
 
-    def solve(self, weights: FloatArray, outbound: bool, limit: float
+    def solve(self, weights: FloatArray, outbound: bool, limit: float, name: str = ""
               ) -> tuple[Solution, IntArray, LocalTree]:
         """The tree of ``weights`` bounded at ``limit`` (the whole map's bounded tree, exactly).
 
-        Returns the solution, the parent edge of every node (-1 where none) and the tree
-        in region ids.
+        ``name`` picks the region (one per direction and name, each only growing). Returns
+        the solution, the parent edge of every node (-1 where none) and the tree in region
+        ids.
         """
         n = self.graph.n_nodes
         weights = np.asarray(weights, dtype=np.float64)
-        m = max(self.size(outbound), min(n, self.MIN_NODES))
+        m = max(self.size(outbound, name), min(n, self.MIN_NODES))
         while True:
-            solved = self._region(outbound, m).solve(weights, limit, n)
+            solved = self._region(outbound, name, m).solve(weights, limit, n)
             if solved is not None:
                 return solved
             m = min(n, m + max(1, m // 2))  # the whole map has no edge leaving it: ends

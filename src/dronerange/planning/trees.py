@@ -62,11 +62,13 @@ class Tree:
 
 
 class TreeJob(NamedTuple):
-    """One tree to solve: weights, optional variance, direction, cache key and limit.
+    """One tree to solve: weights, optional variance, direction, cache key, limit, region.
 
     Edge ``weights``, an optional ``variance`` to sum along it, the direction, an optional
-    cache ``key`` naming the content of weights and variance, and the distance ``limit``
-    beyond which nodes do not matter (``inf``: all of them).
+    cache ``key`` naming the content of weights and variance, the distance ``limit``
+    beyond which nodes do not matter (``inf``: all of them), and the name of the region a
+    bounded tree is solved on (big maps): trees of different weights that reach different
+    distances (the truth's, a belief's) keep regions of their own sizes.
     """
 
     weights: FloatArray
@@ -74,6 +76,7 @@ class TreeJob(NamedTuple):
     outbound: bool = True
     key: Hashable | None = None
     limit: float = float("inf")
+    region: str = ""
 
 
 class MomentSource(Protocol):
@@ -157,19 +160,20 @@ class TreeKernel:
             raise KeyError(f"no edge {tail} -> {head}")
         return pos
 
-    def _solved(self, jobs: Sequence[tuple[FloatArray, bool, Hashable | None, float]]
+    def _solved(self, jobs: Sequence[tuple[FloatArray, bool, Hashable | None, float, str]]
                 ) -> list[CachedTree]:
-        """Each ``(weights, outbound, key, limit)`` from the cache or solved, misses together.
+        """Each ``(weights, outbound, key, limit, region)`` from the cache or solved.
 
-        The misses of one call share the largest of their limits (one batch, and a tree
-        solved farther than asked is still exact where it was asked).
+        Whole trees of one call are solved together and share the largest of their limits
+        (one batch, and a tree solved farther than asked is still exact where it was
+        asked); bounded trees on big maps go one by one to their named region.
         """
         out: list[CachedTree | None] = [None] * len(jobs)
         todo: list[tuple[FloatArray, bool]] = []
         slots: list[list[int]] = []
         pending: dict[tuple[Hashable, bool], int] = {}
         limits = [job[3] if self.bounded else np.inf for job in jobs]
-        for i, (weights, outbound, key, _) in enumerate(jobs):
+        for i, (weights, outbound, key, _, _) in enumerate(jobs):
             if key is not None:
                 hit = self.cache.get(key, outbound, limits[i])
                 if hit is not None:
@@ -185,9 +189,12 @@ class TreeKernel:
         if todo:
             limit = max(max(limits[i] for i in where) for where in slots)
             if self.regions is not None and limit < np.inf:
-                entries = [CachedTree(solution, limit, edge, local=local)
-                           for solution, edge, local in (self.regions.solve(w, outbound, limit)
-                                                         for w, outbound in todo)]
+                entries = []
+                for (w, outbound), where in zip(todo, slots, strict=True):
+                    own = max(limits[i] for i in where)
+                    solution, edge, local = self.regions.solve(w, outbound, own,
+                                                               jobs[where[0]][4])
+                    entries.append(CachedTree(solution, own, edge, local=local))
             else:
                 entries = [CachedTree(solution, limit) for solution in
                            _kernel.solve_trees(self._buffers, todo, self.graph.base, limit)]
@@ -204,7 +211,8 @@ class TreeKernel:
 
         Jobs without a key (or 2-tuples, the old form) are skipped: nothing could find them.
         """
-        keyed = [(*job, np.inf)[:4] for job in jobs if len(job) >= 3 and job[2] is not None]
+        keyed = [(job[0], job[1], job[2], job[3] if len(job) > 3 else np.inf, "")
+                 for job in jobs if len(job) >= 3 and job[2] is not None]
         self._solved(keyed)
 
     def tree(self, weights: FloatArray, variance: FloatArray | None = None, *,
@@ -220,8 +228,10 @@ class TreeKernel:
         the variance sums of all trees share one loop.
         """
         jobs = [job if isinstance(job, TreeJob) else TreeJob(*job) for job in jobs_in]
-        extra = [(j.weights, j.outbound, j.key, j.limit) for j in prefetch if j.key is not None]
-        entries = self._solved([(j.weights, j.outbound, j.key, j.limit) for j in jobs] + extra)
+        extra = [(j.weights, j.outbound, j.key, j.limit, j.region) for j in prefetch
+                 if j.key is not None]
+        entries = self._solved([(j.weights, j.outbound, j.key, j.limit, j.region)
+                                for j in jobs] + extra)
         g = self.graph
         for entry, job in zip(entries, jobs, strict=False):
             if entry.parent_edge is None:
@@ -258,7 +268,7 @@ class TreeKernel:
                   key: Hashable | None = None) -> tuple[FloatArray, IntArray]:
         """Distances and predecessors from ``source`` (base by default) in one direction."""
         if source is None or source == self.graph.base:
-            s = self._solved([(weights, outbound, key, np.inf)])[0].solution
+            s = self._solved([(weights, outbound, key, np.inf, "")])[0].solution
             return s.dist, s.pred
         return _kernel.distances_from(self._buffers, weights, outbound, source)
 
