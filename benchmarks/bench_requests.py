@@ -53,7 +53,7 @@ from scipy.sparse.csgraph import dijkstra  # noqa: E402
 from dronerange import planning  # noqa: E402
 from dronerange.constants import TIE_RTOL  # noqa: E402
 from dronerange.maps import World, load_world  # noqa: E402
-from dronerange.planning import _kernel  # noqa: E402
+from dronerange.planning import _kernel, _region  # noqa: E402
 from dronerange.sim import SimulationSettings, simulate  # noqa: E402
 
 MAPS = ("random:n=200", "grid:n=15", "random:n=5000,size=5000")
@@ -114,7 +114,7 @@ def warm_tree_times_s(world: World, samples: int) -> tuple[list[float], list[flo
 
 @contextlib.contextmanager
 def counting_dijkstra() -> Iterator[list[int]]:
-    """Count the scipy Dijkstra calls the planning kernel makes."""
+    """Count the scipy Dijkstra calls the planning kernel makes (whole-map and region)."""
     count = [0]
     real: Callable[..., Any] = _kernel.dijkstra
 
@@ -122,11 +122,14 @@ def counting_dijkstra() -> Iterator[list[int]]:
         count[0] += 1
         return real(*args, **kwargs)
 
-    _kernel.dijkstra = wrapped  # type: ignore[assignment]
+    modules = (_kernel, _region)
+    for module in modules:
+        module.dijkstra = wrapped  # type: ignore[attr-defined]
     try:
         yield count
     finally:
-        _kernel.dijkstra = real  # type: ignore[assignment]
+        for module in modules:
+            module.dijkstra = real  # type: ignore[attr-defined]
 
 
 def run(world: World, requests: int, seed: int, sampler: TreeSampler | None = None
