@@ -586,3 +586,31 @@ def test_blend_weights_near_flown_edges_only_equal_the_whole_formula() -> None:
         np.testing.assert_array_equal(w, whole)
         np.testing.assert_array_equal(one_minus_w, 1 - whole)
         assert 0 < np.count_nonzero(w) < g.n_edges  # some edges are beyond the radius
+
+
+def test_local_learning_by_query_equals_the_pairs_within_the_radius() -> None:
+    """The bounding-box query of the new edges gives, bit for bit, the minimum over every
+    (new edge, edge) pair within the radius (scipy's sparse distance matrix, the slower
+    formulation it replaced), flight after flight, with ``inf`` beyond."""
+    from scipy.spatial import cKDTree
+
+    class Big(PaperBelief):
+        SPATIAL_MIN_EDGES = 0
+
+    b = Big(RANDOM_G, np.random.default_rng(3), c2=0.2)
+    g = RANDOM_G
+    radius = b.learning_radius_m()
+    assert radius < 150.0
+    everything = cKDTree(np.column_stack([g.mid_x, g.mid_y]))
+    expected = np.full(g.n_edges, np.inf)
+    rng = np.random.default_rng(9)
+    for config in random_configurations(rng, 8):
+        edges = rng.choice(g.n_edges, 3, replace=False)
+        new = np.unique(edges[~b.flown[edges]])
+        b.update(config, edges, WORLD_R.true_energy(config)[edges])
+        pairs = cKDTree(np.column_stack([g.mid_x[new], g.mid_y[new]])).sparse_distance_matrix(
+            everything, radius, output_type="coo_matrix")
+        np.minimum.at(expected, pairs.col, pairs.data)
+        expected[new] = 0.0
+        np.testing.assert_array_equal(b.nearest_flown_m, expected)
+    assert np.isinf(b.nearest_flown_m).any() and np.isfinite(b.nearest_flown_m).any()
