@@ -145,7 +145,7 @@ def _settings_md(f: ReportFacts) -> str:
                        f"({entry.get('machine', '')}{shared}).")
     out.append(f"* Report written on: {machine()}.")
     if f.cities_md:
-        out += ["", f.cities_md]
+        out += ["", f.cities_md.rstrip()]
     return "\n".join(out)
 
 
