@@ -8,12 +8,14 @@ over every node. On a metropolitan map with a physical battery that is most of a
 :class:`RegionSolver` runs the same Dijkstra on the subgraph induced by the ``m`` nodes
 nearest the base (street metres, in the tree's direction), and checks the result: every
 edge leaving the region must start at a node whose distance plus the edge's weight exceeds
-``limit``. Then scipy's bounded run on the whole map never puts an outside node into its
-heap (it inserts a node only at ``dist + w <= limit``), so it performs the same heap
-operations in the same order: local node ids keep the global order, so adjacency lists are
-scanned in the same order, and distances and predecessors are identical, ties included.
-When the check fails the region doubles and the tree is solved again; the region only
-grows (it is what the budget reaches under the beliefs seen so far).
+``limit``. scipy touches a node only when ``dist + w <= limit`` (the Fibonacci heap of
+older scipy and the priority queue of (distance, node) pairs of scipy 1.17 alike), so on
+the whole map it would never have touched an outside node either: it performs the same
+heap operations in the same order, local node ids keep the global order (adjacency lists
+are scanned, and ties broken, as on the whole map), and distances and predecessors are
+identical, ties included. When the check fails the region grows by half and the tree is
+solved again; the region only grows (it is what the budget reaches under the beliefs seen
+so far).
 
 Private to :mod:`dronerange.planning`; :class:`~dronerange.planning.trees.TreeKernel` uses
 it for finite limits on maps of ``BOUNDED_MIN_NODES`` or more.
