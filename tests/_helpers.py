@@ -12,12 +12,13 @@ import heapq
 import math
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pytest
 
 from dronerange.belief import Belief, bucket_of
-from dronerange.configuration import Configuration
+from dronerange.configuration import Configuration, random_configurations
 from dronerange.graph import FloatArray, Graph
 from dronerange.maps import World
 from dronerange.planning import TreeKernel
@@ -196,3 +197,30 @@ def t_square_context(budget: float, **params: float) -> PlanningContext:
     world = make_world(make_graph(T_SQUARE_XY, T_SQUARE_LINKS), budget)
     return stub_context(world, Configuration(1.0, 0.0, 0.0), loaded, empty,
                         StrategyParams(**params))
+
+
+def as_report(body: dict[str, Any]) -> Any:
+    """A ``telemetry_for`` body as the service's ``TelemetryReport``."""
+    from dronerange.service.state import TelemetryReport
+    from dronerange.service.store import Measurement
+
+    return TelemetryReport(tuple(Measurement(**m) for m in body["measurements"]),
+                           body["delivered"], body["energy_used_j"])
+
+
+def drive(state: Any, rng: np.random.Generator, count: int) -> list[dict[str, Any]]:
+    """``count`` requests to a ``ServiceState`` with random destinations and configurations;
+    the accepted are flown (true energies) and reported, their answers carrying ``ack``."""
+    from dronerange.service.client import telemetry_for
+
+    answers = []
+    for _ in range(count):
+        dest = int(rng.choice(state.graph.destinations))
+        (config,) = random_configurations(rng, 1)
+        answer = state.request_delivery(dest, config)
+        if answer["accepted"]:
+            answer = {**answer, "ack": state.report(answer["id"],
+                                                    as_report(telemetry_for(state.world,
+                                                                            answer)))}
+        answers.append(answer)
+    return answers

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from _flightlogs import write_logs
-from _helpers import cli
+from _helpers import cli, drive
 from dronerange.calibration import calibrate, read_logs
 from dronerange.calibration.logs import CLIMB, CRUISE, DESCENT, GROUND
 from dronerange.calibration.servicelog import calibrate_from_db
@@ -141,9 +141,7 @@ def test_bad_logs_are_one_line_naming_file_and_row(
 
 
 def test_calibrate_from_a_base_flown_with_liu_truth(tmp_path: Path) -> None:
-    from dronerange.service.client import telemetry_for
-    from dronerange.service.state import ServiceSettings, ServiceState, TelemetryReport
-    from dronerange.service.store import Measurement
+    from dronerange.service.state import ServiceSettings, ServiceState
 
     (tmp_path / "model").mkdir()
     (tmp_path / "state").mkdir()
@@ -152,18 +150,7 @@ def test_calibrate_from_a_base_flown_with_liu_truth(tmp_path: Path) -> None:
     spec = f"random:n=40,size=6000,seed=2,physics={truth},drone=m100"
     db = tmp_path / "state" / "base.db"
     state = ServiceState(ServiceSettings(map_spec=spec, db_path=db, seed=7))
-    rng = np.random.default_rng(0)
-    reported = 0
-    for _ in range(60):
-        dest = int(rng.choice(state.graph.destinations))
-        (config,) = random_configurations(rng, 1)
-        answer = state.request_delivery(dest, config)
-        if answer["accepted"]:
-            body = telemetry_for(state.world, answer)
-            state.report(answer["id"], TelemetryReport(
-                tuple(Measurement(**m) for m in body["measurements"]), body["delivered"],
-                body["energy_used_j"]))
-            reported += 1
+    reported = sum("ack" in answer for answer in drive(state, np.random.default_rng(0), 60))
     state.close()
     assert reported >= 5
     result = calibrate_from_db(db, model="liu", drone=M100)
@@ -178,9 +165,7 @@ def test_calibrate_from_a_base_flown_with_liu_truth(tmp_path: Path) -> None:
 def test_paper_constants_from_a_base_flown_with_paper_truth(tmp_path: Path) -> None:
     from dronerange.physics import resolve_drone
     from dronerange.physics.paper import PaperModel
-    from dronerange.service.client import telemetry_for
-    from dronerange.service.state import ServiceSettings, ServiceState, TelemetryReport
-    from dronerange.service.store import Measurement
+    from dronerange.service.state import ServiceSettings, ServiceState
 
     # A profile with the paper drone's mass and airspeed: eq. 3's scales come back exactly.
     (tmp_path / "state").mkdir()
@@ -190,16 +175,7 @@ def test_paper_constants_from_a_base_flown_with_paper_truth(tmp_path: Path) -> N
                                    "cruise_airspeed": 15.0}))
     db = tmp_path / "state" / "base.db"
     state = ServiceState(ServiceSettings(map_spec="grid:n=6,seed=4", db_path=db, seed=3))
-    rng = np.random.default_rng(2)
-    for _ in range(40):
-        dest = int(rng.choice(state.graph.destinations))
-        (config,) = random_configurations(rng, 1)
-        answer = state.request_delivery(dest, config)
-        if answer["accepted"]:
-            body = telemetry_for(state.world, answer)
-            state.report(answer["id"], TelemetryReport(
-                tuple(Measurement(**m) for m in body["measurements"]), body["delivered"],
-                body["energy_used_j"]))
+    drive(state, np.random.default_rng(2), 40)
     state.close()
     drone = resolve_drone(str(profile))
     assert drone is not None

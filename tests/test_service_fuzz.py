@@ -18,6 +18,7 @@ from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis.errors import Unsatisfiable
 
+from _helpers import as_report
 from dronerange.service.app import create_app
 from dronerange.service.client import telemetry_for
 from dronerange.service.state import ServiceSettings, ServiceState
@@ -42,13 +43,7 @@ def live_state(tmp_path: Path) -> Iterator[ServiceState]:
     for node in state.graph.destinations[:6]:
         answer = state.request_delivery(int(node), Configuration(0.2, 2.0, 30.0))
         if answer["accepted"] and answer["id"] % 2:
-            from dronerange.service.state import TelemetryReport
-            from dronerange.service.store import Measurement
-
-            body = telemetry_for(state.world, answer)
-            state.report(answer["id"], TelemetryReport(
-                tuple(Measurement(**m) for m in body["measurements"]), body["delivered"],
-                body["energy_used_j"]))
+            state.report(answer["id"], as_report(telemetry_for(state.world, answer)))
     yield state
     state.close()
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from _helpers import rebuild_from_log
+from _helpers import as_report, drive, rebuild_from_log
 from dronerange.belief import Belief
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.constants import N_BUCKETS
@@ -31,28 +31,6 @@ SPEC = "random:n=40,seed=2"
 
 def settings(db: Path, **options: Any) -> ServiceSettings:
     return ServiceSettings(map_spec=SPEC, db_path=db, seed=7, **options)
-
-
-def as_report(body: dict[str, Any]) -> TelemetryReport:
-    return TelemetryReport(tuple(Measurement(**m) for m in body["measurements"]),
-                           body["delivered"], body["energy_used_j"])
-
-
-def drive(state: ServiceState, rng: np.random.Generator, count: int) -> list[dict[str, Any]]:
-    """``count`` requests with random destinations and configurations; fly the accepted."""
-    answers = []
-    for _ in range(count):
-        dest = int(rng.choice(state.graph.destinations))
-        (config,) = random_configurations(rng, 1)
-        answer = state.request_delivery(dest, config)
-        if answer["accepted"]:
-            answer = {**answer, "ack": state.report(answer["id"],
-                                                    as_report(telemetry_for(state.world,
-                                                                            answer)))}
-        answers.append(answer)
-    return answers
-
-
 
 
 def assert_same_belief(a: Belief, b: Belief) -> None:
