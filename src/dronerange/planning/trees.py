@@ -187,14 +187,14 @@ class TreeKernel:
             todo.append((weights, outbound))
             slots.append([i])
         if todo:
-            limit = max(max(limits[i] for i in where) for where in slots)
+            own = [max(limits[i] for i in where) for where in slots]
+            limit = max(own)
             if self.regions is not None and limit < np.inf:
                 entries = []
-                for (w, outbound), where in zip(todo, slots, strict=True):
-                    own = max(limits[i] for i in where)
-                    solution, edge, local = self.regions.solve(w, outbound, own,
+                for (w, outbound), where, bound in zip(todo, slots, own, strict=True):
+                    solution, edge, local = self.regions.solve(w, outbound, bound,
                                                                jobs[where[0]][4])
-                    entries.append(CachedTree(solution, own, edge, local=local))
+                    entries.append(CachedTree(solution, bound, edge, local=local))
             else:
                 entries = [CachedTree(solution, limit) for solution in
                            _kernel.solve_trees(self._buffers, todo, self.graph.base, limit)]
