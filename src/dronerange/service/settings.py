@@ -11,6 +11,7 @@ from __future__ import annotations
 import ipaddress
 import math
 import os
+import re
 import secrets
 import stat
 from dataclasses import dataclass
@@ -30,6 +31,8 @@ DEFAULT_MAX_ENERGY_FACTOR = 4.0
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1", "[::1]")
 LOG_LEVELS = ("critical", "error", "warning", "info", "debug", "trace")
 DEFAULT_REQUEST_TIMEOUT_S = 10.0
+PG_SCHEMES = ("postgresql", "postgres")
+BASE_NAME = re.compile(r"[A-Za-z0-9_-]{1,40}")
 
 
 @dataclass(frozen=True)
@@ -48,9 +51,14 @@ class ServiceSettings:
     private_reads: bool = False
     max_body_bytes: int = 1 << 20
     max_energy_factor: float = DEFAULT_MAX_ENERGY_FACTOR
+    db_url: str | None = None  # a postgresql:// log (several bases); else db_path's SQLite
+    base: str | None = None  # this base's name among the log's bases
+    base_node: int | None = None  # the node it stands at (default: the map's base)
 
     def __post_init__(self) -> None:
         from dronerange.belief import belief_class
+
+        check_base(self)
 
         StrategyParams(phi=self.phi, alpha=self.alpha, beta=self.beta)
         belief_class(self.belief)  # an unknown name is one line before the log is opened
@@ -71,6 +79,23 @@ class ServiceSettings:
             return self.db_path
         folder = Path(os.environ.get(STATE_DIR_ENV, "state"))
         return folder / f"service-{fingerprint(self.map_spec)}.sqlite3"
+
+
+def check_base(settings: ServiceSettings) -> None:
+    """``--base``/``--base-node`` name a base of a PostgreSQL log (docs/service.md)."""
+    if settings.db_url is not None and settings.db_path is not None:
+        raise ParameterError("give the log as a path or as a postgresql:// URL, not both")
+    if settings.db_url is not None and settings.db_url.partition("://")[0] not in PG_SCHEMES:
+        raise ParameterError(f"a shared log is a postgresql://USER@HOST:PORT/DB URL, got "
+                             f"{settings.db_url!r}")
+    if settings.db_url is None and (settings.base is not None or settings.base_node is not None):
+        raise ParameterError("--base and --base-node need a shared log: --db "
+                             "postgresql://USER@HOST:PORT/DB (an SQLite log serves one base)")
+    if settings.base is not None and not BASE_NAME.fullmatch(settings.base):
+        raise ParameterError(f"--base must be 1-40 letters, digits, '-' or '_', got "
+                             f"{settings.base!r}")
+    if settings.base_node is not None and settings.base_node < 0:
+        raise ParameterError(f"--base-node must be a node id >= 0, got {settings.base_node}")
 
 
 def is_loopback(host: str) -> bool:

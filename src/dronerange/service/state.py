@@ -42,6 +42,7 @@ from dronerange.planning import TreeKernel, within_budget
 from dronerange.service.coverage import COVERAGE_CACHE_SIZE, CoverageReader
 from dronerange.service.fleet import Flight, board_from_log
 from dronerange.service.locking import LockedBelief
+from dronerange.service.replication import Follower
 from dronerange.service.settings import (
     STATE_DIR_ENV,
     TOKEN_ENV,
@@ -50,7 +51,19 @@ from dronerange.service.settings import (
     check_log_path,
     resolve_token,
 )
-from dronerange.service.store import DeliveryRow, Measurement, Store
+from dronerange.service.store import (
+    DEFAULT_BASE,
+    Counts,
+    DeliveryRow,
+    DuplicateReportError,
+    LogStore,
+    LogUrl,
+    Measurement,
+    Report,
+    log_url,
+    open_store,
+)
+from dronerange.sim.bases import base_world
 from dronerange.strategies import PlanningContext, Request, StrategyParams, make_strategy
 
 __all__ = [  # the settings, locking and coverage names stay importable from here
@@ -150,7 +163,7 @@ class ServiceState:
 
     settings: ServiceSettings
     world: World = field(init=False)
-    store: Store = field(init=False)
+    store: LogStore = field(init=False)
     belief: Belief = field(init=False)
 
     def __post_init__(self) -> None:
@@ -161,25 +174,37 @@ class ServiceState:
                 f"strategy {s.strategy!r} needs the true energies, which a real base does not "
                 "have; choose shortest-path, frontier or random")
         self.strategy = strategy
-        self.world = load_world(s.map_spec)
+        self.map_world = load_world(s.map_spec)  # rooted at the map's base (DESIGN §3)
+        node = self.map_world.graph.base if s.base_node is None else s.base_node
+        if not 0 <= node < self.map_world.graph.n_nodes:
+            raise ParameterError(f"--base-node {node} is not a node of {self.map_world.spec} "
+                                 f"(node ids are 0..{self.map_world.graph.n_nodes - 1})")
+        self.world = base_world(self.map_world, node)  # this base's trips start at node
         self.graph = self.world.graph
+        self.base_name = s.base or DEFAULT_BASE
         self.budget_j = float(s.budget_j) if s.budget_j is not None else self.world.budget_j
         self.budget_source = "option" if s.budget_j is not None else "demo"
         self.params = StrategyParams(phi=s.phi, alpha=s.alpha, beta=s.beta)
-        self.db_path = s.resolved_db()
-        check_db_location(self.db_path, s.map_spec)
-        check_log_path(self.db_path)
+        if s.db_url is None:
+            self.db_path = s.resolved_db()
+            check_db_location(self.db_path, s.map_spec)
+            check_log_path(self.db_path)
+            log = LogUrl("sqlite", path=self.db_path)
+        else:
+            log = log_url(s.db_url)
         self.prior_kwargs = _prior_kwargs(self.world)
         k_j_per_m = float(self.prior_kwargs.get("prior_k_j_per_m", k.PRIOR_K_J_PER_M))
         # The largest energy a flight can plausibly use on each edge (K x the prior's
         # upper bound); a report above it is refused (issue 8: 1e300 J poisoned the belief).
         self.max_edge_energy_j = (s.max_energy_factor * k.PRIOR_RATIO_RANGE[1] * k_j_per_m
                                   * np.asarray(self.graph.length_m, dtype=np.float64))
-        self.store = Store(self.db_path)
+        self.store = open_store(log, base=self.base_name)
+        self.db_path = self.store.token_anchor  # SQLite: the log; the token goes beside it
+        self.follower: Follower | None = None
         try:
             self._open()
         except BaseException:
-            self.store.close()
+            self.close()
             raise
 
     def _open(self) -> None:
@@ -188,8 +213,9 @@ class ServiceState:
             "map": self.world.spec, "fingerprint": self.world.fingerprint,
             "seed": str(s.seed), "strategy": s.strategy, "belief": s.belief,
             "phi": repr(s.phi), "alpha": repr(s.alpha), "beta": repr(s.beta),
-            "budget_j": repr(self.budget_j), "graph": graph_digest(self.graph),
+            "budget_j": repr(self.budget_j), "graph": graph_digest(self.map_world.graph),
         })
+        self.store.register_base(self.base_name, self.graph.base)
         self.belief = make_belief(s.belief, self.graph, prior_rng(s.seed), **self.prior_kwargs)
         self.write_lock = threading.Lock()
         self.belief_lock = threading.Lock()
@@ -198,19 +224,53 @@ class ServiceState:
                                         self.budget_j)
         view = cast(Belief, LockedBelief(self.belief, self.belief_lock))
         self.ctx = PlanningContext(self.graph, self._kernel, view, self.budget_j, self.params)
-        for _, config, outbound, back in self.store.replay():
-            apply_report(self.belief, Configuration(*config), outbound, back)
+        self.applied_seq = 0  # the last report applied (commit order, telemetry.seq)
+        self.replayed_reports = 0
+        for r in self.store.reports_after(0):
+            apply_report(self.belief, Configuration(*r.config), r.outbound, r.back)
+            self.applied_seq = r.seq
+            self.replayed_reports += 1
         c = self.store.counts()
-        self._last_id = c.last_delivery_id
         self._counters = _Counters(c.deliveries, c.accepted, c.reported, c.successes,
                                    c.delivered, c.measurements)
-        self.replayed_reports = c.reported
+        self._readers: dict[int, CoverageReader] = {self.graph.base: self._coverage}
         self.fleet = board_from_log(self)  # deliveries in flight (docs/fleet.md)
         self._publish()
+        self.store.heartbeat(self.applied_seq)
+        if self.store.shared:  # other bases commit too: follow them (replication.py)
+            self.follower = Follower(self)
+            self.follower.start()
 
     def close(self) -> None:
-        """Close the log."""
+        """Stop following the log, then close it."""
+        if self.follower is not None:
+            self.follower.stop()
         self.store.close()
+
+    # --- the reports of every base, in commit order --------------------------------------
+
+    def _learn(self, report: Report) -> None:
+        """Apply one committed report (caller holds the write lock; seq is the next one)."""
+        config = Configuration(*report.config)
+        with self.belief_lock:
+            apply_report(self.belief, config, report.outbound, report.back)
+            self.applied_seq = report.seq
+        self.fleet.land(report.delivery_id)
+
+    def _apply_committed(self, upto: int | None = None) -> None:
+        """Apply the reports other processes committed since the last one applied."""
+        if not self.store.shared:
+            return  # this process is the log's only writer: nothing is ever missed
+        for report in self.store.reports_after(self.applied_seq):
+            if upto is not None and report.seq > upto:
+                break
+            self._learn(report)
+
+    def catch_up(self) -> int:
+        """Apply every report committed so far; return the last ``seq`` applied."""
+        with self.write_lock:
+            self._apply_committed()
+            return self.applied_seq
 
     # --- decisions ---------------------------------------------------------------
 
@@ -236,11 +296,12 @@ class ServiceState:
         if drone_id is not None and drone_id < 0:
             raise ServiceError(f"drone_id must be >= 0, got {drone_id}")
         with self.write_lock:
+            self._apply_committed()  # a decision uses every report committed before it
             self.fleet.check_free(drone_id)
             self.ctx.in_flight = self.fleet.trips()
             # The budget left for the edges after take-off and landing (0 J under paper).
             self.ctx.budget_j = self.budget_j - self.world.trip_fixed_j(config)
-            delivery_id = self._last_id + 1
+            delivery_id = self.store.allocate_delivery_id()
             decision = self.strategy.decide(Request(destination, config), self.ctx,
                                             delivery_rng(self.settings.seed, delivery_id))
             trip = decision.trip
@@ -271,7 +332,6 @@ class ServiceState:
             self.store.insert_delivery(row, _now())
             if decision.accepted:
                 self.fleet.depart(Flight.of(row))
-            self._last_id = delivery_id
             self._counters.deliveries += 1
             self._counters.accepted += int(decision.accepted)
             self._publish()
@@ -347,15 +407,21 @@ class ServiceState:
                 "predicted_energy_j": delivery.answer.get("predicted_energy_j"),
                 "measurements": len(report.measurements),
             }
-            self.store.insert_telemetry(delivery_id, received_at=_now(), body_sha256=digest,
-                                        delivered=report.delivered,
-                                        energy_used_j=report.energy_used_j, success=success,
-                                        answer=answer, measurements=list(report.measurements))
-            with self.belief_lock:
-                apply_report(self.belief, Configuration(delivery.payload_kg, delivery.wind_speed,
-                                                        delivery.wind_direction_deg),
-                             outbound, back)
-            self.fleet.land(delivery_id)
+            try:
+                seq = self.store.insert_telemetry(
+                    delivery_id, received_at=_now(), body_sha256=digest,
+                    delivered=report.delivered, energy_used_j=report.energy_used_j,
+                    success=success, answer=answer, measurements=list(report.measurements))
+            except DuplicateReportError:  # another base committed this delivery's report
+                existing = self.store.telemetry(delivery_id, writer=True)
+                if existing is None or existing.body_sha256 != digest:
+                    raise
+                self._apply_committed()
+                return existing.answer
+            self._apply_committed(upto=seq - 1)  # the reports committed before this one
+            self._learn(Report(seq, delivery_id, (delivery.payload_kg, delivery.wind_speed,
+                                                  delivery.wind_direction_deg),
+                               outbound, back, success, report.delivered))
             c = self._counters
             c.reported += 1
             c.successes += int(success)
@@ -367,10 +433,13 @@ class ServiceState:
     # --- reads ----------------------------------------------------------------------
 
     def _publish(self) -> None:
-        c = self._counters
+        self._stats = self._stats_of(self._counters)
+
+    @staticmethod
+    def _stats_of(c: _Counters | Counts) -> dict[str, Any]:
         acceptance = c.accepted / c.deliveries if c.deliveries else 0.0
         success = c.successes / c.reported if c.reported else 0.0
-        self._stats: dict[str, Any] = {
+        return {
             "deliveries": c.deliveries, "accepted": c.accepted, "reported": c.reported,
             "measurements": c.measurements, "acceptance_rate": acceptance,
             "success_rate": success, "delivery_rate": acceptance * success,
@@ -378,7 +447,12 @@ class ServiceState:
         }
 
     def stats(self) -> dict[str, Any]:
-        """Counts of deliveries, acceptances and reports, as ``GET /stats`` answers."""
+        """Counts of deliveries, acceptances and reports, as ``GET /stats`` answers.
+
+        A shared log counts every base's deliveries, so it is read from the log.
+        """
+        if self.store.shared:
+            return self._stats_of(self.store.counts())
         return self._stats  # replaced, never mutated, under the write lock
 
     def delivery(self, delivery_id: int) -> dict[str, Any]:
@@ -398,12 +472,35 @@ class ServiceState:
         """The calling reader thread's own tree kernel."""
         return self._coverage.kernel()
 
-    def coverage(self, config: Configuration, phi: float | None = None) -> dict[str, Any]:
-        """Each node's success probability (alpha = 0), ``D^t`` and its frontier set."""
-        return self._coverage.coverage(config, self.params.phi if phi is None else phi)
+    def coverage(self, config: Configuration, phi: float | None = None,
+                 base: str | None = None) -> dict[str, Any]:
+        """Each node's success probability (alpha = 0), ``D^t`` and its frontier set.
+
+        ``base`` names another base of the log: its coverage on this base's belief
+        (the same belief once both have applied the same reports).
+        """
+        reader = self._coverage if base in (None, self.base_name) else self._reader_for(base)
+        doc = reader.coverage(config, self.params.phi if phi is None else phi)
+        return doc if base is None else {**doc, "base_name": base}
+
+    def _reader_for(self, name: str) -> CoverageReader:
+        node = next((b.node for b in self.store.bases() if b.name == name), None)
+        if node is None:
+            raise NotFoundError(f"no base {name!r} serves this log; GET /bases lists them")
+        with self.belief_lock:
+            reader = self._readers.get(node)
+            if reader is None:
+                reader = CoverageReader(base_world(self.map_world, node), self.belief,
+                                        self.belief_lock, self.budget_j)
+                self._readers[node] = reader
+        return reader
 
     def digest(self) -> dict[str, Any]:
-        """The belief's name, measurement count and content digest (replays must match)."""
+        """The belief's name, measurement count, content digest and the last report applied.
+
+        Bases (or restarts) that have applied the same reports, ``seq`` 1 to ``seq``,
+        have equal digests.
+        """
         with self.belief_lock:
             return {"belief": self.belief.name, "measurements": self.belief.n_measurements,
-                    "digest": belief_digest(self.belief)}
+                    "digest": belief_digest(self.belief), "seq": self.applied_seq}

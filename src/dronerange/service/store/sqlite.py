@@ -1,4 +1,4 @@
-"""The durable log of deliveries and measurements: SQLite in WAL mode, ``synchronous=FULL``.
+"""The ``sqlite`` log backend: SQLite in WAL mode, ``synchronous=FULL``, one process.
 
 The log is the source of truth. The service writes through one connection, under
 its writer lock, each answer in its own transaction that is committed before
@@ -28,14 +28,23 @@ import os
 import sqlite3
 import threading
 from collections.abc import Iterator
-from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from dronerange.errors import ServiceError, StorageError
 from dronerange.service.locking import lock_log
-
-STORE_FORMAT = "dronerange-service/1"
+from dronerange.service.store.base import (
+    REPORT_QUERY,
+    STORE_FORMAT,
+    BaseRow,
+    Counts,
+    DeliveryRow,
+    Measurement,
+    Report,
+    TelemetryRow,
+    reports_of,
+)
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -72,57 +81,6 @@ CREATE TABLE IF NOT EXISTS measurements (
 """
 
 
-@dataclass(frozen=True)
-class DeliveryRow:
-    """One row of the ``deliveries`` table: a request and the decision on it."""
-
-    id: int
-    destination: int
-    payload_kg: float
-    wind_speed: float
-    wind_direction_deg: float
-    accepted: bool
-    outbound_edges: tuple[int, ...]
-    return_edges: tuple[int, ...]
-    answer: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class TelemetryRow:
-    """One row of the ``telemetry`` table: a delivery's report, in commit order (``seq``)."""
-
-    seq: int
-    delivery_id: int
-    body_sha256: str
-    delivered: bool
-    energy_used_j: float
-    success: bool
-    answer: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """One measured edge of a report: its leg, position in the leg, edge id and joules."""
-
-    leg: str
-    index: int
-    edge: int
-    energy_j: float
-
-
-@dataclass(frozen=True)
-class Counts:
-    """How many deliveries the log holds, how many were accepted and reported."""
-
-    deliveries: int
-    accepted: int
-    reported: int
-    successes: int
-    delivered: int
-    measurements: int
-    last_delivery_id: int
-
-
 def parse_db_url(url: str) -> Path:
     """``sqlite:///relative/path``, ``sqlite:////absolute/path`` or a plain path.
 
@@ -136,7 +94,8 @@ def parse_db_url(url: str) -> Path:
     scheme, _, rest = url.partition("://")
     if scheme != "sqlite" or not rest.startswith("/") or rest == "/":
         raise ServiceError(f"--db must look like sqlite:///PATH (relative) or "
-                           f"sqlite:////PATH (absolute), got {url!r}")
+                           f"sqlite:////PATH (absolute), or postgresql://USER@HOST:PORT/DB "
+                           f"for several bases, got {url!r}")
     return Path(rest[1:])
 
 
@@ -154,10 +113,20 @@ def storage_error(exc: sqlite3.Error) -> StorageError:
 
 
 class Store:
-    """The SQLite log. Writes must be serialised by the caller (the service's lock)."""
+    """The SQLite log. Writes must be serialised by the caller (the service's lock).
+
+    One process serves it (:func:`~dronerange.service.locking.lock_log`), so it is
+    never ``shared``: nothing but this process's own writes ever changes it.
+    """
+
+    shared = False
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        self.location = str(path)
+        self.token_anchor = path
+        self._base: BaseRow | None = None
+        self._last_id: int | None = None
         try:
             path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)  # new: owner only
         except OSError as exc:
@@ -256,6 +225,7 @@ class Store:
                  row.wind_direction_deg, int(row.accepted), json.dumps(row.outbound_edges),
                  json.dumps(row.return_edges), json.dumps(row.answer)))
             conn.execute("COMMIT")
+            self._last_id = row.id
         except sqlite3.Error as exc:
             self._rollback()
             raise storage_error(exc) from exc
@@ -378,3 +348,40 @@ class Store:
                 legs[str(r[4])].append(Measurement(str(r[4]), int(r[5]), int(r[6]),
                                                    float(r[7])))
             yield delivery_id, config, legs["outbound"], legs["return"]
+
+
+    # --- the LogStore interface beyond the tables (one base, one process) ---------------
+
+    def allocate_delivery_id(self) -> int:
+        """One more than the log's largest id (this process is its only writer).
+
+        Nothing is consumed: after a failed commit the next delivery gets the same id,
+        hence the same decision stream.
+        """
+        if self._last_id is None:
+            self._last_id = self.counts().last_delivery_id
+        return self._last_id + 1
+
+    def reports_after(self, seq: int) -> Iterator[Report]:
+        """The reports with ``telemetry.seq > seq``, in order, streamed by one query."""
+        return reports_of(self._writer.execute(REPORT_QUERY.format(param="?"), (seq,)))
+
+    def head(self) -> int:
+        """The last report's ``seq`` (0 for an empty log)."""
+        (seq,) = self._writer.execute("SELECT COALESCE(MAX(seq), 0) FROM telemetry").fetchone()
+        return int(seq)
+
+    def register_base(self, name: str, node: int) -> None:
+        """Name the one base this log serves (kept in memory: the file's lock is the claim)."""
+        now = datetime.now(UTC)
+        self._base = BaseRow(name, node, now, now, 0)
+
+    def heartbeat(self, applied_seq: int) -> None:
+        """Record that the base is alive and has applied every report up to ``applied_seq``."""
+        if self._base is not None:
+            b = self._base
+            self._base = BaseRow(b.name, b.node, b.started_at, datetime.now(UTC), applied_seq)
+
+    def bases(self) -> list[BaseRow]:
+        """The one base (empty before :meth:`register_base`)."""
+        return [] if self._base is None else [self._base]
