@@ -6,9 +6,12 @@ from this file.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import pytest
 
 from _helpers import T_SQUARE_LINKS, T_SQUARE_XY, make_graph
+from _postgres import INSTALL_HINT, PostgresServer, find_bin
 from dronerange.graph import Graph
 
 
@@ -23,3 +26,24 @@ def _private_map_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     import os
 
     os.environ.setdefault("DRONERANGE_CACHE_DIR", str(tmp_path_factory.mktemp("map-cache")))
+
+
+@pytest.fixture(scope="session")
+def postgres() -> Iterator[PostgresServer]:
+    """A private PostgreSQL server for the session (skips with an install hint if none)."""
+    bindir = find_bin()
+    if bindir is None:
+        pytest.skip(INSTALL_HINT)
+    pytest.importorskip("psycopg", reason="pip install 'dronerange[postgres]' (psycopg 3)")
+    server = PostgresServer(bindir)
+    try:
+        server.start()
+        yield server
+    finally:
+        server.stop()
+
+
+@pytest.fixture
+def pg_url(postgres: PostgresServer) -> str:
+    """The URL of a fresh, empty database on the session's server."""
+    return postgres.database()

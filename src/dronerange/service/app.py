@@ -36,6 +36,7 @@ from dronerange.service.fleet import router as fleet_router
 from dronerange.service.http import PUBLIC_PATHS, Guard
 from dronerange.service.http import error as _error
 from dronerange.service.operator import router as operator_router
+from dronerange.service.replication import router as bases_router
 from dronerange.service.schemas import (
     CONFLICT,
     INVALID,
@@ -134,6 +135,7 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
     app.state.service = state
     app.include_router(operator_router)  # the operator's map: /view, /history
     app.include_router(fleet_router)  # GET /fleet: deliveries in flight, by drone
+    app.include_router(bases_router)  # GET /bases: the bases sharing the log
 
     base_layout = layout(state.world, Configuration(0.0, 0.0, 0.0))
     lonlat = node_lonlat(state.graph)  # the graph is immutable: convert once
@@ -142,7 +144,7 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
             node["lon"], node["lat"] = lon, lat
     map_doc: dict[str, Any] = {
         "map": state.world.spec, "fingerprint": state.world.fingerprint,
-        "graph_sha256": graph_digest(state.graph),
+        "graph_sha256": graph_digest(state.map_world.graph),  # the map's, whatever the base
         "budget_j": state.budget_j, "budget_source": state.budget_source,
         "base": base_layout["base"], "nodes": base_layout["nodes"],
         "edges": [{key: v for key, v in e.items() if key not in GROUND_TRUTH_KEYS}
@@ -225,15 +227,18 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
             body.delivered, body.energy_used_j)
         return state.report(delivery_id, report)
 
-    @app.get("/coverage", responses=responses(INVALID))
+    @app.get("/coverage", responses=responses(NOT_FOUND, INVALID))
     def coverage(payload_kg: Annotated[float, Query(ge=0.0, le=k.PAYLOAD_MAX_KG)] = 0.0,
                  wind_speed: Annotated[float, Query(ge=0.0, le=k.WIND_SPEED_MAX)] = 0.0,
                  wind_direction_deg: Annotated[float, Query(allow_inf_nan=False)] = 0.0,
                  phi: Annotated[float | None, Query(ge=0.0, le=1.0)] = None,
+                 base: Annotated[str | None, Query(
+                     max_length=40, description="another base of the log (GET /bases)")
+                                 ] = None,
                  _auth: Auth = None) -> dict[str, Any]:
         """Success probability per node, the reachable set ``D^t`` and its frontier."""
         config = Configuration(payload_kg, wind_speed, wind_direction_deg)
-        doc = state.coverage(config, phi)
+        doc = state.coverage(config, phi, base)
         if lonlat is not None:
             doc["geojson"] = coverage_geojson(lonlat, doc)
         return doc

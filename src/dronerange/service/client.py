@@ -60,6 +60,8 @@ def check_map(client: httpx.Client, spec: str | None) -> World:
     """The world of ``spec``, after checking the server serves the same map.
 
     Without ``spec``, the server's own map (its normalised spec) is loaded and checked.
+    The world is rooted at the server's base (``/map``'s ``base``), so destinations
+    never include the base that serves them.
     """
     served = _check(client.get("/map"), "GET /map")
     if spec is None:
@@ -76,6 +78,11 @@ def check_map(client: httpx.Client, spec: str | None) -> World:
         raise ServiceError(
             f"the server's graph for {spec} differs from this client's (another data file or "
             "loader version); edge ids would not match")
+    base = served.get("base")
+    if isinstance(base, int) and 0 <= base < world.graph.n_nodes and base != world.graph.base:
+        from dronerange.sim.bases import base_world
+
+        world = base_world(world, base)  # one base of several: its trips start there
     return world
 
 

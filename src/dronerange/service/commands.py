@@ -20,9 +20,15 @@ def serve(
     physics: PhysicsOption = None,
     drone: DroneOption = None,
     db: Annotated[str | None, typer.Option(
-        help="Log database, sqlite:///PATH (relative) or sqlite:////PATH (absolute). "
+        help="Log database, sqlite:///PATH (relative) or sqlite:////PATH (absolute), or "
+             "postgresql://USER@HOST:PORT/DB for a city's bases (docs/service.md). "
              "Default: ./state/service-<fingerprint>.sqlite3 ($DRONERANGE_STATE_DIR).")
                   ] = None,
+    base: Annotated[str | None, typer.Option(
+        help="This base's name among the bases sharing a postgresql:// log (one process "
+             "per base).")] = None,
+    base_node: Annotated[int | None, typer.Option(
+        help="The node this base stands at (default: the map's base).")] = None,
     host: Annotated[str, typer.Option(help="Interface to listen on.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
     token: Annotated[str | None, typer.Option(
@@ -60,12 +66,14 @@ def serve(
     """Run the base-station service: HTTP API, durable log, live coverage map at /."""
     from dronerange.service.serving import serve as run_service
     from dronerange.service.settings import ServiceSettings
-    from dronerange.service.store import parse_db_url
+    from dronerange.service.store import log_url
 
     opt.apply_data_dir(data_dir)
+    log = None if db is None else log_url(db)
     settings = ServiceSettings(
         map_spec=spec_with_physics(map_spec, physics, drone),
-        db_path=None if db is None else parse_db_url(db),
+        db_path=None if log is None else log.path, db_url=None if log is None else log.url,
+        base=base, base_node=base_node,
         strategy=strategy, belief=belief, phi=phi, alpha=alpha, beta=beta, seed=seed,
         budget_j=budget_j, private_reads=private_reads, max_body_bytes=max_body_bytes,
         max_energy_factor=max_energy_factor)

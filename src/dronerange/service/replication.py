@@ -23,7 +23,11 @@ import logging
 import threading
 import time
 from datetime import UTC, datetime
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any
+
+from fastapi import APIRouter, Security
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from starlette.requests import Request
 
 from dronerange.errors import ServiceError
 
@@ -34,24 +38,27 @@ POLL_S = 0.5
 HEARTBEAT_S = 1.0
 ALIVE_S = 5.0  # a base whose heartbeat is older than this is shown as not alive
 LOG = logging.getLogger("dronerange.service")
+router = APIRouter()
+Auth = Annotated[HTTPAuthorizationCredentials | None,
+                 Security(HTTPBearer(auto_error=False, description="the service token"))]
 
 
 class Follower(threading.Thread):
     """The thread that applies other bases' reports as they are committed."""
 
-    def __init__(self, state: ServiceState, *, poll_s: float = POLL_S,
-                 heartbeat_s: float = HEARTBEAT_S) -> None:
+    def __init__(self, state: ServiceState, *, poll_s: float | None = None,
+                 heartbeat_s: float | None = None) -> None:
         super().__init__(name=f"follower-{state.base_name}", daemon=True)
         self.state = state
-        self.poll_s = poll_s
-        self.heartbeat_s = heartbeat_s
-        self._stop = threading.Event()
+        self.poll_s = POLL_S if poll_s is None else poll_s  # read at start: tests patch it
+        self.heartbeat_s = HEARTBEAT_S if heartbeat_s is None else heartbeat_s
+        self._halt = threading.Event()
         self._conn: Any = None
         self.notified = 0  # notifications received (a test reads it)
 
     def stop(self) -> None:
         """Ask the thread to end and wait for it (at most one poll)."""
-        self._stop.set()
+        self._halt.set()
         if self.is_alive():
             self.join(timeout=5 * self.poll_s + 5)
 
@@ -71,7 +78,7 @@ class Follower(threading.Thread):
             except ServiceError as exc:  # the server is away: poll until it is back
                 LOG.warning("base %s cannot listen for reports (%s); polling",
                             self.state.base_name, exc)
-                self._stop.wait(self.poll_s)
+                self._halt.wait(self.poll_s)
                 return
         try:
             for _ in self._conn.notifies(timeout=self.poll_s, stop_after=1):
@@ -81,15 +88,15 @@ class Follower(threading.Thread):
                         self.state.base_name, exc)
             self._conn.close()
             self._conn = None
-            self._stop.wait(self.poll_s)
+            self._halt.wait(self.poll_s)
 
     def run(self) -> None:
         """Wait, apply what was committed, beat; until stopped."""
         beat = 0.0
         try:
-            while not self._stop.is_set():
+            while not self._halt.is_set():
                 self._wait()
-                if self._stop.is_set():
+                if self._halt.is_set():
                     break
                 try:
                     applied = self.state.catch_up()
@@ -121,3 +128,10 @@ def bases_doc(state: ServiceState) -> dict[str, Any]:
                      "last_seen_s": age, "alive": me or age <= ALIVE_S,
                      "applied_seq": state.applied_seq if me else b.applied_seq})
     return {"base": state.base_name, "log_seq": state.store.head(), "bases": rows}
+
+
+@router.get("/bases")
+def bases(request: Request, _auth: Auth = None) -> dict[str, Any]:
+    """The bases sharing this log: names, nodes, last-seen times, reports applied."""
+    state: ServiceState = request.app.state.service
+    return bases_doc(state)

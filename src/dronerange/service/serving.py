@@ -122,10 +122,11 @@ def serve(settings: ServiceSettings, *, host: str, port: int, token: str | None,
     hosts = list(allowed_hosts or [])
     if not hosts:
         hosts = list(LOOPBACK_NAMES) if is_loopback(host) else ["*"]
-    db_path = settings.resolved_db()
-    check_db_location(db_path, settings.map_spec)
-    check_log_path(db_path)
-    check_token_file(token, db_path)
+    if settings.db_url is None:  # an SQLite log: its file and folder, before anything else
+        db_path = settings.resolved_db()
+        check_db_location(db_path, settings.map_spec)
+        check_log_path(db_path)
+    check_token_file(token, settings.log_anchor())
     sock = bind(host, port)
     try:
         state = ServiceState(settings)  # opens (creates) and locks the log
@@ -145,7 +146,8 @@ def serve(settings: ServiceSettings, *, host: str, port: int, token: str | None,
         echo(f"token from {source}")
     label = "set by --budget-j" if state.budget_source == "option" else "demo value"
     echo(f"serving {settings.map_spec} (fingerprint {state.world.fingerprint}) on "
-         f"http://{host}:{port}/ ; log {state.db_path} ({state.replayed_reports} reports "
+         f"http://{host}:{port}/ ; base {state.base_name} at node {state.graph.base}; "
+         f"log {state.store.location} ({state.replayed_reports} reports "
          f"replayed); budget {state.budget_j:.0f} J ({label})")
     for line in exposure_warnings(host, settings):
         print(line, file=sys.stderr)

@@ -80,6 +80,15 @@ class ServiceSettings:
         folder = Path(os.environ.get(STATE_DIR_ENV, "state"))
         return folder / f"service-{fingerprint(self.map_spec)}.sqlite3"
 
+    def log_anchor(self) -> Path:
+        """The path whose folder holds the token: the SQLite log, or ``state/postgresql``.
+
+        For a PostgreSQL log the folder is ``$DRONERANGE_STATE_DIR`` (else ``./state``).
+        """
+        if self.db_url is None:
+            return self.resolved_db()
+        return Path(os.environ.get(STATE_DIR_ENV, "state")) / "postgresql"
+
 
 def check_base(settings: ServiceSettings) -> None:
     """``--base``/``--base-node`` name a base of a PostgreSQL log (docs/service.md)."""

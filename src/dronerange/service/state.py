@@ -199,7 +199,7 @@ class ServiceState:
         self.max_edge_energy_j = (s.max_energy_factor * k.PRIOR_RATIO_RANGE[1] * k_j_per_m
                                   * np.asarray(self.graph.length_m, dtype=np.float64))
         self.store = open_store(log, base=self.base_name)
-        self.db_path = self.store.token_anchor  # SQLite: the log; the token goes beside it
+        self.db_path = s.log_anchor()  # SQLite: the log; the token goes beside it
         self.follower: Follower | None = None
         try:
             self._open()

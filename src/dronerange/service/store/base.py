@@ -15,7 +15,6 @@ import itertools
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from datetime import datetime
-from pathlib import Path
 from typing import Any, Protocol
 
 from dronerange.errors import ConflictError
@@ -145,8 +144,6 @@ class LogStore(Protocol):
     """Whether other processes may write the same log (then reads must follow them)."""
     location: str
     """The log as messages name it (a path, or a URL without the password)."""
-    token_anchor: Path
-    """A path whose folder holds the token file."""
 
     def ensure_meta(self, meta: dict[str, str]) -> None:
         """Record the settings of a new log, or check they equal an existing log's."""

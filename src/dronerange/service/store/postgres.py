@@ -30,7 +30,6 @@ import os
 import re
 import threading
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 from dronerange.errors import ServiceError, StorageError
@@ -142,7 +141,6 @@ class PostgresStore:
         self.url = url
         self.location = redact(url)
         self.base = base
-        self.token_anchor = Path(os.environ.get("DRONERANGE_STATE_DIR", "state")) / "postgresql"
         self._readers: list[Any] = []
         self._readers_lock = threading.Lock()
         self._local = threading.local()

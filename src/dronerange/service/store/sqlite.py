@@ -124,7 +124,6 @@ class Store:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.location = str(path)
-        self.token_anchor = path
         self._base: BaseRow | None = None
         self._last_id: int | None = None
         try:
