@@ -84,8 +84,8 @@ class PostgresServer:
                                f"{log.read_text() if log.exists() else ''}")
 
     def stop(self) -> None:
-        """Stop the server (fast shutdown) and remove its folder."""
-        self._run("pg_ctl", "-D", str(self.data), "-m", "fast", "-w", "stop")
+        """Stop the server (no shutdown checkpoint: it is thrown away) and remove its folder."""
+        self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop")
         shutil.rmtree(self.folder, ignore_errors=True)
 
     def url(self, database: str = "postgres") -> str:

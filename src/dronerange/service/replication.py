@@ -19,7 +19,9 @@ has not yet seen
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import threading
 import time
 from datetime import UTC, datetime
@@ -54,11 +56,15 @@ class Follower(threading.Thread):
         self.heartbeat_s = HEARTBEAT_S if heartbeat_s is None else heartbeat_s
         self._halt = threading.Event()
         self._conn: Any = None
+        self.wake_channel = f"dronerange_wake_{os.getpid()}_{id(self)}"  # stop() notifies it
         self.notified = 0  # notifications received (a test reads it)
 
     def stop(self) -> None:
-        """Ask the thread to end and wait for it (at most one poll)."""
+        """Ask the thread to end (waking it from its wait) and wait for it."""
         self._halt.set()
+        store: Any = self.state.store
+        with contextlib.suppress(ServiceError):  # the server is away: ends after one poll
+            store.notify(self.wake_channel)
         if self.is_alive():
             self.join(timeout=5 * self.poll_s + 5)
 
@@ -68,6 +74,7 @@ class Follower(threading.Thread):
 
         conn = store.connect("listener")
         conn.execute(f"LISTEN {CHANNEL}")
+        conn.execute(f"LISTEN {self.wake_channel}")
         return conn
 
     def _wait(self) -> None:

@@ -27,6 +27,11 @@ let frames = [];         // /history snapshots
 let lastStatsKey = null; // refresh coverage and trips when this changes
 let requestSerial = 0;   // ignore answers older than the latest request
 let historySerial = 0;
+let bases = [];          // the /bases rows: every base sharing the log (starred)
+let shownBase = null;    // the base whose coverage is shown (null: this base)
+const STAR = "M0,-1 L0.2245,-0.309 L0.9511,-0.309 L0.3633,0.118 L0.5878,0.809 L0,0.382 " +
+  "L-0.5878,0.809 L-0.3633,0.118 L-0.9511,-0.309 L-0.2245,-0.309 Z";  // unit 5-point star
+const STAR_PX = 11;      // star radius on screen
 
 const $ = (id) => document.getElementById(id);
 
@@ -87,6 +92,10 @@ function setBox(b) {
   for (const circle of $("nodes").children) {
     const scale = circle.classList.contains("base") ? 1.8 : 1;
     circle.setAttribute("r", String((NODE_PX * scale) / px));
+  }
+  for (const star of $("bases").children) {
+    star.setAttribute("transform", `translate(${star.dataset.x},${star.dataset.y}) ` +
+      `scale(${STAR_PX / px})`);
   }
   drawScaleBar(px);
 }
@@ -239,12 +248,49 @@ function drawMap(doc) {
     `(${label}) · ${doc.strategy} / ${doc.belief}, phi = ${doc.phi}`;
 }
 
+function drawBases() {
+  const group = $("bases");
+  group.replaceChildren();
+  for (const b of bases) {
+    const [x, y] = position.get(b.node);
+    const star = element("path", { class: b.this ? "base-star this" : "base-star", d: STAR,
+      fill: colours.base, "data-base-name": b.name, "data-node-id": b.node,
+      "data-alive": b.alive, "data-x": x, "data-y": y });
+    const title = element("title", {});
+    title.textContent = `base ${b.name} at node ${b.node}` + (b.this ? " (this server)" : "") +
+      (b.alive ? "" : ` · not seen for ${Math.round(b.last_seen_s)} s`);
+    star.appendChild(title);
+    group.appendChild(star);
+  }
+  const select = $("base");
+  const chosen = shownBase || (bases.find((b) => b.this) || {}).name;
+  select.replaceChildren(...bases.map((b) => {
+    const option = document.createElement("option");
+    option.value = b.name;
+    option.textContent = `${b.name} (node ${b.node})`;
+    option.selected = b.name === chosen;
+    return option;
+  }));
+  $("map").dataset.bases = String(bases.length);
+  setBox(box);
+}
+
+async function refreshBases() {
+  bases = (await api("/bases")).bases;
+  drawBases();
+}
+
+function shownNode(cov) {
+  return cov.base === undefined ? layout.base : cov.base;
+}
+
 function paint(cov, energies) {
   const reachable = new Set(cov.reachable), frontier = new Set(cov.frontier);
+  const baseNode = shownNode(cov);
   for (const circle of $("nodes").children) {
     const id = Number(circle.dataset.nodeId);
     const p = cov.probability[id];
-    const isBase = id === layout.base;
+    const isBase = id === baseNode;
     const inside = reachable.has(id);
     circle.setAttribute("fill", isBase ? colours.base
       : inside ? colours.reachable : colours.unreachable);
@@ -259,8 +305,8 @@ function paint(cov, energies) {
   }
   for (const line of $("edges").children) {
     const u = Number(line.dataset.u), v = Number(line.dataset.v);
-    const covered = (reachable.has(u) || u === layout.base) &&
-                    (reachable.has(v) || v === layout.base);
+    const covered = (reachable.has(u) || u === baseNode) &&
+                    (reachable.has(v) || v === baseNode);
     line.setAttribute("stroke", covered ? colours.reachable_street : colours.street);
   }
 }
@@ -273,6 +319,7 @@ function showLive() {
   svg.dataset.phi = String(live.phi);
   svg.dataset.measurements = String(live.measurements);
   svg.dataset.shown = "live";
+  svg.dataset.shownBase = live.base_name || (bases.find((b) => b.this) || {}).name || "";
   $("coverage-summary").textContent = `${live.reachable.length} of ` +
     `${layout.nodes.length - 1} destinations reachable with P ≥ ${live.phi}; ` +
     `${live.frontier.length} on the frontier; ${live.measurements} measurements`;
@@ -292,7 +339,8 @@ function showFrame(index) {
 function timeChanged() {
   const input = $("time");
   const index = Number(input.value);
-  const isLive = frames.length === 0 || index >= frames.length - 1;
+  // The snapshots are this base's; another base's coverage is shown live.
+  const isLive = shownBase !== null || frames.length === 0 || index >= frames.length - 1;
   $("time-value").textContent = isLive ? "live"
     : `after ${frames[index].reports} reports`;
   if (isLive) showLive(); else showFrame(index);
@@ -331,7 +379,8 @@ async function refreshCoverage() {
   const c = configuration();
   const key = configKey(c);
   const serial = ++requestSerial;
-  const cov = await api(`/coverage?${configQuery(c)}`);
+  const which = shownBase === null ? "" : `&base=${encodeURIComponent(shownBase)}`;
+  const cov = await api(`/coverage?${configQuery(c)}${which}`);
   if (serial !== requestSerial) return;
   live = { ...cov, key };
   if (frames.length === 0 || Number($("time").value) >= frames.length - 1) showLive();
@@ -372,7 +421,8 @@ async function poll() {
     const key = `${s.deliveries}/${s.reported}`;
     if (key !== lastStatsKey) {
       lastStatsKey = key;
-      await Promise.all([refreshCoverage(), refreshTrips(), refreshHistory()]);
+      await Promise.all([refreshCoverage(), refreshTrips(), refreshHistory(),
+                         refreshBases()]);
     }
     $("error").textContent = "";
   } catch (err) {
@@ -402,6 +452,11 @@ function bindSliders() {
     });
   }
   $("time").addEventListener("input", () => { if (layout) timeChanged(); });
+  $("base").addEventListener("change", () => {
+    const name = $("base").value;
+    shownBase = (bases.find((b) => b.name === name) || {}).this ? null : name;
+    if (layout) refreshCoverage().catch(report);
+  });
 }
 
 async function start() {
@@ -411,6 +466,7 @@ async function start() {
     $("attribution").hidden = !view.lonlat;  // OSM data: the ODbL asks for the credit
     drawLegend();
     drawMap(await api("/map"));
+    await refreshBases();
     $("token-form").hidden = true;
     poll();
   } catch (err) {

@@ -315,6 +315,13 @@ class PostgresStore:
         except self.psycopg.Error as exc:
             raise self._failure(exc) from exc
 
+    def notify(self, channel: str) -> None:
+        """Send an empty notification on ``channel`` (wakes a listener of this process)."""
+        try:
+            self._conn(True).execute("SELECT pg_notify(%s, '')", (channel,))
+        except self.psycopg.Error as exc:
+            raise self._failure(exc) from exc
+
     def bases(self) -> list[BaseRow]:
         """Every base that has served this log, by name."""
         rows = self._reader().execute("SELECT name, node, started_at, last_seen, applied_seq"
