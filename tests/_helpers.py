@@ -208,6 +208,12 @@ def as_report(body: dict[str, Any]) -> Any:
                            body["delivered"], body["energy_used_j"])
 
 
+def timeless(answers: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Delivery answers without their wall-clock ``deadline`` (decisions are deterministic,
+    the time they were made is not)."""
+    return [{key: v for key, v in a.items() if key != "deadline"} for a in answers]
+
+
 def drive(state: Any, rng: np.random.Generator, count: int) -> list[dict[str, Any]]:
     """``count`` requests to a ``ServiceState`` with random destinations and configurations;
     the accepted are flown (true energies) and reported, their answers carrying ``ack``."""

@@ -92,7 +92,7 @@ def test_get_fleet(tmp_path: Path) -> None:
         app.include_router(fleet_router)
     with TestClient(app) as client:
         assert client.get("/fleet").json() == {"in_flight": 0, "drones_in_flight": [],
-                                                "flights": []}
+                                                "overdue": 0, "flights": []}
         a = accepted(state, 3)
         doc = client.get("/fleet").json()
         assert doc["drones_in_flight"] == [3]

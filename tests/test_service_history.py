@@ -121,16 +121,16 @@ def test_private_reads_guard_the_new_endpoints(tmp_path: Path) -> None:
 
 def test_history_is_cached_per_log_length_and_never_stale(
         flown: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
-    import dronerange.service.operator as operator
+    import dronerange.service.quarantine as quarantine
 
     calls: list[int] = []
-    real = operator.apply_report
+    real = quarantine.apply_report
 
     def counting(*args: Any) -> None:
         calls.append(1)
         real(*args)
 
-    monkeypatch.setattr(operator, "apply_report", counting)
+    monkeypatch.setattr(quarantine, "apply_report", counting)
     first = flown.get("/history", params={**CONFIG, "every": 3}).json()
     replayed = len(calls)
     assert replayed == first["reports"]

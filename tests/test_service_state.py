@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from _helpers import as_report, drive, rebuild_from_log
+from _helpers import as_report, drive, rebuild_from_log, timeless
 from dronerange.belief import Belief
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.constants import N_BUCKETS
@@ -52,7 +52,7 @@ def test_restart_rebuilds_the_same_belief_and_decisions(tmp_path: Path, belief: 
     restarted = ServiceState(settings(tmp_path / "restart.db", belief=belief))
     assert restarted.replayed_reports == sum(a["accepted"] for a in second)
     second += drive(restarted, rng, 20)
-    assert second == first
+    assert timeless(second) == timeless(first)
     assert sum(a["accepted"] for a in first) >= 10
     assert_same_belief(restarted.belief, steady.belief)
     assert_same_belief(restarted.belief, rebuild_from_log(tmp_path / "restart.db", SPEC, belief, 7))
@@ -258,7 +258,8 @@ def test_pragmas_are_checked_at_start(tmp_path: Path, monkeypatch: pytest.Monkey
 
 def test_validation_accepts_exactly_the_trip(tmp_path: Path) -> None:
     """Property: a report passes iff it lists the trip's edges, in order, each energy within
-    its edge's bound (K x the prior's upper bound), with their sum."""
+    its edge's bounds (the physics' least / K to K x the prior's upper bound), with their
+    sum."""
     from hypothesis import given
     from hypothesis import settings as hsettings
     from hypothesis import strategies as st
@@ -300,7 +301,8 @@ def test_validation_accepts_exactly_the_trip(tmp_path: Path) -> None:
                    for j, (leg, idx, edge) in enumerate(seq))
         raw = math.fsum(m.energy_j for m in ms)
         report = TelemetryReport(ms, True, raw * scale)
-        plausible = all(energies[j % 60] <= 1 for j in range(len(seq)))
+        plausible = all(state.min_edge_energy_j[m.edge] <= m.energy_j <= bound[m.edge]
+                        for m in ms)
         ok = (seq == valid and plausible
               and math.isclose(raw * scale, raw, rel_tol=1e-6, abs_tol=1e-9))
         try:
@@ -368,11 +370,12 @@ def test_replay_follows_the_order_reports_were_applied(tmp_path: Path) -> None:
     order = [answers[i] for i in (2, 0, 3, 1)]
     for answer in order:
         state.report(answer["id"], as_report(telemetry_for(state.world, answer)))
-    replayed = [delivery_id for delivery_id, *_ in state.store.replay()]
+    replayed = [r.delivery_id for r in state.store.replay()]
     assert replayed == [a["id"] for a in order] != sorted(replayed)
+    assert [r.seq for r in state.store.replay()] == [1, 2, 3, 4]
     # Each replayed report carries its own delivery's legs, in index order.
-    for (delivery_id, _, outbound, back), answer in zip(state.store.replay(), order,
-                                                        strict=True):
+    for (_, delivery_id, _, _, outbound, back), answer in zip(state.store.replay(), order,
+                                                              strict=True):
         assert delivery_id == answer["id"]
         assert [m.edge for m in outbound] == answer["trip"]["outbound_edges"]
         assert [m.edge for m in back] == answer["trip"]["return_edges"]

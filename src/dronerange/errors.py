@@ -95,6 +95,16 @@ class StorageError(ServiceError):
     status_code = 503
 
 
+class ThrottledError(ServiceError):
+    """Too many requests of a costly kind; ``retry_after_s`` says when to try again."""
+
+    status_code = 429
+
+    def __init__(self, message: str, *, retry_after_s: int) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
 class BudgetError(ParameterError):
     """A battery budget (``budget_j``, ``--budget-j``) that is not a positive, finite number."""
 

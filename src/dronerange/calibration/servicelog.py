@@ -41,7 +41,8 @@ def read_db(path: Path) -> tuple[str, list[tuple[int, Configuration, np.ndarray,
     if not path.is_file():
         raise FlightLogError(f"{path}: no such database")
     try:
-        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        # A URI with the path percent-encoded: '#', '?' and '%' in a name stay the name's.
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
         try:
             meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
             rows = conn.execute(_QUERY).fetchall()

@@ -36,6 +36,7 @@ from dronerange.service.fleet import router as fleet_router
 from dronerange.service.http import PUBLIC_PATHS, Guard
 from dronerange.service.http import error as _error
 from dronerange.service.operator import router as operator_router
+from dronerange.service.quarantine import router as quarantine_router
 from dronerange.service.schemas import (
     CONFLICT,
     INVALID,
@@ -134,6 +135,7 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
     app.state.service = state
     app.include_router(operator_router)  # the operator's map: /view, /history
     app.include_router(fleet_router)  # GET /fleet: deliveries in flight, by drone
+    app.include_router(quarantine_router)  # GET /quarantine, POST its release and discard
 
     base_layout = layout(state.world, Configuration(0.0, 0.0, 0.0))
     lonlat = node_lonlat(state.graph)  # the graph is immutable: convert once
@@ -153,7 +155,8 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
     @app.exception_handler(DroneRangeError)
     async def _domain_error(_request: Request, exc: DroneRangeError) -> JSONResponse:
         status = exc.status_code if isinstance(exc, ServiceError) else 422
-        return _error(status, str(exc), {"Retry-After": "5"} if status == 503 else None)
+        retry = str(getattr(exc, "retry_after_s", 5))
+        return _error(status, str(exc), {"Retry-After": retry} if status in (429, 503) else None)
 
     @app.exception_handler(sqlite3.Error)
     async def _log_error(_request: Request, exc: sqlite3.Error) -> JSONResponse:
@@ -224,6 +227,13 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
             tuple(Measurement(m.leg, m.index, m.edge, m.energy_j) for m in body.measurements),
             body.delivered, body.energy_used_j)
         return state.report(delivery_id, report)
+
+    @app.post("/deliveries/{delivery_id}/abort",
+              responses=responses(NOT_FOUND, CONFLICT, INVALID, UNAVAILABLE))
+    def post_abort(request: Request, delivery_id: DeliveryId, _auth: Auth = None
+                   ) -> dict[str, Any]:
+        """End a flight without telemetry (lost, crashed, refused): the drone is free."""
+        return state.abort(_canonical(request, delivery_id))
 
     @app.get("/coverage", responses=responses(INVALID))
     def coverage(payload_kg: Annotated[float, Query(ge=0.0, le=k.PAYLOAD_MAX_KG)] = 0.0,

@@ -12,7 +12,13 @@ import typer
 from dronerange import cli_options as opt
 from dronerange import constants as k
 from dronerange.physics.options import DroneOption, PhysicsOption, spec_with_physics
-from dronerange.service.settings import DEFAULT_MAX_ENERGY_FACTOR, DEFAULT_REQUEST_TIMEOUT_S
+from dronerange.service.settings import (
+    DEFAULT_FLIGHT_GRACE_S,
+    DEFAULT_FLIGHT_MARGIN,
+    DEFAULT_MAX_ENERGY_FACTOR,
+    DEFAULT_REQUEST_TIMEOUT_S,
+    DEFAULT_WRITE_TIMEOUT_S,
+)
 
 
 def serve(
@@ -56,6 +62,15 @@ def serve(
     request_timeout: Annotated[float, typer.Option(
         help="Seconds a client has to send a complete request before it is disconnected.")
                                ] = DEFAULT_REQUEST_TIMEOUT_S,
+    write_timeout: Annotated[float, typer.Option(
+        help="Seconds a write may wait for the log (a stalled disk) before answering 503.")
+                             ] = DEFAULT_WRITE_TIMEOUT_S,
+    flight_margin: Annotated[float, typer.Option(
+        help="A flight is overdue after its planned duration times 1 + this margin ...")
+                             ] = DEFAULT_FLIGHT_MARGIN,
+    flight_grace: Annotated[float, typer.Option(
+        help="... plus this many seconds (take-off, landing, queues).")
+                            ] = DEFAULT_FLIGHT_GRACE_S,
 ) -> None:
     """Run the base-station service: HTTP API, durable log, live coverage map at /."""
     from dronerange.service.serving import serve as run_service
@@ -68,7 +83,8 @@ def serve(
         db_path=None if db is None else parse_db_url(db),
         strategy=strategy, belief=belief, phi=phi, alpha=alpha, beta=beta, seed=seed,
         budget_j=budget_j, private_reads=private_reads, max_body_bytes=max_body_bytes,
-        max_energy_factor=max_energy_factor)
+        max_energy_factor=max_energy_factor, write_timeout_s=write_timeout,
+        flight_margin=flight_margin, flight_grace_s=flight_grace)
     # Options, paths and the port are checked before the log or the token is written.
     run_service(settings, host=host, port=port, token=token, log_level=log_level,
                 allowed_hosts=allowed_host, request_timeout_s=request_timeout,

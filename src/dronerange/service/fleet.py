@@ -9,13 +9,22 @@ restart replays exactly that order. Strategies see the deliveries in flight as
 ``ctx.in_flight`` (Frontier then does not spend an expansion on an unknown edge
 another drone is flying). The board is rebuilt from the log on start: accepted
 deliveries without telemetry (docs/fleet.md).
+
+Every flight ends. An accepted delivery carries its ``deadline``: its planned duration
+(each edge flown against the strongest headwind, no shelter assumed) times
+``1 + --flight-margin``, plus ``--flight-grace`` seconds. After it the flight is
+``overdue`` on ``/fleet`` and the page; a valid report or ``POST
+/deliveries/{id}/abort`` ends it and frees the drone.
 """
 
 from __future__ import annotations
 
 import math
 import threading
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from datetime import datetime
 from typing import TYPE_CHECKING, Annotated, Any
 
 from fastapi import APIRouter, Security
@@ -27,12 +36,21 @@ from dronerange.errors import ConflictError
 from dronerange.strategies import InFlightTrip
 
 if TYPE_CHECKING:
+    from dronerange.maps import World
     from dronerange.service.state import ServiceState
     from dronerange.service.store import DeliveryRow
 
 router = APIRouter()
 Auth = Annotated[HTTPAuthorizationCredentials | None,
                  Security(HTTPBearer(auto_error=False, description="the service token"))]
+
+
+def planned_seconds(world: World, config: Configuration, edges: Sequence[int]) -> float:
+    """The longest the trip's edges can take: each against the strongest headwind felt."""
+    from dronerange.sim.clock import airspeed_of
+
+    ground = airspeed_of(world) - config.wind_speed  # > 0: airspeed_of exceeds any wind
+    return float(world.graph.length_m[list(edges)].sum() / ground)
 
 
 @dataclass(frozen=True)
@@ -46,6 +64,7 @@ class Flight:
     trip_kind: str | None
     outbound_edges: tuple[int, ...]
     return_edges: tuple[int, ...]
+    deadline: str | None = None
 
     @classmethod
     def of(cls, row: DeliveryRow) -> Flight:
@@ -54,11 +73,17 @@ class Flight:
         return cls(row.id, None if drone is None else int(drone), row.destination,
                    Configuration(row.payload_kg, row.wind_speed, row.wind_direction_deg),
                    row.answer.get("trip_kind"), tuple(row.outbound_edges),
-                   tuple(row.return_edges))
+                   tuple(row.return_edges), row.answer.get("deadline"))
 
-    def as_dict(self) -> dict[str, Any]:
-        """The flight as the JSON ``GET /fleet`` answers."""
+    def overdue(self, now_s: float) -> bool:
+        """Whether the flight is past its deadline at ``now_s`` (seconds since the epoch)."""
+        return (self.deadline is not None
+                and datetime.fromisoformat(self.deadline).timestamp() < now_s)
+
+    def as_dict(self, now_s: float) -> dict[str, Any]:
+        """The flight as the JSON ``GET /fleet`` answers at ``now_s``."""
         return {"delivery_id": self.delivery_id, "drone_id": self.drone_id,
+                "deadline": self.deadline, "overdue": self.overdue(now_s),
                 "destination": self.destination, "payload_kg": self.config.payload_kg,
                 "wind_speed": self.config.wind_speed,
                 "wind_direction_deg": self.config.wind_direction_deg,
@@ -69,8 +94,10 @@ class Flight:
 class FleetBoard:
     """The deliveries in flight, by id; every method is safe from any thread."""
 
-    def __init__(self, base: int, flights: list[Flight] | None = None) -> None:
+    def __init__(self, base: int, flights: list[Flight] | None = None, *,
+                 clock: Callable[[], float] = time.time) -> None:
         self.base = base
+        self.clock = clock
         self._lock = threading.Lock()
         self._flights = {f.delivery_id: f for f in flights or []}
 
@@ -82,7 +109,9 @@ class FleetBoard:
             busy = next((f for f in self._flights.values() if f.drone_id == drone_id), None)
         if busy is not None:
             raise ConflictError(f"drone {drone_id} is flying delivery {busy.delivery_id}; "
-                                "post its telemetry before asking for another delivery")
+                                "post its telemetry, or end the flight with POST "
+                                f"/deliveries/{busy.delivery_id}/abort, before asking for "
+                                "another delivery")
 
     def depart(self, flight: Flight) -> None:
         """Put ``flight`` on the board (an accepted delivery)."""
@@ -110,13 +139,16 @@ class FleetBoard:
         with self._lock:
             flights = sorted(self._flights.values(), key=lambda f: f.delivery_id)
         drones = sorted({f.drone_id for f in flights if f.drone_id is not None})
+        now = self.clock()
+        docs = [f.as_dict(now) for f in flights]
         return {"in_flight": len(flights), "drones_in_flight": drones,
-                "flights": [f.as_dict() for f in flights]}
+                "overdue": sum(d["overdue"] for d in docs), "flights": docs}
 
 
 def board_from_log(state: ServiceState) -> FleetBoard:
     """The board of a service just started: accepted deliveries the log has no report for."""
-    return FleetBoard(state.graph.base, [Flight.of(row) for row in state.store.in_flight()])
+    return FleetBoard(state.graph.base, [Flight.of(row) for row in state.store.in_flight()],
+                      clock=lambda: state.clock())
 
 
 @router.get("/fleet")

@@ -3,14 +3,23 @@
 ``GET /view`` gives the page its header label (the spec as the operator typed it), the
 legend's categories and colours (those of ``dronerange map`` pictures, colour-blind safe)
 and whether nodes carry longitude/latitude. ``GET /history`` replays the log into a fresh
-belief (the same prior the service starts from) and returns a snapshot of the learned
-area every ``every`` reports, for the page's time slider; the last snapshot is the live
-belief's coverage, bit for bit.
+belief (the same prior the service starts from, the same quarantine rule) and returns a
+snapshot of the learned area every ``every`` reports, for the page's time slider; the
+last snapshot is the live belief's coverage, bit for bit.
+
+A history never slows the fleet's writes: it reads the log from its own read snapshot
+(SQLite WAL) without the writer's lock, answers are cached by the log's version (the
+last report's seq and the number of operator actions), at most
+:data:`HISTORY_WORKERS` are computed at once, and each client may start
+:data:`HISTORY_BURST` computations, then one every :data:`HISTORY_REFILL_S` seconds
+(429 with ``Retry-After`` beyond).
 """
 
 from __future__ import annotations
 
 import math
+import threading
+import time
 from typing import Annotated, Any
 
 import numpy as np
@@ -20,16 +29,21 @@ from starlette.requests import Request
 
 from dronerange.belief import bucket_of, make_belief
 from dronerange.configuration import Configuration
-from dronerange.errors import ParameterError
+from dronerange.errors import ParameterError, ThrottledError
 from dronerange.evaluation import frontier_set
 from dronerange.mapview import COLOURS
 from dronerange.planning import TreeKernel, probabilistic_reachable, success_probability
-from dronerange.service.state import ServiceState, apply_report, prior_rng
+from dronerange.service.quarantine import QuarantineBoard, replay
+from dronerange.service.schemas import INVALID, THROTTLED, responses
+from dronerange.service.state import ServiceState, prior_rng
 from dronerange.strategies import StrategyParams
 
 MAX_FRAMES = 200
 DEFAULT_FRAMES = 50
 CACHE_SIZE = 16
+HISTORY_WORKERS = 1
+HISTORY_BURST = 10
+HISTORY_REFILL_S = 1.0
 
 router = APIRouter()
 Auth = Annotated[HTTPAuthorizationCredentials | None,
@@ -66,11 +80,40 @@ def view(request: Request, _auth: Auth = None) -> dict[str, Any]:
     }
 
 
-def _reports(state: ServiceState) -> list[tuple[Configuration, list[Any], list[Any]]]:
-    """Every applied report, in order; read under the write lock (the writer's log)."""
-    with state.write_lock:
-        return [(Configuration(*config), outbound, back)
-                for _, config, outbound, back in state.store.replay()]
+class RateLimit:
+    """A token bucket per client: ``burst`` tokens, one more every ``refill_s`` seconds."""
+
+    def __init__(self, burst: int, refill_s: float, *, clients: int = 4096) -> None:
+        self.burst, self.refill_s, self.clients = burst, refill_s, clients
+        self._lock = threading.Lock()
+        self._buckets: dict[str, tuple[float, float]] = {}
+
+    def take(self, client: str, now: float) -> float:
+        """Take a token for ``client``: 0 if granted, else the seconds until one is."""
+        with self._lock:
+            tokens, at = self._buckets.get(client, (float(self.burst), now))
+            tokens = min(float(self.burst), tokens + (now - at) / self.refill_s)
+            if tokens < 1:
+                self._buckets[client] = (tokens, now)
+                return (1 - tokens) * self.refill_s
+            if len(self._buckets) >= self.clients and client not in self._buckets:
+                self._buckets.clear()  # many clients at once: forget, never grow unbounded
+            self._buckets[client] = (tokens - 1, now)
+            return 0.0
+
+
+def _limits(request: Request) -> tuple[RateLimit, threading.BoundedSemaphore]:
+    app_state = request.app.state
+    if not hasattr(app_state, "history_limits"):
+        app_state.history_limits = (RateLimit(HISTORY_BURST, HISTORY_REFILL_S),
+                                    threading.BoundedSemaphore(HISTORY_WORKERS))
+    limits: tuple[RateLimit, threading.BoundedSemaphore] = app_state.history_limits
+    return limits
+
+
+def _throttled(retry_s: float, why: str) -> ThrottledError:
+    seconds = max(1, math.ceil(retry_s))
+    return ThrottledError(f"{why}; retry in {seconds} s", retry_after_s=seconds)
 
 
 def _frame(state: ServiceState, kernel: TreeKernel, belief: Any, config: Configuration,
@@ -87,7 +130,7 @@ def _frame(state: ServiceState, kernel: TreeKernel, belief: Any, config: Configu
             "frontier": [int(v) for v in np.flatnonzero(frontier_set(state.world, learned))]}
 
 
-@router.get("/history")
+@router.get("/history", responses=responses(INVALID, THROTTLED))
 def history(request: Request, payload_kg: float = 0.0, wind_speed: float = 0.0,
             wind_direction_deg: float = 0.0, phi: float | None = None,
             every: Annotated[int | None, Query(ge=1, le=10**9)] = None,
@@ -101,15 +144,35 @@ def history(request: Request, payload_kg: float = 0.0, wind_speed: float = 0.0,
     config = Configuration(payload_kg, wind_speed, wind_direction_deg)
     phi = state.params.phi if phi is None else phi
     StrategyParams(phi=phi)
-    reports = _reports(state)
     # The edges get the budget left after take-off and landing (all of it under paper),
     # as /coverage computes it, so the last snapshot is the live coverage.
     budget_j = state.budget_j - state.world.trip_fixed_j(config)
-    key = (len(reports), bucket_of(config), bucket_of(config.empty()), phi, budget_j, every)
+    place = (bucket_of(config), bucket_of(config.empty()), phi, budget_j, every)
     cache = _cache(request)
-    if key in cache:  # the same log, buckets and step give the same snapshots
-        return {**cache[key], "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
-                "wind_direction_deg": config.wind_direction_deg}
+    doc = cache.get((state.store.log_version(), *place))
+    if doc is None:
+        limit, workers = _limits(request)
+        wait = limit.take(request.client.host if request.client else "", time.monotonic())
+        if wait > 0:
+            raise _throttled(wait, "too many /history computations from this client")
+        if not workers.acquire(blocking=False):
+            raise _throttled(1.0, "another /history is being computed")
+        try:
+            version, reports, actions = state.store.read_log()
+            doc = _snapshots(state, config, phi, budget_j, every, reports, actions)
+        finally:
+            workers.release()
+        if len(cache) >= CACHE_SIZE:
+            cache.clear()
+        cache[(version, *place)] = doc  # the same log, buckets and step: the same snapshots
+    return {**doc, "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
+            "wind_direction_deg": config.wind_direction_deg}
+
+
+def _snapshots(state: ServiceState, config: Configuration, phi: float,
+               budget_j: float, every: int | None, reports: list[Any],
+               actions: list[Any]) -> dict[str, Any]:
+    """Replay ``reports`` (and the operator's ``actions``) into the service's own prior."""
     if every is None:
         every = max(1, math.ceil(len(reports) / DEFAULT_FRAMES))
     frames_wanted = 1 + math.ceil(len(reports) / every)
@@ -118,25 +181,22 @@ def history(request: Request, payload_kg: float = 0.0, wind_speed: float = 0.0,
         raise ParameterError(f"every={every} gives {frames_wanted} snapshots of "
                              f"{len(reports)} reports; at most {MAX_FRAMES}: use every >= "
                              f"{smallest}")
-    # The service's own prior: its seed and the energy model's prior scale.
     belief = make_belief(state.settings.belief, state.graph, prior_rng(state.settings.seed),
                          **state.prior_kwargs)
     kernel = TreeKernel(state.graph)  # this request's own: kernels are not thread-safe
     measurements = 0
     frames = [_frame(state, kernel, belief, config, phi, budget_j, 0, 0)]
-    for i, (cfg, outbound, back) in enumerate(reports, start=1):
-        apply_report(belief, cfg, outbound, back)
-        measurements += len(outbound) + len(back)
-        if i % every == 0 or i == len(reports):
+    n = len(reports)
+    for i, (report, _) in enumerate(replay(belief, QuarantineBoard(), reports, actions),
+                                    start=1):
+        measurements += len(report.outbound) + len(report.back)
+        if i % every == 0 and i < n:
             frames.append(_frame(state, kernel, belief, config, phi, budget_j, i,
                                  measurements))
-    doc = {"payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
-           "wind_direction_deg": config.wind_direction_deg, "phi": phi, "every": every,
-           "reports": len(reports), "base": state.graph.base, "frames": frames}
-    if len(cache) >= CACHE_SIZE:
-        cache.clear()
-    cache[key] = doc
-    return doc
+    if n:  # after the actions taken since the last report, as the live belief
+        frames.append(_frame(state, kernel, belief, config, phi, budget_j, n, measurements))
+    return {"phi": phi, "every": every, "reports": n, "base": state.graph.base,
+            "frames": frames}
 
 
 def _cache(request: Request) -> dict[tuple[Any, ...], dict[str, Any]]:

@@ -80,6 +80,9 @@ NOT_FOUND = {404: _error("no such delivery")}
 CONFLICT = {409: _error("the log already holds something else for this delivery")}
 INVALID = {422: _error("a value out of range, or not what the trip flew",
                        ValidationErrorBody)}
+NOT_HELD = {404: _error("the drone is not quarantined and holds no reports")}
+THROTTLED = {429: _error("too many costly reads from this client now; retry after "
+                         "Retry-After seconds")}
 UNAVAILABLE = {503: _error("the log cannot be written now (the message says why); "
                            "nothing was recorded, retry")}
 

@@ -30,6 +30,11 @@ DEFAULT_MAX_ENERGY_FACTOR = 4.0
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1", "[::1]")
 LOG_LEVELS = ("critical", "error", "warning", "info", "debug", "trace")
 DEFAULT_REQUEST_TIMEOUT_S = 10.0
+DEFAULT_WRITE_TIMEOUT_S = 5.0
+# A flight is overdue after its planned duration (every edge against the strongest
+# headwind) times 1 + FLIGHT_MARGIN, plus FLIGHT_GRACE_S for take-off, landing and queues.
+DEFAULT_FLIGHT_MARGIN = 0.5
+DEFAULT_FLIGHT_GRACE_S = 300.0
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,9 @@ class ServiceSettings:
     private_reads: bool = False
     max_body_bytes: int = 1 << 20
     max_energy_factor: float = DEFAULT_MAX_ENERGY_FACTOR
+    write_timeout_s: float = DEFAULT_WRITE_TIMEOUT_S
+    flight_margin: float = DEFAULT_FLIGHT_MARGIN
+    flight_grace_s: float = DEFAULT_FLIGHT_GRACE_S
 
     def __post_init__(self) -> None:
         from dronerange.belief import belief_class
@@ -64,6 +72,13 @@ class ServiceSettings:
         if not (math.isfinite(self.max_energy_factor) and self.max_energy_factor >= 1):
             raise ParameterError(f"--max-energy-factor must be a number >= 1, got "
                                  f"{self.max_energy_factor}")
+        if not (math.isfinite(self.write_timeout_s) and self.write_timeout_s > 0):
+            raise ParameterError(f"--write-timeout must be a positive number of seconds, got "
+                                 f"{self.write_timeout_s}")
+        for name, value in (("--flight-margin", self.flight_margin),
+                            ("--flight-grace", self.flight_grace_s)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ParameterError(f"{name} must be a number >= 0, got {value}")
 
     def resolved_db(self) -> Path:
         """The log's path: ``--db``, else ``$DRONERANGE_STATE_DIR`` or ``./state``."""

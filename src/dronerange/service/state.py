@@ -26,22 +26,38 @@ import hashlib
 import json
 import math
 import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any, cast
 
 import numpy as np
 
-from dronerange import constants as k
 from dronerange.belief import Belief, make_belief
 from dronerange.configuration import Configuration
-from dronerange.errors import ConflictError, NotFoundError, ParameterError, ServiceError
+from dronerange.errors import (
+    ConflictError,
+    NotFoundError,
+    ParameterError,
+    ServiceError,
+    StorageError,
+)
 from dronerange.graph import Graph
 from dronerange.maps import World, load_world
 from dronerange.planning import TreeKernel, within_budget
 from dronerange.service.coverage import COVERAGE_CACHE_SIZE, CoverageReader
-from dronerange.service.fleet import Flight, board_from_log
+from dronerange.service.fleet import Flight, board_from_log, planned_seconds
 from dronerange.service.locking import LockedBelief
+from dronerange.service.quarantine import (
+    ACTIONS,
+    QuarantineBoard,
+    apply_report,
+    edge_bounds,
+    replay,
+    residual_z,
+)
 from dronerange.service.settings import (
     STATE_DIR_ENV,
     TOKEN_ENV,
@@ -50,7 +66,7 @@ from dronerange.service.settings import (
     check_log_path,
     resolve_token,
 )
-from dronerange.service.store import DeliveryRow, Measurement, Store
+from dronerange.service.store import ABORTED, Action, DeliveryRow, LoggedReport, Measurement, Store
 from dronerange.strategies import PlanningContext, Request, StrategyParams, make_strategy
 
 __all__ = [  # the settings, locking and coverage names stay importable from here
@@ -83,6 +99,10 @@ def _prior_kwargs(world: World) -> dict[str, float]:
 
 def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+def _iso(epoch_s: float) -> str:
+    return datetime.fromtimestamp(epoch_s, UTC).isoformat(timespec="milliseconds")
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -127,13 +147,6 @@ def belief_digest(belief: Belief) -> str:
     return h.hexdigest()
 
 
-def apply_report(belief: Belief, config: Configuration, outbound: list[Measurement],
-                 back: list[Measurement]) -> None:
-    """Learn from one flight: the outbound leg loaded, the return leg empty."""
-    belief.update(config, [m.edge for m in outbound], [m.energy_j for m in outbound])
-    belief.update(config.empty(), [m.edge for m in back], [m.energy_j for m in back])
-
-
 @dataclass
 class _Counters:
     deliveries: int = 0
@@ -142,6 +155,7 @@ class _Counters:
     successes: int = 0
     delivered: int = 0
     measurements: int = 0
+    aborted: int = 0
 
 
 @dataclass
@@ -170,11 +184,11 @@ class ServiceState:
         check_db_location(self.db_path, s.map_spec)
         check_log_path(self.db_path)
         self.prior_kwargs = _prior_kwargs(self.world)
-        k_j_per_m = float(self.prior_kwargs.get("prior_k_j_per_m", k.PRIOR_K_J_PER_M))
-        # The largest energy a flight can plausibly use on each edge (K x the prior's
-        # upper bound); a report above it is refused (issue 8: 1e300 J poisoned the belief).
-        self.max_edge_energy_j = (s.max_energy_factor * k.PRIOR_RATIO_RANGE[1] * k_j_per_m
-                                  * np.asarray(self.graph.length_m, dtype=np.float64))
+        # The least and the most energy a flight can plausibly use on each edge; a report
+        # outside is refused (issue 8: 1e300 J poisoned the belief; issue 24: 0 J did).
+        self.min_edge_energy_j, self.max_edge_energy_j = edge_bounds(self.world,
+                                                                     s.max_energy_factor)
+        self.clock = time.time  # seconds since the epoch; tests replace it
         self.store = Store(self.db_path)
         try:
             self._open()
@@ -198,12 +212,15 @@ class ServiceState:
                                         self.budget_j)
         view = cast(Belief, LockedBelief(self.belief, self.belief_lock))
         self.ctx = PlanningContext(self.graph, self._kernel, view, self.budget_j, self.params)
-        for _, config, outbound, back in self.store.replay():
-            apply_report(self.belief, Configuration(*config), outbound, back)
+        self.quarantine = QuarantineBoard()
+        for _ in replay(self.belief, self.quarantine, self.store.replay(),
+                        self.store.actions()):
+            pass
+        self._quarantine_doc = self.quarantine.snapshot()
         c = self.store.counts()
         self._last_id = c.last_delivery_id
         self._counters = _Counters(c.deliveries, c.accepted, c.reported, c.successes,
-                                   c.delivered, c.measurements)
+                                   c.delivered, c.measurements, c.aborted)
         self.replayed_reports = c.reported
         self.fleet = board_from_log(self)  # deliveries in flight (docs/fleet.md)
         self._publish()
@@ -211,6 +228,22 @@ class ServiceState:
     def close(self) -> None:
         """Close the log."""
         self.store.close()
+
+    @contextmanager
+    def writing(self) -> Iterator[None]:
+        """Hold the writer lock, or answer 503 when it is not free within the write timeout.
+
+        A write stuck on a stalled disk holds the lock; the others give up after
+        ``--write-timeout`` seconds instead of taking every worker thread.
+        """
+        timeout = self.settings.write_timeout_s
+        if not self.write_lock.acquire(timeout=timeout):
+            raise StorageError(f"the log has not accepted a write for {timeout:g} s (a stalled "
+                               "disk?); nothing was recorded, retry later")
+        try:
+            yield
+        finally:
+            self.write_lock.release()
 
     # --- decisions ---------------------------------------------------------------
 
@@ -235,7 +268,7 @@ class ServiceState:
             self.world.drone.check_payload(config.payload_kg)
         if drone_id is not None and drone_id < 0:
             raise ServiceError(f"drone_id must be >= 0, got {drone_id}")
-        with self.write_lock:
+        with self.writing():
             self.fleet.check_free(drone_id)
             self.ctx.in_flight = self.fleet.trips()
             # The budget left for the edges after take-off and landing (0 J under paper).
@@ -264,6 +297,12 @@ class ServiceState:
             }
             if drone_id is not None:
                 answer["drone_id"] = drone_id
+            if trip is not None and decision.accepted:
+                planned = planned_seconds(self.world, config,
+                                          (*trip.outbound_edges, *trip.return_edges))
+                allowed = planned * (1 + self.settings.flight_margin) + self.settings.flight_grace_s
+                answer["planned_duration_s"] = planned
+                answer["deadline"] = _iso(self.clock() + allowed)
             row = DeliveryRow(delivery_id, destination, config.payload_kg, config.wind_speed,
                               config.wind_direction_deg, decision.accepted,
                               () if trip is None else trip.outbound_edges,
@@ -301,6 +340,12 @@ class ServiceState:
                 raise ServiceError(f"measurements[{i}].energy_j must be a finite number >= 0,"
                                    f" got {m.energy_j}")
             bound = float(self.max_edge_energy_j[m.edge])
+            floor = float(self.min_edge_energy_j[m.edge])
+            if m.energy_j < floor:
+                raise ServiceError(
+                    f"measurements[{i}].energy_j = {m.energy_j} J is less than edge {m.edge} "
+                    f"can take: the physics' least energy for it (no payload, the most "
+                    f"favourable wind) / {self.settings.max_energy_factor:g}, {floor:.6g} J")
             if m.energy_j > bound:
                 raise ServiceError(
                     f"measurements[{i}].energy_j = {m.energy_j} J is more than edge {m.edge} "
@@ -321,40 +366,61 @@ class ServiceState:
                                f"({total} J, to {ENERGY_RTOL} relative)")
         return [m for m in ms if m.leg == "outbound"], [m for m in ms if m.leg == "return"]
 
+    def _open_delivery(self, delivery_id: int) -> DeliveryRow:
+        delivery = self.store.delivery(delivery_id, writer=True)
+        if delivery is None:
+            raise NotFoundError(f"no delivery {delivery_id}")
+        if not delivery.accepted:
+            raise ConflictError(f"delivery {delivery_id} was rejected; it has no trip and "
+                                "takes no telemetry")
+        return delivery
+
     def report(self, delivery_id: int, report: TelemetryReport) -> dict[str, Any]:
-        """Validate, commit, then learn from one flight; idempotent per delivery."""
-        with self.write_lock:
-            delivery = self.store.delivery(delivery_id, writer=True)
-            if delivery is None:
-                raise NotFoundError(f"no delivery {delivery_id}")
-            if not delivery.accepted:
-                raise ConflictError(f"delivery {delivery_id} was rejected; it has no trip and "
-                                    "takes no telemetry")
+        """Validate, commit, then learn from one flight (or hold it); idempotent per delivery."""
+        with self.writing():
+            delivery = self._open_delivery(delivery_id)
             digest = report.sha256()
             existing = self.store.telemetry(delivery_id, writer=True)
             if existing is not None:
                 if existing.body_sha256 == digest:
                     return existing.answer
+                if existing.answer.get("aborted"):
+                    raise ConflictError(f"delivery {delivery_id} was aborted; its flight has "
+                                        "ended and takes no telemetry")
                 raise ConflictError(f"delivery {delivery_id} already has a different "
                                     "telemetry report; a report is final")
-            outbound, back = self._validate(delivery, report)
-            fixed_j = self.world.trip_fixed_j(Configuration(
-                delivery.payload_kg, delivery.wind_speed, delivery.wind_direction_deg))
+            try:
+                outbound, back = self._validate(delivery, report)
+            except ServiceError as exc:
+                raise ServiceError(f"{exc}. The flight stays in the air until a valid report "
+                                   f"or POST /deliveries/{delivery_id}/abort ends it") from None
+            config = Configuration(delivery.payload_kg, delivery.wind_speed,
+                                   delivery.wind_direction_deg)
+            drone = delivery.answer.get("drone_id")
+            with self.belief_lock:
+                z = residual_z(self.belief, config, outbound, back)
+            verdict = self.quarantine.judge(drone, z)
+            fixed_j = self.world.trip_fixed_j(config)
             success = bool(within_budget(report.energy_used_j + fixed_j, self.budget_j))
             answer = {
                 "delivery_id": delivery_id, "success": success, "delivered": report.delivered,
                 "energy_used_j": report.energy_used_j, "budget_j": self.budget_j,
                 "predicted_energy_j": delivery.answer.get("predicted_energy_j"),
                 "measurements": len(report.measurements),
+                "residual_z": _finite_or_none(z), "held": verdict.held,
+                "held_reason": verdict.reason,
             }
-            self.store.insert_telemetry(delivery_id, received_at=_now(), body_sha256=digest,
-                                        delivered=report.delivered,
-                                        energy_used_j=report.energy_used_j, success=success,
-                                        answer=answer, measurements=list(report.measurements))
-            with self.belief_lock:
-                apply_report(self.belief, Configuration(delivery.payload_kg, delivery.wind_speed,
-                                                        delivery.wind_direction_deg),
-                             outbound, back)
+            seq = self.store.insert_telemetry(
+                delivery_id, received_at=_now(), body_sha256=digest,
+                delivered=report.delivered, energy_used_j=report.energy_used_j,
+                success=success, answer=answer, measurements=list(report.measurements))
+            changed = self.quarantine.record(
+                LoggedReport(seq, delivery_id, drone, config, outbound, back), verdict)
+            if verdict.held or changed:
+                self._quarantine_doc = self.quarantine.snapshot()
+            if not verdict.held:
+                with self.belief_lock:
+                    apply_report(self.belief, config, outbound, back)
             self.fleet.land(delivery_id)
             c = self._counters
             c.reported += 1
@@ -363,6 +429,51 @@ class ServiceState:
             c.measurements += len(report.measurements)
             self._publish()
         return answer
+
+    def abort(self, delivery_id: int) -> dict[str, Any]:
+        """End a flight without telemetry: the drone is free, the belief learns nothing.
+
+        Committed like a report (an empty one), so a restart keeps the flight ended;
+        aborting again gives the same answer.
+        """
+        with self.writing():
+            delivery = self._open_delivery(delivery_id)
+            existing = self.store.telemetry(delivery_id, writer=True)
+            if existing is not None:
+                if existing.answer.get("aborted"):
+                    return existing.answer
+                raise ConflictError(f"delivery {delivery_id} already has its telemetry; its "
+                                    "flight has ended")
+            answer = {"delivery_id": delivery_id, "aborted": True, "success": False,
+                      "delivered": False, "energy_used_j": 0.0, "budget_j": self.budget_j,
+                      "predicted_energy_j": delivery.answer.get("predicted_energy_j"),
+                      "measurements": 0}
+            self.store.insert_telemetry(delivery_id, received_at=_now(),
+                                        body_sha256=ABORTED, delivered=False, energy_used_j=0.0,
+                                        success=False, answer=answer, measurements=[])
+            self.fleet.land(delivery_id)
+            self._counters.aborted += 1
+            self._publish()
+        return answer
+
+    def settle_quarantine(self, drone_id: int | None, action: str) -> dict[str, Any]:
+        """Release (learn) or discard a drone's held reports and end its quarantine."""
+        if action not in ACTIONS:
+            raise ServiceError(f"action must be one of {', '.join(ACTIONS)}, got {action!r}")
+        with self.writing():
+            if not self.quarantine.has_held(drone_id):
+                raise NotFoundError(f"drone {drone_id} is not quarantined and holds no reports")
+            self.store.insert_action(Action(self.store.last_seq(), drone_id, action), _now())
+            held = self.quarantine.settle(drone_id, action)
+            with self.belief_lock:
+                for r in held:
+                    apply_report(self.belief, r.config, r.outbound, r.back)
+            self._quarantine_doc = self.quarantine.snapshot()
+        return {"drone_id": drone_id, "action": action, "learned": len(held)}
+
+    def quarantined(self) -> dict[str, Any]:
+        """The drones quarantined or holding reports, as ``GET /quarantine`` answers."""
+        return self._quarantine_doc  # replaced, never mutated, under the write lock
 
     # --- reads ----------------------------------------------------------------------
 
@@ -374,7 +485,7 @@ class ServiceState:
             "deliveries": c.deliveries, "accepted": c.accepted, "reported": c.reported,
             "measurements": c.measurements, "acceptance_rate": acceptance,
             "success_rate": success, "delivery_rate": acceptance * success,
-            "parcels_delivered": c.delivered,
+            "parcels_delivered": c.delivered, "aborted": c.aborted,
         }
 
     def stats(self) -> dict[str, Any]:

@@ -15,6 +15,9 @@ Schema (format ``dronerange-service/1``)::
     telemetry(seq, delivery_id, received_at, body_sha256, delivered,
               energy_used_j, success, answer)
     measurements(delivery_id, leg, idx, edge, energy_j)
+    quarantine_actions(id, after_seq, drone_id, action, created_at)
+                                           an operator's release or discard of a drone's
+                                           held reports, after report ``after_seq``
 
 ``outbound_edges``/``return_edges`` and ``answer`` are JSON text; energies are
 IEEE doubles (SQLite ``REAL``), so they round-trip exactly.
@@ -24,18 +27,24 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
 import os
 import sqlite3
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+from dronerange.configuration import Configuration
 from dronerange.errors import ServiceError, StorageError
 from dronerange.service.locking import lock_log
 
+LOG = logging.getLogger("dronerange.service")
+OUR_TABLES = frozenset({"meta", "deliveries", "telemetry", "measurements",
+                        "quarantine_actions", "sqlite_sequence"})
 STORE_FORMAT = "dronerange-service/1"
+ABORTED = "aborted"  # the body digest of an aborted flight's (empty) report
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -68,6 +77,13 @@ CREATE TABLE IF NOT EXISTS measurements (
     edge INTEGER NOT NULL,
     energy_j REAL NOT NULL,
     PRIMARY KEY (delivery_id, leg, idx)
+);
+CREATE TABLE IF NOT EXISTS quarantine_actions (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    after_seq INTEGER NOT NULL,
+    drone_id INTEGER,
+    action TEXT NOT NULL CHECK (action IN ('release', 'discard')),
+    created_at TEXT NOT NULL
 );
 """
 
@@ -110,6 +126,25 @@ class Measurement:
     energy_j: float
 
 
+class LoggedReport(NamedTuple):
+    """One committed report as the log replays it: its seq, delivery, drone and legs."""
+
+    seq: int
+    delivery_id: int
+    drone_id: int | None
+    config: Configuration
+    outbound: list[Measurement]
+    back: list[Measurement]
+
+
+class Action(NamedTuple):
+    """An operator's decision on a drone's held reports, taken after report ``after_seq``."""
+
+    after_seq: int
+    drone_id: int | None
+    action: str
+
+
 @dataclass(frozen=True)
 class Counts:
     """How many deliveries the log holds, how many were accepted and reported."""
@@ -121,6 +156,7 @@ class Counts:
     delivered: int
     measurements: int
     last_delivery_id: int
+    aborted: int = 0
 
 
 def parse_db_url(url: str) -> Path:
@@ -164,9 +200,11 @@ class Store:
             raise ServiceError(f"cannot create the log folder {path.parent} "
                                f"({exc.strerror}); choose another --db") from None
         self._lock_fd = lock_log(path)  # creates the file (mode 0600) and locks its inode
+        self._lost: str | None = None
         try:
-            self._writer = sqlite3.connect(path, isolation_level=None,
-                                           check_same_thread=False)
+            self._writer = sqlite3.connect(path.resolve().as_uri(), uri=True,
+                                           isolation_level=None, check_same_thread=False)
+            self._check_ours()
             self._writer.execute("PRAGMA journal_mode=WAL")
             self._writer.execute("PRAGMA synchronous=FULL")
             self._writer.execute("PRAGMA foreign_keys=ON")
@@ -184,6 +222,48 @@ class Store:
         self._local = threading.local()
         self._readers: list[sqlite3.Connection] = []
         self._readers_lock = threading.Lock()
+
+    def _check_ours(self) -> None:
+        """Refuse an SQLite file of another application before changing anything in it."""
+        tables = {str(r[0]) for r in self._writer.execute(
+            "SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if not tables:
+            return
+        fmt = rows = None
+        if "meta" in tables:
+            rows = dict(self._writer.execute("SELECT key, value FROM meta").fetchall())
+            fmt = rows.get("format")
+        # Our own schema without its meta yet (a first start killed before writing it) is ours.
+        half_made = not rows and tables <= OUR_TABLES
+        if fmt != STORE_FORMAT and not half_made:
+            self._writer.close()
+            found = ", ".join(sorted(tables)[:5]) + (", ..." if len(tables) > 5 else "")
+            raise ServiceError(f"{self.path} is an SQLite database but not a dronerange log "
+                               f"(tables {found}; no meta format {STORE_FORMAT!r}); nothing "
+                               "was changed; choose another --db")
+
+    def check_file(self) -> None:
+        """Raise a 503 unless the log on disk is still the file opened (fstat vs the path).
+
+        A log deleted or replaced while the server runs would take writes into an
+        unlinked inode and lose them at the next start: they are refused from then on,
+        with one line in the server's log saying how to recover the file.
+        """
+        if self._lost is None:
+            opened = os.fstat(self._lock_fd)
+            try:
+                named = os.stat(self.path)
+                same = (named.st_dev, named.st_ino) == (opened.st_dev, opened.st_ino)
+            except OSError:
+                same = False
+            if opened.st_nlink > 0 and same:
+                return
+            self._lost = (f"the log {self.path} was deleted or replaced while the server ran "
+                          f"(inode {opened.st_ino}, {opened.st_nlink} links); writes are "
+                          f"refused. Copy /proc/{os.getpid()}/fd/{self._lock_fd} back to "
+                          f"{self.path} before stopping this server")
+            LOG.error("%s", self._lost)
+        raise StorageError(self._lost + "; nothing was recorded")
 
     def check_pragmas(self) -> None:
         """The writer's durability settings: WAL, ``synchronous=FULL``, foreign keys."""
@@ -246,6 +326,7 @@ class Store:
     def insert_delivery(self, row: DeliveryRow, created_at: str) -> None:
         """Write one delivery in its own transaction (durable when this returns)."""
         conn = self._writer
+        self.check_file()
         try:
             conn.execute("BEGIN IMMEDIATE")
             conn.execute(
@@ -256,6 +337,7 @@ class Store:
                  row.wind_direction_deg, int(row.accepted), json.dumps(row.outbound_edges),
                  json.dumps(row.return_edges), json.dumps(row.answer)))
             conn.execute("COMMIT")
+            self.check_file()  # committed into the file at the path, or not acknowledged
         except sqlite3.Error as exc:
             self._rollback()
             raise storage_error(exc) from exc
@@ -268,6 +350,7 @@ class Store:
                          answer: dict[str, Any], measurements: list[Measurement]) -> int:
         """Commit one report and its measurements in one transaction; return its seq."""
         conn = self._writer
+        self.check_file()
         try:
             conn.execute("BEGIN IMMEDIATE")
             cur = conn.execute(
@@ -281,6 +364,7 @@ class Store:
                 " VALUES (?, ?, ?, ?, ?)",
                 [(delivery_id, m.leg, m.index, m.edge, m.energy_j) for m in measurements])
             conn.execute("COMMIT")
+            self.check_file()
         except sqlite3.Error as exc:
             self._rollback()
             raise storage_error(exc) from exc
@@ -350,31 +434,86 @@ class Store:
         deliveries, accepted, last = conn.execute(
             "SELECT COUNT(*), COALESCE(SUM(accepted), 0), COALESCE(MAX(id), 0)"
             " FROM deliveries").fetchone()
-        reported, successes, delivered = conn.execute(
-            "SELECT COUNT(*), COALESCE(SUM(success), 0), COALESCE(SUM(delivered), 0)"
-            " FROM telemetry").fetchone()
+        reported, successes, delivered, aborted = conn.execute(
+            "SELECT COALESCE(SUM(body_sha256 != ?), 0), COALESCE(SUM(success), 0),"
+            " COALESCE(SUM(delivered), 0), COALESCE(SUM(body_sha256 = ?), 0) FROM telemetry",
+            (ABORTED, ABORTED)).fetchone()
         (measurements,) = conn.execute("SELECT COUNT(*) FROM measurements").fetchone()
         return Counts(int(deliveries), int(accepted), int(reported), int(successes),
-                      int(delivered), int(measurements), int(last))
+                      int(delivered), int(measurements), int(last), int(aborted))
 
-    def replay(self) -> Iterator[tuple[int, tuple[float, float, float], list[Measurement],
-                                       list[Measurement]]]:
-        """Every report in the order it was applied, streamed by one query.
+    def replay(self, conn: sqlite3.Connection | None = None) -> Iterator[LoggedReport]:
+        """Every report with measurements in the order it was applied, streamed by one query.
 
-        Yields ``(delivery_id, (payload_kg, wind_speed, wind_direction_deg), outbound,
-        return)``, each leg in index order.
+        Each leg comes in index order; an aborted flight (no measurements) is not yielded.
+        ``conn`` defaults to the writer's connection.
         """
-        cur = self._writer.execute(
-            "SELECT t.delivery_id, d.payload_kg, d.wind_speed, d.wind_direction_deg,"
-            " m.leg, m.idx, m.edge, m.energy_j FROM telemetry t"
-            " JOIN deliveries d ON d.id = t.delivery_id"
+        cur = (conn or self._writer).execute(
+            "SELECT t.seq, t.delivery_id, json_extract(d.answer, '$.drone_id'), d.payload_kg,"
+            " d.wind_speed, d.wind_direction_deg, m.leg, m.idx, m.edge, m.energy_j"
+            " FROM telemetry t JOIN deliveries d ON d.id = t.delivery_id"
             " JOIN measurements m ON m.delivery_id = t.delivery_id"
             " ORDER BY t.seq, m.leg = 'return', m.idx")
-        for delivery_id, rows in itertools.groupby(cur, key=lambda r: int(r[0])):
+        for seq, rows in itertools.groupby(cur, key=lambda r: int(r[0])):
             legs: dict[str, list[Measurement]] = {"outbound": [], "return": []}
-            config: tuple[float, float, float] = (0.0, 0.0, 0.0)
+            first = None
             for r in rows:
-                config = (float(r[1]), float(r[2]), float(r[3]))
-                legs[str(r[4])].append(Measurement(str(r[4]), int(r[5]), int(r[6]),
-                                                   float(r[7])))
-            yield delivery_id, config, legs["outbound"], legs["return"]
+                first = first or r
+                legs[str(r[6])].append(Measurement(str(r[6]), int(r[7]), int(r[8]),
+                                                   float(r[9])))
+            assert first is not None
+            yield LoggedReport(seq, int(first[1]), None if first[2] is None else int(first[2]),
+                               Configuration(float(first[3]), float(first[4]),
+                                             float(first[5])),
+                               legs["outbound"], legs["return"])
+
+    def actions(self, conn: sqlite3.Connection | None = None) -> list[Action]:
+        """Every operator action on held reports, in the order taken."""
+        rows = (conn or self._writer).execute(
+            "SELECT after_seq, drone_id, action FROM quarantine_actions ORDER BY id").fetchall()
+        return [Action(int(a), None if d is None else int(d), str(act)) for a, d, act in rows]
+
+    def log_version(self) -> tuple[int, int]:
+        """The last report's seq and the number of operator actions, read by a reader."""
+        seq, actions = self._reader().execute(
+            "SELECT (SELECT COALESCE(MAX(seq), 0) FROM telemetry),"
+            " (SELECT COUNT(*) FROM quarantine_actions)").fetchone()
+        return int(seq), int(actions)
+
+    def read_log(self) -> tuple[tuple[int, int], list[LoggedReport], list[Action]]:
+        """:meth:`log_version`, the reports and the actions, from one read snapshot.
+
+        Read on this thread's reader connection (WAL): it never waits for the writer.
+        """
+        conn = self._reader()
+        conn.execute("BEGIN")
+        try:
+            reports = list(self.replay(conn))
+            actions = self.actions(conn)
+            (count,) = conn.execute("SELECT COALESCE(MAX(seq), 0) FROM telemetry").fetchone()
+        finally:
+            conn.execute("COMMIT")
+        return (int(count), len(actions)), reports, actions
+
+    def insert_action(self, action: Action, created_at: str) -> None:
+        """Commit one operator action (durable when this returns)."""
+        conn = self._writer
+        self.check_file()
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            conn.execute("INSERT INTO quarantine_actions (after_seq, drone_id, action,"
+                         " created_at) VALUES (?, ?, ?, ?)",
+                         (action.after_seq, action.drone_id, action.action, created_at))
+            conn.execute("COMMIT")
+            self.check_file()
+        except sqlite3.Error as exc:
+            self._rollback()
+            raise storage_error(exc) from exc
+        except BaseException:
+            self._rollback()
+            raise
+
+    def last_seq(self) -> int:
+        """The seq of the last committed report (0 before the first)."""
+        (seq,) = self._writer.execute("SELECT COALESCE(MAX(seq), 0) FROM telemetry").fetchone()
+        return int(seq)
