@@ -79,6 +79,32 @@ def check_map(client: httpx.Client, spec: str | None) -> World:
     return world
 
 
+def settle_lost(client: httpx.Client, world: World, drones: set[int | None]) -> int:
+    """Report (or abort) the flights of ``drones`` the server still has in the air.
+
+    After a restart (of this client or of the server) the board may hold flights whose
+    client is gone. Each is flown again from its trip on the board with the true physics
+    and reported (the body the lost client would have sent, so an arrived report answers
+    the same); a report the server refuses (422) is aborted instead. Returns how many
+    flights were settled.
+    """
+    board = _check(client.get("/fleet"), "GET /fleet")
+    settled = 0
+    for flight in board["flights"]:
+        if flight["drone_id"] not in drones:
+            continue
+        answer = {**flight, "trip": {"outbound_edges": flight["outbound_edges"],
+                                     "return_edges": flight["return_edges"]}}
+        path = f"/deliveries/{flight['delivery_id']}"
+        response = client.post(f"{path}/telemetry", json=telemetry_for(world, answer))
+        if response.status_code == 422:
+            _check(client.post(f"{path}/abort"), f"POST {path}/abort")
+        elif response.status_code != 409:  # 409: ended meanwhile (reported or aborted)
+            _check(response, f"POST {path}/telemetry")
+        settled += 1
+    return settled
+
+
 def post_report(client: httpx.Client, delivery_id: int, report: dict[str, Any], *,
                 retries: int = 0, backoff_s: float = 0.5) -> dict[str, Any]:
     """Post telemetry until acknowledged; a retry is safe because reports are idempotent.
@@ -112,6 +138,7 @@ def fly(client: httpx.Client, spec: str | None, requests: int, seed: int = 0, *,
     if retries < 0:
         raise ServiceError(f"--retries must be >= 0, got {retries}")
     world = check_map(client, spec)
+    settled = settle_lost(client, world, {None})
     rng = fly_stream(seed)
     accepted = successes = 0
     for _ in range(requests):
@@ -136,7 +163,7 @@ def fly(client: httpx.Client, spec: str | None, requests: int, seed: int = 0, *,
     return {"map": world.spec, "requests": requests, "accepted": accepted,
             "successes": successes, "acceptance_rate": accepted / requests,
             "success_rate": successes / accepted if accepted else 0.0,
-            "delivery_rate": successes / requests}
+            "delivery_rate": successes / requests, "settled": settled}
 
 
 def connect(server: str, token: str | None, *, timeout: float = 30.0) -> httpx.Client:

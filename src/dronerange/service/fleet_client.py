@@ -23,7 +23,14 @@ import numpy as np
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.errors import ServiceError
 from dronerange.maps import World
-from dronerange.service.client import _check, check_map, connect, post_report, telemetry_for
+from dronerange.service.client import (
+    _check,
+    check_map,
+    connect,
+    post_report,
+    settle_lost,
+    telemetry_for,
+)
 
 
 def drone_stream(seed: int, drone: int) -> np.random.Generator:
@@ -75,6 +82,7 @@ def fly_fleet(server: str, token: str | None, spec: str | None, plan: FleetPlan,
     """
     with connect(server, token) as client:
         world = check_map(client, spec)
+        settled = settle_lost(client, world, set(range(plan.drones)))
     lock = threading.Lock()
 
     def report(record: dict[str, Any]) -> None:
@@ -116,4 +124,4 @@ def fly_fleet(server: str, token: str | None, spec: str | None, plan: FleetPlan,
     return {"map": world.spec, "requests": n, "drones": plan.drones, "accepted": accepted,
             "successes": successes, "acceptance_rate": accepted / n,
             "success_rate": successes / accepted if accepted else 0.0,
-            "delivery_rate": successes / n}
+            "delivery_rate": successes / n, "settled": settled}

@@ -39,7 +39,10 @@ async function api(path) {
   if (!response.ok) {
     let detail = response.statusText;
     try { detail = (await response.json()).detail || detail; } catch (_) { /* keep text */ }
-    throw new Error(`${path}: ${response.status} ${detail}`);
+    const err = new Error(`${path}: ${response.status} ${detail}`);
+    err.status = response.status;
+    err.retryAfter = Number(response.headers.get("Retry-After") || 1);
+    throw err;
   }
   return response.json();
 }
@@ -341,7 +344,16 @@ async function refreshHistory() {
   const c = configuration();
   const serial = ++historySerial;
   const every = EVERY ? `&every=${EVERY}` : "";
-  const doc = await api(`/history?${configQuery(c)}${every}`);
+  let doc;
+  try {
+    doc = await api(`/history?${configQuery(c)}${every}`);
+  } catch (err) {
+    if (err.status !== 429) throw err;
+    // Histories are rate-limited: ask again later, unless a newer request came since.
+    setTimeout(() => { if (serial === historySerial) refreshHistory().catch(report); },
+               1000 * err.retryAfter);
+    return;
+  }
   if (serial !== historySerial) return;
   const input = $("time");
   const wasLive = frames.length === 0 || Number(input.value) >= frames.length - 1;
@@ -365,10 +377,21 @@ function showStats(s) {
   $("stats").dataset.measurements = String(s.measurements);
 }
 
+function showOverdue(fleet) {
+  const late = fleet.flights.filter((f) => f.overdue);
+  const el = $("overdue");
+  el.hidden = late.length === 0;
+  el.dataset.overdue = String(late.length);
+  el.textContent = late.length === 0 ? "" : "overdue: " + late.map((f) =>
+    `delivery ${f.delivery_id}` + (f.drone_id === null ? "" : ` (drone ${f.drone_id})`) +
+    ` since ${f.deadline}`).join(", ");
+}
+
 async function poll() {
   try {
     const s = await api("/stats");
     showStats(s);
+    showOverdue(await api("/fleet"));
     const key = `${s.deliveries}/${s.reported}`;
     if (key !== lastStatsKey) {
       lastStatsKey = key;
