@@ -33,14 +33,11 @@ import numpy as np
 from gymnasium import spaces
 
 from dronerange import constants as k
-from dronerange.belief import make_belief
+from dronerange.belief import belief_class
 from dronerange.errors import ParameterError
-from dronerange.evaluation import metrics_at
 from dronerange.maps import World, load_world
-from dronerange.physics.noise import flight_factor, noise_stream, prior_scale
-from dronerange.planning import within_budget
-from dronerange.sim import RequestTruth, draw_requests, run_streams
-from dronerange.strategies import PlanningContext, StrategyParams, Trip, nodes_of
+from dronerange.sim.step import RunState, draw_requests
+from dronerange.strategies import StrategyParams, Trip, nodes_of
 
 CLIP = 10.0  # normalised means and sds are clipped to [0, CLIP]: finite bounds
 SUMMARY_KEYS = ("acceptance_rate", "success_rate", "delivery_rate", "recall", "precision",
@@ -92,7 +89,7 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
             raise ParameterError(f"requests must be >= 1, got {requests}")
         self.world = map_spec if isinstance(map_spec, World) else load_world(map_spec)
         self.params = StrategyParams(phi=phi, alpha=alpha, beta=beta)
-        make_belief(belief, self.world.graph, np.random.default_rng(0))  # unknown name: raise
+        belief_class(belief)  # an unknown name raises here
         self.belief_name, self.expansions = belief, expansions
         self.failure_cost, self.requests = float(failure_cost), int(requests)
         g = self.world.graph
@@ -121,17 +118,13 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
         run_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31))
         self._run_seed = run_seed
         world = self.world
-        streams = run_streams(world.seed, run_seed)
-        self._request_rng, self._strategy_rng = streams.requests, streams.strategy
+        self.run = RunState(world, belief=self.belief_name, seed=run_seed)
+        self.belief = self.run.belief
+        self._request_rng, self._strategy_rng = self.run.streams.requests, self.run.streams.strategy
         self._extra_rng = np.random.default_rng(
             np.random.SeedSequence([world.seed, run_seed, 0x6E7]))
-        self.belief = make_belief(self.belief_name, world.graph, streams.prior,
-                                  **prior_scale(world))
-        self._noise_rng = noise_stream(world.seed, run_seed)
-        self._truth = RequestTruth(world)
-        self._ctx = PlanningContext(world.graph, world.kernel, self.belief, world.budget_j,
-                                    self.params)
-        self._step = self._accepted = self._successes = 0
+        self._ctx = self.run.context(self.params)
+        self._step = 0
         self._last: dict[str, float | None] = dict.fromkeys(
             ("recall", "precision", "edge_coverage"))  # None until the first evaluation
         self._next_request()
@@ -150,22 +143,12 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
         outcome: dict[str, Any] = {"accepted": chosen is not None, "success": None,
                                    "trip_kind": None, "true_energy_j": None}
         if chosen is not None:
-            loaded_j, empty_j = self._truth.pair(request.config)
-            out_j = loaded_j[list(chosen.trip.outbound_edges)]
-            back_j = empty_j[list(chosen.trip.return_edges)]
-            if self.world.noise:  # one factor per flight, as the simulator
-                factor = flight_factor(self._noise_rng, self.world.noise)
-                out_j, back_j = out_j * factor, back_j * factor
-            energy = float(out_j.sum() + back_j.sum()) + self.world.trip_fixed_j(request.config)
-            success = bool(within_budget(energy, self.world.budget_j))
-            self._accepted += 1
-            self._successes += int(success)
-            reward = 1.0 if success else -self.failure_cost
-            self.belief.update(request.config, chosen.trip.outbound_edges, out_j)
-            self.belief.update(request.config.empty(), chosen.trip.return_edges, back_j)
-            outcome.update(success=success, trip_kind=chosen.trip.kind, true_energy_j=energy)
-        metrics = metrics_at(self.world, self.belief, request.config, self.params.phi,
-                             energies=self._truth.pair(request.config))
+            flight = self.run.fly(request.config, chosen.trip)
+            reward = 1.0 if flight.success else -self.failure_cost
+            self.run.learn(flight)
+            outcome.update(success=flight.success, trip_kind=chosen.trip.kind,
+                           true_energy_j=flight.true_energy_j)
+        metrics = self.run.evaluate(request.config, self.params.phi)
         self._last = {"recall": metrics.recall, "precision": metrics.precision,
                       "edge_coverage": metrics.edge_coverage}
         self._step += 1
@@ -180,10 +163,10 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
 
     def summary(self) -> dict[str, float | None]:
         """The simulator's summary rates and last metrics for the requests so far."""
-        n = max(self._step, 1)
-        return {"acceptance_rate": self._accepted / n,
-                "success_rate": self._successes / self._accepted if self._accepted else 0.0,
-                "delivery_rate": self._successes / n, **self._last}
+        n, accepted, successes = max(self._step, 1), self.run.accepted, self.run.successes
+        return {"acceptance_rate": accepted / n,
+                "success_rate": successes / accepted if accepted else 0.0,
+                "delivery_rate": successes / n, **self._last}
 
     def action_masks(self) -> np.ndarray:
         """Possible actions: reject and the direct trip always; each distinct expansion."""

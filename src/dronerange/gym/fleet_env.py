@@ -46,11 +46,9 @@ from pettingzoo import ParallelEnv
 
 from dronerange.belief import Belief
 from dronerange.errors import ParameterError
-from dronerange.evaluation import metrics_at
 from dronerange.gym.env import Candidate, DroneRangeEnv
 from dronerange.maps import World
-from dronerange.physics.noise import flight_factor
-from dronerange.planning import within_budget
+from dronerange.sim.step import Flight
 from dronerange.strategies import Request
 
 Observation = dict[str, np.ndarray]
@@ -63,16 +61,6 @@ class _Draw:
     request: Request
     candidates: tuple[Candidate | None, ...]
     explore_draw: float
-
-
-@dataclass(frozen=True)
-class _Flight:
-    """A flown trip's measurements, applied to the belief at the end of the step."""
-
-    request: Request
-    candidate: Candidate
-    out_j: np.ndarray
-    back_j: np.ndarray
 
 
 class EnvOptions(TypedDict, total=False):
@@ -112,29 +100,17 @@ class _Planner(DroneRangeEnv):
         self._candidates = list(draw.candidates)
         return self._observation(), self.action_masks().astype(np.int8)
 
-    def fly(self, draw: _Draw, candidate: Candidate) -> tuple[_Flight, float, bool]:
-        """Fly ``candidate`` for ``draw``'s request: its measurements, energy and success."""
-        config = draw.request.config
-        loaded_j, empty_j = self._truth.pair(config)
-        out_j = loaded_j[list(candidate.trip.outbound_edges)]
-        back_j = empty_j[list(candidate.trip.return_edges)]
-        if self.world.noise:  # one factor per flight, as the simulator
-            factor = flight_factor(self._noise_rng, self.world.noise)
-            out_j, back_j = out_j * factor, back_j * factor
-        energy = float(out_j.sum() + back_j.sum()) + self.world.trip_fixed_j(config)
-        success = bool(within_budget(energy, self.world.budget_j))
-        return _Flight(draw.request, candidate, out_j, back_j), energy, success
+    def fly(self, draw: _Draw, candidate: Candidate) -> Flight:
+        """Fly ``candidate`` for ``draw``'s request (the flight step's fly)."""
+        return self.run.fly(draw.request.config, candidate.trip)
 
-    def learn(self, flight: _Flight) -> None:
-        """The simulator's two updates: the loaded outbound leg, then the empty return."""
-        trip, config = flight.candidate.trip, flight.request.config
-        self.belief.update(config, trip.outbound_edges, flight.out_j)
-        self.belief.update(config.empty(), trip.return_edges, flight.back_j)
+    def learn(self, flight: Flight) -> None:
+        """The flight step's learn: the loaded outbound leg, then the empty return."""
+        self.run.learn(flight)
 
     def metrics(self, request: Request) -> dict[str, float]:
         """Recall, precision and edge coverage at ``request``'s configuration."""
-        m = metrics_at(self.world, self.belief, request.config, self.params.phi,
-                       energies=self._truth.pair(request.config))
+        m = self.run.evaluate(request.config, self.params.phi)
         return {"recall": m.recall, "precision": m.precision, "edge_coverage": m.edge_coverage}
 
 
@@ -203,7 +179,7 @@ class FleetParallelEnv(ParallelEnv[str, Observation, np.int64]):
         planner = self._planner
         planner.reset(seed=seed)  # the run's streams, a fresh belief, drone 0's request
         self.agents = list(self.possible_agents)
-        self._steps = self._accepted = self._successes = 0
+        self._steps = 0
         self._metrics: dict[str, dict[str, float | None]] = {
             a: dict.fromkeys(("recall", "precision", "edge_coverage")) for a in self.agents}
         self._draws = [planner.snapshot()] + [planner.draw() for _ in self.agents[1:]]
@@ -222,13 +198,11 @@ class FleetParallelEnv(ParallelEnv[str, Observation, np.int64]):
                                        "outbound_edges": None, "return_edges": None}
             reward = 0.0
             if candidate is not None:
-                flight, energy, success = planner.fly(draw, candidate)
+                flight = planner.fly(draw, candidate)
                 flights.append(flight)
-                self._accepted += 1
-                self._successes += int(success)
-                reward = 1.0 if success else -planner.failure_cost
-                outcome.update(success=success, trip_kind=candidate.trip.kind,
-                               true_energy_j=energy,
+                reward = 1.0 if flight.success else -planner.failure_cost
+                outcome.update(success=flight.success, trip_kind=candidate.trip.kind,
+                               true_energy_j=flight.true_energy_j,
                                outbound_edges=candidate.trip.outbound_edges,
                                return_edges=candidate.trip.return_edges)
             rewards[agent], outcomes[agent] = reward, outcome
@@ -255,9 +229,10 @@ class FleetParallelEnv(ParallelEnv[str, Observation, np.int64]):
     def summary(self) -> dict[str, float]:
         """The simulator's rates over every drone's requests so far."""
         n = max(self._steps * len(self.possible_agents), 1)
-        return {"acceptance_rate": self._accepted / n,
-                "success_rate": self._successes / self._accepted if self._accepted else 0.0,
-                "delivery_rate": self._successes / n}
+        accepted, successes = self._planner.run.accepted, self._planner.run.successes
+        return {"acceptance_rate": accepted / n,
+                "success_rate": successes / accepted if accepted else 0.0,
+                "delivery_rate": successes / n}
 
     def _check(self, actions: dict[str, Any]) -> list[Candidate | None]:
         """Each live drone's chosen candidate (``None`` for a rejection); bad input raises."""

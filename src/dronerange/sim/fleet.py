@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,31 +34,14 @@ import numpy as np
 import pandas as pd
 
 from dronerange import constants as k
-from dronerange.belief import Belief, make_belief
 from dronerange.configuration import Configuration
 from dronerange.errors import ParameterError
-from dronerange.evaluation import Metrics, Truth, learned_reachable, metrics_at, score, truth_at
+from dronerange.evaluation import Metrics, learned_reachable
 from dronerange.maps import World
-from dronerange.physics.noise import flight_factor, noise_stream, prior_scale
-from dronerange.planning import within_budget
-from dronerange.sim.bases import (
-    base_world,
-    destinations,
-    place_bases,
-    union_learned,
-    union_metrics,
-    union_truth,
-)
+from dronerange.sim.bases import base_world, destinations, place_bases, union_learned, union_metrics
 from dronerange.sim.clock import airspeed_of, edge_seconds, fleet_rng, poisson_arrivals
-from dronerange.sim.loop import (
-    ROW_COLUMNS,
-    RequestTruth,
-    SimulationResult,
-    SimulationSettings,
-    draw_requests,
-    evaluation_panel,
-    run_streams,
-)
+from dronerange.sim.loop import ROW_COLUMNS, SimulationResult, SimulationSettings
+from dronerange.sim.step import Flight, RunState, draw_requests
 from dronerange.strategies import (
     Decision,
     InFlightTrip,
@@ -108,7 +91,7 @@ class FleetSettings:
 
 @dataclass(eq=False)
 class InFlight:
-    """One trip in the air, as the engine keeps it: with its true energies.
+    """One trip in the air, as the engine keeps it: with its flight (true energies).
 
     The strategies never see those (they get :class:`~dronerange.strategies.InFlightTrip`).
     """
@@ -116,15 +99,26 @@ class InFlight:
     request: int
     base: int
     drone: int
-    config: Configuration
-    outbound_edges: tuple[int, ...]
-    return_edges: tuple[int, ...]
-    out_j: np.ndarray
-    back_j: np.ndarray
+    flight: Flight
     depart_s: float
     land_s: float
     ends_s: np.ndarray  # finish time of each edge, outbound then return
     applied: int = 0  # edges already measured into the belief (live telemetry)
+
+    @property
+    def config(self) -> Configuration:
+        """The request's configuration (the outbound leg's; the return flies it empty)."""
+        return self.flight.config
+
+    @property
+    def outbound_edges(self) -> tuple[int, ...]:
+        """The outbound leg's edges."""
+        return self.flight.outbound_edges
+
+    @property
+    def return_edges(self) -> tuple[int, ...]:
+        """The return leg's edges."""
+        return self.flight.return_edges
 
     @property
     def edges(self) -> tuple[int, ...]:
@@ -140,32 +134,18 @@ class _Base:
     free_at: list[float] = field(default_factory=list)
 
 
-def _apply(belief: Belief, trip: InFlight, upto: int) -> None:
-    """Measure edges ``trip.applied .. upto`` of the trip (outbound loaded, return empty)."""
-    n_out = len(trip.outbound_edges)
-    lo = trip.applied
-    if lo == 0 and upto == len(trip.ends_s):  # the whole trip: the loop's two calls
-        belief.update(trip.config, trip.outbound_edges, trip.out_j)
-        belief.update(trip.config.empty(), trip.return_edges, trip.back_j)
-    else:
-        if lo < n_out:
-            hi = min(upto, n_out)
-            belief.update(trip.config, trip.outbound_edges[lo:hi], trip.out_j[lo:hi])
-        if upto > n_out:
-            a = max(lo, n_out) - n_out
-            b = upto - n_out
-            if b > a:
-                belief.update(trip.config.empty(), trip.return_edges[a:b], trip.back_j[a:b])
-    trip.applied = upto
-
-
 class _Air:
     """The trips in flight, and when their measurements reach the belief."""
 
-    def __init__(self, belief: Belief, live: bool) -> None:
-        self.belief = belief
+    def __init__(self, run: RunState, live: bool) -> None:
+        self.run = run
         self.live = live
         self.trips: list[InFlight] = []
+
+    def _apply(self, trip: InFlight, upto: int) -> None:
+        """Measure edges ``trip.applied .. upto`` of the trip (the flight step's learn)."""
+        self.run.learn(trip.flight, trip.applied, upto)
+        trip.applied = upto
 
     def advance(self, t: float) -> None:
         """Apply every measurement that has arrived by time ``t``."""
@@ -173,12 +153,12 @@ class _Air:
             for trip in self.trips:
                 done = int(np.searchsorted(trip.ends_s, t, side="right"))
                 if done > trip.applied:
-                    _apply(self.belief, trip, done)
+                    self._apply(trip, done)
         else:
             landed = sorted((tr for tr in self.trips if tr.land_s <= t),
                             key=lambda tr: tr.land_s)
             for trip in landed:
-                _apply(self.belief, trip, len(trip.ends_s))
+                self._apply(trip, len(trip.ends_s))
         self.trips = [tr for tr in self.trips if tr.land_s > t]
 
     def drain(self) -> None:
@@ -218,32 +198,28 @@ class _FleetRun:
         self.progress = progress
         self.nodes = place_bases(world, count=fleet.bases, at=fleet.bases_at)
         self.airspeed = airspeed_of(world, fleet.airspeed_ms)
-        self.streams = run_streams(world.seed, settings.seed)
+        self.run_state = RunState(world, belief=settings.belief, seed=settings.seed,
+                                  strategy=strategy, panel_size=settings.panel_size)
+        self.streams = self.run_state.streams
         self.single = self.nodes == (world.graph.base,)
         dest = None if self.single else destinations(world, self.nodes)
         self.requests = draw_requests(world, self.streams.requests, settings.requests,
                                       destinations=dest)
-        self.belief = make_belief(settings.belief, world.graph, self.streams.prior,
-                                  **prior_scale(world))
-        self.noise_rng = noise_stream(world.seed, settings.seed)
-        self.truth = RequestTruth(world)
+        self.belief = self.run_state.belief
         self.bases = []
         for node in self.nodes:
             w = base_world(world, node)
-            ctx = PlanningContext(w.graph, w.kernel, self.belief, w.budget_j, settings.params,
-                                  truth=self.truth if strategy.needs_truth else None)
-            self.bases.append(_Base(node, w, ctx, [0.0] * fleet.drones))
+            self.bases.append(_Base(node, w, self.run_state.context(settings.params, w),
+                                    [0.0] * fleet.drones))
         self.worlds = [b.world for b in self.bases]
         self.plan_ahead = strategy.plans_on_mean_trees and self.single
         self.arrivals = (None if fleet.rate_per_h is None else poisson_arrivals(
             fleet_rng(world.seed, settings.seed), len(self.requests), fleet.rate_per_h))
-        self.panel = evaluation_panel(world, self.streams.panel, settings.panel_size)
-        self.panel_truth: list[Truth] = []
-        self.air = _Air(self.belief, fleet.live_telemetry)
+        self.air = _Air(self.run_state, fleet.live_telemetry)
         self.timings = dict.fromkeys(("plan", "fly", "update", "evaluate"), 0.0)
         self.table: list[tuple[Any, ...]] = []
         self.trips: list[tuple[float, float]] = []  # (depart, free again) per flight
-        self.accepted = self.successes = self.dropped = 0
+        self.dropped = 0
         self.last = Metrics(float("nan"), float("nan"), float("nan"))
         self.clock = 0.0
 
@@ -295,8 +271,7 @@ class _FleetRun:
         for b in self.bases:
             if min(b.free_at) <= t:
                 b.ctx.in_flight = in_flight
-                b.ctx.budget_j = self.world.budget_for(req.config)  # less take-off, landing
-                decisions.append((b, self.strategy.decide(req, b.ctx, self.streams.strategy)))
+                decisions.append((b, self.run_state.decide(req, b.ctx)))
         base, decision = _choose(decisions, req.destination, self.world)
         t1 = time.perf_counter()
         self.timings["plan"] += t1 - t0
@@ -316,25 +291,15 @@ class _FleetRun:
         """Put an accepted trip in the air: (true energy, success, drone, depart, land)."""
         world, trip = self.world, decision.trip
         assert trip is not None
-        loaded_j, empty_j = self.truth.pair(req.config)
-        out_j = loaded_j[list(trip.outbound_edges)]
-        back_j = empty_j[list(trip.return_edges)]
-        if world.noise:  # one multiplicative factor per flight (physics/noise.py)
-            factor = flight_factor(self.noise_rng, world.noise)
-            out_j, back_j = out_j * factor, back_j * factor
-        true_energy = float(out_j.sum() + back_j.sum()) + world.trip_fixed_j(req.config)
-        success = bool(within_budget(true_energy, world.budget_j))  # the one <= B
-        self.accepted += 1
-        self.successes += int(success)
+        flight = self.run_state.fly(req.config, trip)
         secs = edge_seconds(world, req.config, self.airspeed)
         ends = t + np.cumsum(secs[list(trip.outbound_edges + trip.return_edges)])
         land = float(ends[-1]) if len(ends) else t
         drone = min(range(self.fleet.drones), key=lambda d: (base.free_at[d] > t, d))
         base.free_at[drone] = land + self.fleet.turnaround_s
         self.trips.append((t, land + self.fleet.turnaround_s))
-        self.air.trips.append(InFlight(i, base.node, drone, req.config, trip.outbound_edges,
-                                       trip.return_edges, out_j, back_j, t, land, ends))
-        return true_energy, success, drone, t, land
+        self.air.trips.append(InFlight(i, base.node, drone, flight, t, land, ends))
+        return flight.true_energy_j, flight.success, drone, t, land
 
     # --- metrics ----------------------------------------------------------------------
 
@@ -354,26 +319,17 @@ class _FleetRun:
         req, s = self.requests[i], self.settings
         last_request = i == len(self.requests) - 1
         if s.eval_every == 0:
-            energies = self.truth.pair(req.config)
             if not self.single:
-                return union_metrics(self.worlds, self.belief, req.config, s.phi, energies)
+                return union_metrics(self.worlds, self.belief, req.config, s.phi,
+                                     self.run_state.truth.pair(req.config))
             ctx = self.bases[0].ctx
-            return metrics_at(self.world, self.belief, req.config, s.phi, energies=energies,
-                              plan_next=None if last_request or not self.plan_ahead
-                              else self.requests[i + 1].config,
-                              plan_limit=self.strategy.tree_limit(
-                                  ctx, budget_j=self.world.budget_j))
+            return self.run_state.evaluate(
+                req.config, s.phi, plan_next=None if last_request or not self.plan_ahead
+                else self.requests[i + 1].config,
+                plan_limit=self.strategy.tree_limit(ctx, budget_j=self.world.budget_j))
         if (i + 1) % s.eval_every and not last_request:
             return None
-        if not self.panel_truth:
-            self.panel_truth.extend(
-                truth_at(self.world, c) if self.single
-                else union_truth(self.worlds, c, self.world.true_energies(c))
-                for c in self.panel)
-        scores = [score(t, _learned(self.worlds, self.belief, c, s.phi), self.belief.flown)
-                  for t, c in zip(self.panel_truth, self.panel, strict=True)]
-        return Metrics(*(float(np.mean([getattr(m, f) for m in scores]))
-                         for f in ("recall", "precision", "edge_coverage")))
+        return self.run_state.evaluate_panel(s.phi, None if self.single else self.worlds)
 
     def _summary(self, rows: pd.DataFrame, run_time: float) -> dict[str, Any]:
         """The loop's summary keys, then the fleet's (DESIGN §2, docs/fleet.md)."""
@@ -381,7 +337,7 @@ class _FleetRun:
         end = max([self.clock, *(float(x) for x in rows["land_s"].dropna())])
         busy = sum(min(free, end) - dep for dep, free in self.trips)
         served = rows.loc[~rows["dropped"], "wait_s"].to_numpy(dtype=float)
-        accepted, successes = self.accepted, self.successes
+        accepted, successes = self.run_state.accepted, self.run_state.successes
         summary: dict[str, Any] = {
             "map": self.world.spec, "strategy": self.strategy.name,
             "belief": self.settings.belief, "seed": self.settings.seed, "requests": n,
@@ -403,21 +359,14 @@ class _FleetRun:
         if not self.single:  # the learned sets per base and their union (panel, final belief)
             phi, belief = self.settings.phi, self.belief
             sizes = np.array([[np.count_nonzero(learned_reachable(w, belief, c, phi))
-                               for w in self.worlds] for c in self.panel])
+                               for w in self.worlds] for c in self.run_state.panel])
             summary["learned_by_base"] = {
                 str(b.node): float(v) for b, v in zip(self.bases, sizes.mean(axis=0),
                                                       strict=True)}
             summary["learned_union"] = float(np.mean(
                 [np.count_nonzero(union_learned(self.worlds, belief, c, phi))
-                 for c in self.panel]))
+                 for c in self.run_state.panel]))
         return summary
-
-
-def _learned(worlds: Sequence[World], belief: Belief, config: Configuration, phi: float
-             ) -> np.ndarray:
-    if len(worlds) == 1:
-        return learned_reachable(worlds[0], belief, config, phi)
-    return union_learned(worlds, belief, config, phi)
 
 
 def _frame(table: list[tuple[Any, ...]]) -> pd.DataFrame:
