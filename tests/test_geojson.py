@@ -271,7 +271,8 @@ def test_reachable_geojson_of_an_osm_map_is_lon_lat_inside_the_extract(
     truth = ref_truly_reachable(world, Configuration(0.5, 6.0, 270.0))
     assert {f["properties"]["id"] for f in nodes if f["properties"]["truly_reachable"]} == truth
     assert all(f["properties"]["probability"] is None for f in nodes)  # no belief given
-    # Every road segment once, drawn between its two end points.
+    # Every road segment once, drawn from one end to the other through the OSM nodes
+    # between them (the corners that simplification folded into their roads).
     pairs = {tuple(sorted((int(t), int(h))))
              for t, h in zip(world.graph.tail, world.graph.head, strict=True)}
     assert len(edges) == len(pairs)
@@ -280,7 +281,11 @@ def test_reachable_geojson_of_an_osm_map_is_lon_lat_inside_the_extract(
         line = shape(feature["geometry"])
         props = feature["properties"]
         assert line.geom_type == "LineString" and extract.contains(line)
-        assert feature["geometry"]["coordinates"] == [where[props["u"]], where[props["v"]]]
+        coords = feature["geometry"]["coordinates"]
+        assert coords[0] == where[props["u"]] and coords[-1] == where[props["v"]]
+        for lon, lat in coords[1:-1]:
+            osm_id = min(range(1, 37), key=lambda i: math.dist(grid6_lonlat(i), (lon, lat)))
+            assert (lon, lat) == pytest.approx(grid6_lonlat(osm_id), abs=2e-7)
         e = world.graph.edge_ids([props["u"]], [props["v"]])[0]
         assert props["length_m"] == pytest.approx(world.graph.length_m[e], abs=1e-3)
     # Properties are flat scalars, as kepler.gl and QGIS read them.
@@ -368,9 +373,9 @@ def test_from_networkx_takes_lengths_from_the_graph_and_headings_from_coordinate
                 g.add_edge(here, here + 1, length=150.0)
             if row < 2:
                 g.add_edge(here, here + 10, length=150.0)
-    from dronerange.maps import World
+    from dronerange import geo
 
-    world = World.from_networkx(g, seed=4)
+    world = geo.from_networkx(g, seed=4)
     graph = world.graph
     assert graph.crs == UTM32 and graph.n_nodes == 12
     assert graph.n_edges == 2 * g.number_of_edges()  # every street both ways
@@ -384,7 +389,7 @@ def test_from_networkx_takes_lengths_from_the_graph_and_headings_from_coordinate
     assert_lonlat_round_trip_of(world)
     assert world.spec.startswith("networkx:") and world.budget_j > 0
     # And back: the round trip keeps every array, the budget and the crs.
-    again = World.from_networkx(world.to_networkx(), seed=4)
+    again = geo.from_networkx(geo.to_networkx(world), seed=4)
     for name in ("x", "y", "tail", "head", "length_m", "osm_id"):
         np.testing.assert_array_equal(getattr(again.graph, name), getattr(graph, name))
     assert again.budget_j == world.budget_j and again.graph.crs == graph.crs
@@ -401,22 +406,24 @@ def assert_lonlat_round_trip_of(world: Any) -> None:
 
 def test_to_networkx_and_to_geodataframes_of_a_generated_map() -> None:
     pytest.importorskip("geopandas")
-    from dronerange.maps import World
+    from dronerange import geo
 
-    world: World = load_world("grid:n=4,spacing=50")
+    world = load_world("grid:n=4,spacing=50")
     g = world.graph
-    nxg = world.to_networkx()
-    assert nxg.graph["crs"] is None and nxg.number_of_edges() == g.n_edges
+    nxg = geo.to_networkx(world)
+    assert nxg.graph["crs"] == geo.LOCAL_PROJECTED_CRS and nxg.number_of_edges() == g.n_edges
     assert all(d["length"] == pytest.approx(50.0) for _, _, d in nxg.edges(data=True))
-    same = World.from_networkx(nxg)  # no crs: local metres kept as they are
+    same = geo.from_networkx(nxg)  # the local frame: local metres kept as they are
     np.testing.assert_array_equal(same.graph.x, g.x)
     assert same.graph.crs is None and same.graph.n_edges == g.n_edges
-    nodes, edges = world.to_geodataframes()
-    assert len(nodes) == g.n_nodes and len(edges) == g.n_edges and nodes.crs is None
+    nodes, edges = geo.to_geodataframes(world)
+    assert len(nodes) == g.n_nodes and len(edges) == g.n_edges
+    assert nodes.crs is not None and nodes.crs.is_projected and nodes.crs.to_epsg() is None
     assert int(nodes["base"].sum()) == 1 and bool(nodes.loc[g.base, "base"])
     np.testing.assert_allclose(edges.geometry.length, g.length_m)  # straight 50 m lines
-    assert list(edges["u"]) == g.tail.tolist()
-    osm_nodes, _ = load_world(f"osm:path={GRID6}").to_geodataframes()
+    assert edges.index.names == ["u", "v", "key"]
+    assert edges.index.get_level_values("u").tolist() == g.tail.tolist()
+    osm_nodes, _ = geo.to_geodataframes(load_world(f"osm:path={GRID6}"))
     assert osm_nodes.crs.to_epsg() == 32632
     lon_lat = osm_nodes.to_crs(4326)
     assert lon_lat.geometry.x.between(8.99, 9.01).all()
@@ -445,7 +452,10 @@ def test_a_city_extract_exports_inside_its_bounding_box(
     assert len(nodes) == load_world("city:berlin").graph.n_nodes > 10
     for feature in nodes + edges:
         assert area.contains(shape(feature["geometry"])), feature["properties"]
-    lon, lat = zip(*(f["geometry"]["coordinates"] for f in nodes), strict=True)
+    # RFC 7946: the bbox covers every coordinate, the streets' shapes included.
+    every = [p for f in nodes for p in [f["geometry"]["coordinates"]]] + [
+        p for f in edges for p in f["geometry"]["coordinates"]]
+    lon, lat = zip(*every, strict=True)
     assert doc["bbox"] == [min(lon), min(lat), max(lon), max(lat)]
 
 

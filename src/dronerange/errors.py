@@ -101,3 +101,7 @@ class BudgetError(ParameterError):
 
 class UnreachableBudgetWarning(UserWarning):
     """A budget under which the base reaches no destination, even in calm air unloaded."""
+
+
+class MapDataWarning(UserWarning):
+    """Map data that was read, but not as it declares itself (a CRS that lat/lon disprove)."""

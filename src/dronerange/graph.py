@@ -7,6 +7,7 @@ to scipy's csgraph without reordering.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,12 @@ class Graph:
     ``"EPSG:32633"``, the local UTM zone, for maps read from OpenStreetMap), so they
     convert back to longitude/latitude; None for generated maps, whose metres are
     local to the map and have no place on Earth.
+
+    ``shape_ptr``/``shape_xy`` keep each edge's shape as the street runs (the OSM way's
+    nodes between two intersections), as a ragged array: edge ``e``'s interior points,
+    tail to head, are ``shape_xy[shape_ptr[e]:shape_ptr[e + 1]]`` (none for a straight
+    edge). Both are None when no edge has a shape (generated maps); :meth:`edge_line`
+    gives the whole line either way.
     """
 
     x: FloatArray
@@ -58,6 +65,8 @@ class Graph:
     osm_id: IntArray | None = None
     report: CleaningReport = field(default_factory=CleaningReport)
     crs: str | None = None
+    shape_ptr: IntArray | None = None
+    shape_xy: FloatArray | None = None
     heading_deg: FloatArray = field(init=False)
     mid_x: FloatArray = field(init=False)
     mid_y: FloatArray = field(init=False)
@@ -72,9 +81,14 @@ class Graph:
         indptr = np.zeros(self.n_nodes + 1, dtype=np.int64)
         np.add.at(indptr, self.tail + 1, 1)
         object.__setattr__(self, "indptr", np.cumsum(indptr))
+        if (self.shape_ptr is None) != (self.shape_xy is None) or (
+                self.shape_ptr is not None and len(self.shape_ptr) != self.n_edges + 1):
+            raise MapDataError("graph: shape_ptr needs one entry per edge plus one, and "
+                               "comes with shape_xy")
         for array in (self.x, self.y, self.tail, self.head, self.length_m, self.heading_deg,
-                      self.mid_x, self.mid_y, self.indptr):
-            array.setflags(write=False)
+                      self.mid_x, self.mid_y, self.indptr, self.shape_ptr, self.shape_xy):
+            if array is not None:
+                array.setflags(write=False)
 
     @property
     def n_nodes(self) -> int:
@@ -104,6 +118,15 @@ class Graph:
             bad = int(np.flatnonzero(keys[pos] != wanted)[0])
             raise KeyError(f"no edge {int(t[bad])} -> {int(h[bad])}")
         return pos
+
+    def edge_line(self, edge: int) -> FloatArray:
+        """The ``(k, 2)`` points of edge ``edge`` as drawn: tail, its shape's points, head."""
+        ends = np.array([[self.x[self.tail[edge]], self.y[self.tail[edge]]],
+                         [self.x[self.head[edge]], self.y[self.head[edge]]]])
+        if self.shape_ptr is None or self.shape_xy is None:
+            return ends
+        inner = self.shape_xy[self.shape_ptr[edge]: self.shape_ptr[edge + 1]]
+        return np.concatenate([ends[:1], inner, ends[1:]])
 
     def successors(self, node: int) -> IntArray:
         """Heads of the edges out of ``node``, ascending."""
@@ -135,6 +158,7 @@ class Graph:
         source: str = "graph",
         min_nodes: int = MIN_NODES,
         crs: str | None = None,
+        shapes: Sequence[FloatArray | None] | None = None,
     ) -> Graph:
         """Clean raw edges into a Graph.
 
@@ -144,7 +168,9 @@ class Graph:
         ``0..n-1`` and puts the base at the node nearest the centre of the area.
         Fewer than ``min_nodes`` remaining nodes is an error (tests lower it to
         build hand-checked 4-node graphs). ``crs`` is kept as given: the frame of
-        ``x``/``y`` (see :class:`Graph`).
+        ``x``/``y`` (see :class:`Graph`). ``shapes`` gives each edge's interior points
+        (a ``(k, 2)`` array, tail to head, or None for a straight edge); a merged
+        parallel edge keeps the shape of the one kept.
         """
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
@@ -159,16 +185,17 @@ class Graph:
         ):
             raise MapDataError(f"{source}: coordinates and lengths must be finite")
         loops = tail == head
+        raw = np.flatnonzero(~loops)  # each kept edge's index in the input
         tail, head, length = tail[~loops], head[~loops], length[~loops]
         length = np.maximum(length, min_length_m)
         n = len(x)
         order = np.lexsort((length, head, tail))
-        tail, head, length = tail[order], head[order], length[order]
+        tail, head, length, raw = tail[order], head[order], length[order], raw[order]
         keys = tail * n + head
         first = np.ones(len(keys), dtype=bool)
         first[1:] = keys[1:] != keys[:-1]
         parallel = int((~first).sum())
-        tail, head, length = tail[first], head[first], length[first]
+        tail, head, length, raw = tail[first], head[first], length[first], raw[first]
 
         matrix = csr_matrix((np.ones(len(tail)), (tail, head)), shape=(n, n))
         _, labels = connected_components(matrix, directed=True, connection="strong")
@@ -193,6 +220,7 @@ class Graph:
         cx = (nx.min() + nx.max()) / 2
         cy = (ny.min() + ny.max()) / 2
         base = int(np.argmin(np.hypot(nx - cx, ny - cy)))
+        shape_ptr, shape_xy = _pack_shapes(shapes, raw[edge_keep])
         return cls(
             x=nx,
             y=ny,
@@ -203,4 +231,23 @@ class Graph:
             osm_id=None if osm_id is None else np.asarray(osm_id, dtype=np.int64)[keep],
             report=report,
             crs=crs,
+            shape_ptr=shape_ptr,
+            shape_xy=shape_xy,
         )
+
+
+def _pack_shapes(shapes: Sequence[FloatArray | None] | None, raw: IntArray
+                 ) -> tuple[IntArray | None, FloatArray | None]:
+    """The ragged ``(shape_ptr, shape_xy)`` of input edges ``raw``; None when none has points."""
+    if shapes is None:
+        return None, None
+    chosen = [np.empty((0, 2)) if shapes[i] is None
+              else np.asarray(shapes[i], dtype=np.float64).reshape(-1, 2) for i in raw]
+    counts = np.array([len(points) for points in chosen], dtype=np.int64)
+    if not counts.any():
+        return None, None
+    ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    xy = np.concatenate(chosen)
+    if not np.all(np.isfinite(xy)):
+        raise MapDataError("graph: edge shapes must be finite")
+    return ptr, xy

@@ -377,25 +377,6 @@ class World:
             return self.drone.max_payload_kg
         return self.physics.payload_max_kg or k.PAYLOAD_MAX_KG
 
-    @classmethod
-    def from_networkx(cls, graph: Any, *, seed: int = 0, both_ways: bool = True) -> World:
-        """A World from an osmnx/networkx graph (:func:`dronerange.geo.world_from_networkx`)."""
-        from dronerange.geo import world_from_networkx
-
-        return world_from_networkx(graph, seed=seed, both_ways=both_ways)
-
-    def to_networkx(self) -> Any:
-        """An osmnx-style MultiDiGraph (see :func:`dronerange.geo.world_to_networkx`)."""
-        from dronerange.geo import world_to_networkx
-
-        return world_to_networkx(self)
-
-    def to_geodataframes(self) -> tuple[Any, Any]:
-        """``(nodes, edges)`` GeoDataFrames (:func:`dronerange.geo.world_to_geodataframes`)."""
-        from dronerange.geo import world_to_geodataframes
-
-        return world_to_geodataframes(self)
-
 
 def map_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator,
                                      np.random.Generator]:

@@ -72,19 +72,6 @@ def _length_label(metres: float) -> str:
     return f"{metres / 1000:g} km" if metres >= 1000 else f"{metres:g} m"
 
 
-def _pairs(graph: Any) -> np.ndarray:
-    """One ``(u, v)`` row per road segment (a two-way pair appears once)."""
-    pairs = np.column_stack([np.minimum(graph.tail, graph.head),
-                             np.maximum(graph.tail, graph.head)])
-    return np.unique(pairs, axis=0)
-
-
-def _segments(graph: Any, pairs: np.ndarray) -> np.ndarray:
-    """Line segments ``[[x0, y0], [x1, y1]]`` of ``pairs``."""
-    return np.stack([np.column_stack([graph.x[pairs[:, 0]], graph.y[pairs[:, 0]]]),
-                     np.column_stack([graph.x[pairs[:, 1]], graph.y[pairs[:, 1]]])], axis=1)
-
-
 def plot_map(world: Any, config: Configuration, path: str | Path, *,
              belief: Any | None = None, phi: float = k.PHI, title: str | None = None
              ) -> MapPicture:
@@ -100,17 +87,20 @@ def plot_map(world: Any, config: Configuration, path: str | Path, *,
     from matplotlib.collections import LineCollection
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
+    from dronerange.geo import edge_lines, street_edges
+
     g = world.graph
     truth, learned, frontier = node_sets(world, config, belief=belief, phi=phi)
 
     fig, ax = plt.subplots(figsize=(9.0, 9.6), constrained_layout=True)
     inside = truth.copy()
     inside[g.base] = True
-    pairs = _pairs(g)
-    covered = inside[pairs[:, 0]] & inside[pairs[:, 1]]
+    streets = street_edges(g)  # one a road segment, drawn as the street runs
+    lines = edge_lines(g)
+    covered = inside[g.tail[streets]] & inside[g.head[streets]]
     for mask, colour, width in ((~covered, COLOURS["edge"], 0.9),
                                 (covered, COLOURS["reachable_edge"], 1.3)):
-        ax.add_collection(LineCollection(list(_segments(g, pairs[mask])), colors=colour,
+        ax.add_collection(LineCollection([lines[e] for e in streets[mask]], colors=colour,
                                          linewidths=width, zorder=1))
     size = float(np.clip(6000.0 / max(g.n_nodes, 1), 9.0, 60.0))
     dest = np.ones(g.n_nodes, dtype=bool)

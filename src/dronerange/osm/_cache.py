@@ -15,7 +15,8 @@ from dronerange.graph import CleaningReport, Graph
 from dronerange.osm._options import LoadOptions
 
 CACHE_DIR_ENV = "DRONERANGE_CACHE_DIR"
-CACHE_FORMAT = "dronerange-osm-graph-3"  # 2: stores the crs; 3: lat/lon beat a wrong CRS
+# 2: stores the crs; 3: lat/lon beat a wrong CRS; 4: each street's shape
+CACHE_FORMAT = "dronerange-osm-graph-4"
 
 
 def cache_dir() -> Path:
@@ -71,6 +72,9 @@ def _save_cached(file: Path, graph: Graph, notes: list[str]) -> None:
             osm_id=graph.osm_id if graph.osm_id is not None else np.zeros(0, np.int64),
             has_osm_id=np.array(graph.osm_id is not None),
             crs=np.array(graph.crs or ""),
+            has_shapes=np.array(graph.shape_ptr is not None),
+            shape_ptr=graph.shape_ptr if graph.shape_ptr is not None else np.zeros(0, np.int64),
+            shape_xy=graph.shape_xy if graph.shape_xy is not None else np.zeros((0, 2)),
             report=np.array([report.self_loops, report.parallel_edges,
                              report.dropped_nodes, report.dropped_edges]),
             notes=np.array(notes, dtype=str),
@@ -84,12 +88,15 @@ def _load_cached(file: Path) -> tuple[Graph, list[str]] | None:
             if str(data["format"]) != CACHE_FORMAT:
                 return None
             loops, parallel, nodes, edges = (int(v) for v in data["report"])
+            shaped = bool(data["has_shapes"])
             graph = Graph(
                 x=data["x"], y=data["y"], tail=data["tail"], head=data["head"],
                 length_m=data["length_m"], base=int(data["base"]),
                 osm_id=data["osm_id"] if bool(data["has_osm_id"]) else None,
                 report=CleaningReport(loops, parallel, nodes, edges),
                 crs=str(data["crs"]) or None,
+                shape_ptr=data["shape_ptr"] if shaped else None,
+                shape_xy=data["shape_xy"] if shaped else None,
             )
             return graph, [str(n) for n in data["notes"]]
     except (OSError, ValueError, KeyError):
