@@ -212,9 +212,10 @@ def reachable(
     data_dir: opt.DataDirOption = None,
     budget_j: opt.BudgetOption = None,
     geojson: opt.GeoJsonOption = None,
+    gpkg: opt.GpkgOption = None,
     load_belief: Annotated[Path | None, typer.Option(
         "--load-belief", help="A belief saved by `simulate --save-belief FILE` on the same map: "
-                               "--geojson then carries the learned set and P.")] = None,
+                               "--geojson and --gpkg then carry the learned set and P.")] = None,
     phi: Annotated[float, typer.Option(help="Success-probability threshold of the learned "
                                             "set (with --load-belief).")] = k.PHI,
     as_json: Annotated[bool, typer.Option("--json", help="Print the full layout as JSON.")
@@ -229,6 +230,8 @@ def reachable(
         raise ParameterError(f"--phi must be in [0, 1], got {phi}")
     if geojson is not None:
         geojson = check_output(geojson, "--geojson", suffixes=opt.GEOJSON_SUFFIXES)
+    if gpkg is not None:
+        gpkg = check_output(gpkg, "--gpkg", suffixes=opt.GPKG_SUFFIXES)
     opt.apply_data_dir(data_dir)
     world = load_world(spec_with_budget(map_spec, budget_j))
     data = layout(world, config)
@@ -237,11 +240,12 @@ def reachable(
         from dronerange.belief import load_belief as read_belief
 
         belief = read_belief(load_belief, world.graph, map_fingerprint=world.fingerprint)
-    if geojson is not None:
-        from dronerange.geo import reachability_geojson, write_geojson
+    written = []
+    if geojson is not None or gpkg is not None:
+        from dronerange.geo import write_exports
 
-        write_geojson(reachability_geojson(world, config, belief=belief, phi=phi,
-                                           label=map_spec), geojson)
+        written = write_exports(world, config, geojson=geojson, gpkg=gpkg, belief=belief,
+                                phi=phi, label=map_spec)
     if as_json:
         typer.echo(json.dumps(data))
         return
@@ -251,8 +255,8 @@ def reachable(
     typer.echo(f"truly reachable at payload {config.payload_kg} kg, wind {config.wind_speed} "
                f"m/s from {config.wind_direction_deg} deg: {len(data['reachable'])} of "
                f"{n_dest} destinations")
-    if geojson is not None:
-        typer.echo(f"wrote {geojson}")
+    for path in written:
+        typer.echo(f"wrote {path}")
 
 
 def _register_subsystems() -> None:

@@ -70,6 +70,9 @@ LoadBeliefOption = Annotated[Path | None, typer.Option(
 GeoJsonOption = Annotated[Path | None, typer.Option(
     "--geojson", help="Write nodes and streets with their reachability as GeoJSON (lon/lat "
                       "for OSM maps) for QGIS or kepler.gl.")]
+GpkgOption = Annotated[Path | None, typer.Option(
+    "--gpkg", help="Write the same as a GeoPackage with 'nodes' and 'streets' layers "
+                   "(column types kept) for QGIS, ArcGIS or geopandas.")]
 PhiOption = Annotated[float, typer.Option("--phi", help="Success-probability threshold.")]
 STRATEGY_HELP = "Strategy. " + _registry_help("strategy")
 BELIEF_HELP = "Belief (energy model). " + _registry_help("belief")
@@ -77,6 +80,7 @@ StrategyOption = Annotated[str, typer.Option("--strategy", help=STRATEGY_HELP)]
 BeliefOption = Annotated[str, typer.Option("--belief", help=BELIEF_HELP)]
 DEFAULT_PANEL_SIZE = k.EVAL_PANEL_SIZE
 GEOJSON_SUFFIXES = (".geojson", ".json")
+GPKG_SUFFIXES = (".gpkg",)
 
 
 def apply_data_dir(data_dir: Path | None) -> None:

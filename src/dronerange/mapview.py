@@ -277,6 +277,7 @@ def map_command(
     data_dir: opt.DataDirOption = None,
     budget_j: opt.BudgetOption = None,
     geojson: opt.GeoJsonOption = None,
+    gpkg: opt.GpkgOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the counts as JSON.")
                        ] = False,
     bases: fleet_opt.BasesOption = None,
@@ -302,6 +303,10 @@ def map_command(
         from dronerange.cli_paths import check_output
 
         geojson = check_output(geojson, "--geojson", suffixes=opt.GEOJSON_SUFFIXES)
+    if gpkg is not None:
+        from dronerange.cli_paths import check_output
+
+        gpkg = check_output(gpkg, "--gpkg", suffixes=opt.GPKG_SUFFIXES)
     opt.apply_data_dir(data_dir)
     config = Configuration(payload_kg, wind_speed, wind_dir_deg)
     several = fleet_opt.fleet_settings(bases=bases, bases_at=bases_at)  # checks both
@@ -330,11 +335,11 @@ def map_command(
                                 at=several.bases_at, title=map_spec)
     else:
         picture = summarise(world, config, belief=belief, phi=phi)
-    if geojson is not None:
-        from dronerange.geo import reachability_geojson, write_geojson
+    if geojson is not None or gpkg is not None:
+        from dronerange.geo import write_exports
 
-        write_geojson(reachability_geojson(world, config, belief=belief, phi=phi,
-                                           label=map_spec), geojson)
+        write_exports(world, config, geojson=geojson, gpkg=gpkg, belief=belief, phi=phi,
+                      label=map_spec)
     if as_json:
         typer.echo(json.dumps(picture.as_dict()))
         return
@@ -350,7 +355,7 @@ def map_command(
     if plot is not None and several is not None:
         typer.echo(f"bases {served['bases']}: destinations served {served['served']}, by none "
                    f"{served['unserved']}")
-    for path in (plot, geojson):
+    for path in (plot, geojson, gpkg):
         if path is not None:
             typer.echo(f"wrote {path}")
 

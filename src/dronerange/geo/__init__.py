@@ -8,6 +8,7 @@ name                               what it gives
 ``reachability_geojson``,          one RFC 7946 FeatureCollection of nodes and streets with
 ``write_geojson``                  their reachability (``--geojson``)
 ``write_gpkg``                     a GeoPackage with ``nodes`` and ``streets`` layers (``--gpkg``)
+``write_exports``                  the ``--geojson`` and ``--gpkg`` files a command was given
 ``from_networkx``                  a World from an osmnx / networkx graph
 ``to_networkx``                    an osmnx-ready MultiDiGraph
 ``to_geodataframes``               ``(nodes, edges)`` in osmnx's ``graph_to_gdfs`` layout
@@ -40,6 +41,7 @@ from dronerange.geo._features import (
     check_gpkg_path,
     reachability_features,
     reachability_geojson,
+    write_exports,
     write_geojson,
     write_gpkg,
 )
@@ -56,5 +58,5 @@ __all__ = [
     "WGS84", "Features", "check_geojson_path", "check_gpkg_path", "edge_lines", "frame_crs",
     "from_networkx", "is_local_crs", "line_lengths", "lonlat", "reachability_features",
     "reachability_geojson", "street_counts", "street_edges", "to_geodataframes", "to_networkx",
-    "write_geojson", "write_gpkg",
+    "write_exports", "write_geojson", "write_gpkg",
 ]

@@ -238,6 +238,19 @@ def check_gpkg_path(path: str | Path) -> Path:
     return target
 
 
+def write_exports(world: World, config: Configuration, *, geojson: Path | None = None,
+                  gpkg: Path | None = None, belief: Any | None = None, phi: float = k.PHI,
+                  label: str | None = None) -> list[Path]:
+    """Write ``--geojson`` and ``--gpkg`` files (those given); returns the paths written."""
+    written = []
+    if geojson is not None:
+        written.append(write_geojson(reachability_geojson(world, config, belief=belief,
+                                                          phi=phi, label=label), geojson))
+    if gpkg is not None:
+        written.append(write_gpkg(world, config, gpkg, belief=belief, phi=phi))
+    return written
+
+
 def _metadata(world: World, config: Configuration, *, belief: Any | None, phi: float,
               label: str | None, geographic: bool) -> dict[str, Any]:
     """What the file shows and how it was made (a foreign member; readers ignore it)."""

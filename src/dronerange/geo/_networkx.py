@@ -130,7 +130,7 @@ def from_networkx(nxg: nx.MultiDiGraph | nx.DiGraph | nx.Graph, *, seed: int = 0
     from dronerange.maps import map_streams, world_from_graph
     from dronerange.osm._pipeline import edge_shapes
 
-    ids = list(nxg.nodes)
+    ids = _node_order(nxg)
     if not ids:
         raise MapDataError("from_networkx: the graph has no nodes")
     index = {node: i for i, node in enumerate(ids)}
@@ -158,6 +158,18 @@ def from_networkx(nxg: nx.MultiDiGraph | nx.DiGraph | nx.Graph, *, seed: int = 0
     _, buildings, panel = map_streams(seed)
     spec = f"{NETWORKX_KIND}:sha={_digest(graph)},seed={seed}"
     return world_from_graph(spec, seed, graph, buildings, panel)
+
+
+def _node_order(nxg: nx.MultiDiGraph) -> list[Any]:
+    """The nodes in ascending key order when the keys are integers (else as stored).
+
+    The same graph then gives the same world however it was built: osmnx's
+    ``graph_from_gdfs`` adds nodes in another order than ``to_networkx`` did.
+    """
+    ids = list(nxg.nodes)
+    if all(isinstance(n, int | np.integer) for n in ids):
+        return sorted(ids)
+    return ids
 
 
 def street_counts(graph: Graph) -> np.ndarray:
