@@ -1,8 +1,9 @@
-"""``dronerange calibrate``: logs in the CMU M100 layout, fits, held-out error, bad logs."""
+"""``dronerange calibrate``: logs in the CMU M100 layout, robust fits, held-out error, quirks."""
 
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 from dataclasses import replace
@@ -12,19 +13,27 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from _flightlogs import write_logs
+from _flightlogs import CLIMB_MS, DESCENT_MS, write_logs
 from _helpers import cli, drive
 from dronerange.calibration import calibrate, read_logs
-from dronerange.calibration.logs import CLIMB, CRUISE, DESCENT, GROUND
+from dronerange.calibration import heldout as heldout_module
+from dronerange.calibration.commands import summary_lines
+from dronerange.calibration.logs import CLIMB, CRUISE, DESCENT, GROUND, FlightLogs
 from dronerange.calibration.servicelog import calibrate_from_db
 from dronerange.configuration import Configuration, random_configurations
+from dronerange.errors import FlightLogError
 from dronerange.maps import load_world
 from dronerange.physics import LiuModel, load_model_file, model_to_file_dict
 from dronerange.physics.drones import M100
+from dronerange.physics.liu import liu_power_w
 
 TINY = Path(__file__).parent / "fixtures" / "calibration_tiny"
 TRUTH = replace(M100.liu, k1=M100.liu.k1 * 1.08, c2=M100.liu.c2 * 0.95,
                 c4=M100.liu.c4 * 1.1, c5=M100.liu.c5 * 0.9)
+# Two of 22 flights land 1.5 and 2 m high (barometric drift), one starts and one ends in
+# the air, one has its payload written in kilograms: the cases of issue 19.
+QUIRKS = {2: {"drift_m": 1.5}, 7: {"drift_m": 2.0}, 9: {"start_in_air": True},
+          11: {"end_in_air": True}, 5: {"payload_g": 500, "payload_as_kg": True}}
 
 
 @pytest.fixture(scope="module")
@@ -32,14 +41,28 @@ def clean_logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_logs(tmp_path_factory.mktemp("clean"), TRUTH, M100, flights=10, seed=1)
 
 
+@pytest.fixture(scope="module")
+def quirky_logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_logs(tmp_path_factory.mktemp("quirky"), TRUTH, M100, flights=22,
+                      noise=0.05, seed=3, quirks=QUIRKS)
+
+
+def _airborne_j(flight: object) -> float:
+    return float(flight.interval_energy(flight.power_w)[flight.airborne()].sum())  # type: ignore[attr-defined]
+
+
 def test_the_tiny_fixture_by_hand() -> None:
-    flights = read_logs(TINY)
-    assert [f.id for f in flights] == ["1", "2"]  # A1 (a ground test) is skipped
-    one = flights[0]
-    assert one.payload_kg == 0.25
+    logs = read_logs(TINY)
+    assert [f.id for f in logs.flights] == ["1", "2"]
+    assert logs.skipped == [{"flight": "3", "reason": "ground test (route A1): no airborne "
+                             "samples, and Liu's model has no idle term"}]
+    one = logs.flights[0]
+    assert one.payload_kg == 0.25 and one.altitudes == (4.0,)
+    # Constant 200 W (no motors-off sample): the ground windows agree at 200 m.
     assert list(one.phase) == [GROUND, CLIMB, CRUISE, CRUISE, DESCENT, GROUND]
-    # 200 W for the four airborne one-second intervals.
-    assert one.interval_energy(one.power_w)[one.airborne()].sum() == 800.0
+    # 200 W for the three one-second intervals airborne at both ends (take-off and
+    # touch-down intervals are the motors' spin-up and spin-down).
+    assert _airborne_j(one) == 600.0
     # Flying north at 10 m/s reading 10 m/s from north: no wind over the ground.
     np.testing.assert_allclose(one.wind_from[2], [0.0, 0.0], atol=1e-12)
     # Hovering and reading 10 m/s from the east: the wind blows from the east.
@@ -52,9 +75,11 @@ def test_the_tiny_fixture_through_the_command(capsys: pytest.CaptureFixture[str]
                          "liu", "--json")
     assert code == 0, err
     data = json.loads(out)
-    assert set(data) == {"model", "constants", "heldout_mape", "flights"}
+    assert {"model", "constants", "heldout_mape", "baseline_mape", "beat_baseline",
+            "covariance", "standard_errors", "flights", "skipped", "phase_mape"} <= set(data)
     assert data["model"] == "liu"
-    assert [f["measured_j"] for f in data["flights"]] == [800.0, 800.0]
+    assert [f["measured_j"] for f in data["flights"]] == [600.0, 600.0]
+    assert data["skipped"][0]["flight"] == "3"
     assert set(data["constants"]) >= {"k1", "k2", "c2", "c4", "c5"}
     assert 0 <= data["heldout_mape"] < 10
 
@@ -65,6 +90,7 @@ def test_liu_constants_recovered_without_noise(clean_logs: Path) -> None:
         assert result.constants[name] == pytest.approx(getattr(TRUTH, name), rel=0.02), name
     assert result.constants["k2"] == M100.liu.k2  # held at the drone's value (docs/physics.md)
     assert result.heldout_mape < 1e-3
+    assert result.beat_baseline  # the truth is 5-10% off the published constants
 
 
 def test_heldout_mape_matches_the_noise(tmp_path: Path) -> None:
@@ -77,6 +103,260 @@ def test_heldout_mape_matches_the_noise(tmp_path: Path) -> None:
     assert np.all(measured > 0) and np.all(predicted > 0)
 
 
+def test_drifting_quirky_logs_fit_within_the_noise(quirky_logs: Path) -> None:
+    logs = read_logs(quirky_logs)
+    result = calibrate(logs, model="liu", drone=M100)
+    assert result.heldout_mape <= 1.5 * 0.05  # the injected per-flight noise
+    assert result.beat_baseline and result.baseline_mape is not None
+    assert result.heldout_mape < result.baseline_mape
+    # A drifting flight lands at its own reference: its ground samples stay ground, and
+    # its airborne energy is every motors-on interval's.
+    drifting = next(f for f in logs.flights if f.id == "3")
+    frame = pd.read_csv(quirky_logs / "flights" / "3.csv")
+    assert frame["position_z"].iloc[-1] - frame["position_z"].iloc[0] > 1.4  # lands high
+    assert drifting.phase[-1] == GROUND and drifting.phase[0] == GROUND
+    power = frame["battery_voltage"] * frame["battery_current"]
+    motors = (power > 50).to_numpy()
+    energy = drifting.interval_energy(drifting.power_w)
+    both = motors[:-1] & motors[1:]
+    assert _airborne_j(drifting) == pytest.approx(energy[both].sum(), rel=1e-3)
+
+
+def test_logs_starting_or_ending_in_the_air_are_warned_and_fitted(quirky_logs: Path) -> None:
+    logs = read_logs(quirky_logs)
+    starts = [w for w in logs.warnings if w.startswith("flight 10:")]
+    ends = [w for w in logs.warnings if w.startswith("flight 12:")]
+    assert len(starts) == 1 and "starts in the air" in starts[0]
+    assert len(ends) == 1 and "ends in the air" in ends[0]
+    ids = {f.id: f for f in logs.flights}
+    assert ids["10"].phase[0] != GROUND and ids["12"].phase[-1] != GROUND
+    # Both are fitted: their held-out errors are as small as the others'.
+    result = calibrate(logs, model="liu", drone=M100)
+    rows = {row["flight"]: row for row in result.flights}
+    assert abs(rows["10"]["error"]) < 0.2 and abs(rows["12"]["error"]) < 0.2
+
+
+def test_a_log_in_the_air_throughout_has_no_ground(tmp_path: Path) -> None:
+    root = write_logs(tmp_path, TRUTH, M100, flights=3, seed=2,
+                      quirks={0: {"start_in_air": True, "end_in_air": True}})
+    logs = read_logs(root)
+    (warning,) = [w for w in logs.warnings if w.startswith("flight 1:")]
+    assert "starts and ends in the air" in warning
+    flight = next(f for f in logs.flights if f.id == "1")
+    assert np.all(flight.phase != GROUND)
+
+
+def test_kilograms_where_grams_are_expected_is_one_warning(quirky_logs: Path,
+                                                           capsys: pytest.CaptureFixture[str],
+                                                           monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    logs = read_logs(quirky_logs)
+    (warning,) = [w for w in logs.warnings if "kilograms" in w]
+    assert warning == ("flight 6: payload 0.5 looks like kilograms where grams are expected; "
+                       "read as 0.5 kg")
+    assert next(f for f in logs.flights if f.id == "6").payload_kg == 0.5
+    code, out, err = cli(capsys, monkeypatch, "calibrate", "--logs", str(quirky_logs),
+                         "--json")
+    assert code == 0
+    assert f"warning: {warning}\n" in err
+    assert json.loads(out)["warnings"] == logs.warnings
+
+
+def test_negative_current_rows_are_counted_and_integrated_signed(quirky_logs: Path) -> None:
+    logs = read_logs(quirky_logs)
+    result = calibrate(logs, model="liu", drone=M100)
+    counted = 0
+    for row in result.flights:
+        amps = pd.read_csv(quirky_logs / "flights" / f"{row['flight']}.csv")["battery_current"]
+        assert row["negative_current_rows"] == int((amps < 0).sum())
+        counted += row["negative_current_rows"]
+    assert counted > 0 and result.negative_current_rows == counted
+    # Signed: the trapezoid of V I over the airborne intervals, negative rows included.
+    flight = logs.flights[0]
+    frame = pd.read_csv(quirky_logs / "flights" / f"{flight.id}.csv")
+    power = (frame["battery_voltage"] * frame["battery_current"]).to_numpy()
+    np.testing.assert_array_equal(flight.power_w, power)
+
+
+def test_r7_altitude_levels_are_parsed(quirky_logs: Path) -> None:
+    params = pd.read_csv(quirky_logs / "parameters.csv", dtype=str)
+    assert "25-50-100" in set(params["altitude"])
+    logs = read_logs(quirky_logs)
+    r7 = [f for f in logs.flights if f.route == "R7"]
+    assert r7 and all(f.altitudes == (25.0, 50.0, 100.0) for f in r7)
+    # Three climbs: one per level.
+    climbs = [p for p, _ in r7[0].segments() if p == CLIMB]
+    assert len(climbs) == 3
+
+
+def test_low_hovers_count(tmp_path: Path) -> None:
+    root = write_logs(tmp_path, TRUTH, M100, flights=4, seed=5, hover_m=1.5)
+    logs = read_logs(root)
+    hover = next(f for f in logs.flights if f.route == "H")
+    frame = pd.read_csv(root / "flights" / f"{hover.id}.csv")
+    motors = (frame["battery_voltage"] * frame["battery_current"] > 50).to_numpy()
+    # Every motors-on interval at 1.5 m is airborne (the old 1 m rule dropped most of it).
+    np.testing.assert_array_equal(hover.airborne(), motors[:-1] & motors[1:])
+    assert hover.phase[motors].tolist().count(CRUISE) > 50
+
+
+def test_every_flight_is_fitted_or_skipped_with_its_reason(
+        quirky_logs: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    root = tmp_path / "logs"
+    shutil.copytree(quirky_logs, root)
+    # Flight 4 never leaves the ground: motors off throughout.
+    frame = pd.read_csv(root / "flights" / "4.csv")
+    frame["battery_current"] = 0.1
+    frame["position_z"] = 200.0
+    frame["velocity_z"] = 0.0
+    frame.to_csv(root / "flights" / "4.csv", index=False)
+    code, out, err = cli(capsys, monkeypatch, "calibrate", "--logs", str(root), "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    listed = set(pd.read_csv(root / "parameters.csv", dtype=str)["flight"])
+    fitted = {f["flight"] for f in data["flights"]}
+    skipped = {s["flight"]: s["reason"] for s in data["skipped"]}
+    assert fitted | set(skipped) == listed and not fitted & set(skipped)
+    assert data["fitted_flights"] == len(fitted) == len(listed) - 2
+    assert skipped["24"].startswith("ground test (route A1)")
+    assert skipped["4"].startswith("power never reaches flying power")
+    code, out, err = cli(capsys, monkeypatch, "calibrate", "--logs", str(root))
+    assert code == 0
+    assert f"liu fitted on {len(fitted)} flights (m100)" in out
+    assert "skipped 2 flights:\n  4: power never" in out and "\n  24: ground test" in out
+
+
+def test_one_bad_flight_cannot_drag_the_constants(tmp_path: Path) -> None:
+    root = write_logs(tmp_path, TRUTH, M100, flights=14, seed=6, quirks={3: {"factor": 2.5}})
+    result = calibrate(read_logs(root), model="liu", drone=M100)
+    errors = {row["flight"]: row["error"] for row in result.flights}
+    # The bad flight (current x2.5) stands out; every other flight stays close.
+    assert errors.pop("4") < -0.5
+    assert max(abs(e) for e in errors.values()) < 0.03
+    for name in ("k1", "c2"):
+        assert result.constants[name] == pytest.approx(getattr(TRUTH, name), rel=0.05), name
+
+
+def test_the_fit_is_never_silently_worse_than_the_baseline(tmp_path: Path) -> None:
+    # Logs from the published constants themselves, with currents 30% high on the flights
+    # of one fold and 30% low on the other's: each fold learns the wrong one, the
+    # published constants miss by 30% and the fit by far more. The table must say so.
+    quirks = {i: {"factor": 1.3 if i % 2 == 0 else 0.7} for i in range(4)}
+    root = write_logs(tmp_path, M100.liu, M100, flights=3, seed=7, quirks=quirks)
+    result = calibrate(read_logs(root), model="liu", drone=M100, folds=2)
+    assert result.baseline_mape is not None
+    assert result.heldout_mape > result.baseline_mape and result.beat_baseline is False
+    text = "\n".join(summary_lines(result, drone="m100", folds=2))
+    assert "the fit did NOT beat it" in text
+    assert f"{result.baseline_mape:.1%}" in text and f"{result.heldout_mape:.1%}" in text
+
+
+def test_baseline_mape_is_the_published_constants_error(quirky_logs: Path) -> None:
+    logs = read_logs(quirky_logs)
+    result = calibrate(logs, model="liu", drone=M100)
+    errors = []
+    for flight in logs.flights:
+        power = liu_power_w(M100.liu, M100.mass_kg + flight.payload_kg, flight.airspeed,
+                            flight.v_z)
+        used = flight.airborne()
+        predicted = flight.interval_energy(power)[used].sum()
+        measured = flight.interval_energy(flight.power_w)[used].sum()
+        errors.append(abs(predicted - measured) / measured)
+    assert result.baseline_mape == pytest.approx(float(np.mean(errors)), rel=1e-3)
+
+
+def test_each_fold_trains_without_its_test_flights(quirky_logs: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    logs = read_logs(quirky_logs)
+    seen: list[set[int]] = []
+    real = heldout_module.fit_liu
+
+    def spy(design: object, drone: object) -> object:
+        seen.append(set(np.unique(design.flight_of).tolist()))  # type: ignore[attr-defined]
+        return real(design, drone)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(heldout_module, "fit_liu", spy)
+    calibrate(logs, model="liu", drone=M100, folds=5)
+    n = len(logs.flights)
+    assert len(seen) == 6  # five folds, then the final fit on everything
+    for f, train in enumerate(seen[:5]):
+        test = {i for i in range(n) if i % 5 == f}
+        assert train == set(range(n)) - test
+    assert seen[5] == set(range(n))
+
+
+def test_heldout_mape_is_the_mean_error_of_the_heldout_flights(quirky_logs: Path) -> None:
+    logs = read_logs(quirky_logs)
+    result = calibrate(logs, model="liu", drone=M100, folds=4)
+    flights = logs.flights
+    errors = []
+    for f in range(4):
+        train = FlightLogs([fl for i, fl in enumerate(flights) if i % 4 != f])
+        fitted = calibrate(train, model="liu", drone=M100, folds=2).model
+        assert isinstance(fitted, LiuModel)
+        for i in range(f, len(flights), 4):
+            flight = flights[i]
+            # Independently: Liu's power at every sample, the trapezoid over airborne intervals.
+            power = liu_power_w(fitted.coef, M100.mass_kg + flight.payload_kg,
+                                flight.airspeed, flight.v_z)
+            predicted = flight.interval_energy(power)[flight.airborne()].sum()
+            measured = _airborne_j(flight)
+            row = result.flights[i]
+            assert row["flight"] == flight.id
+            assert row["predicted_j"] == pytest.approx(predicted, rel=1e-3)
+            errors.append(abs(predicted - measured) / measured)
+    assert result.heldout_mape == pytest.approx(float(np.mean(errors)), rel=1e-3)
+    assert result.heldout_mape == pytest.approx(np.mean([abs(r["error"])
+                                                         for r in result.flights]))
+
+
+def test_covariance_and_standard_errors(tmp_path: Path, quirky_logs: Path) -> None:
+    many = calibrate(read_logs(quirky_logs), model="liu", drone=M100)
+    few = calibrate(read_logs(write_logs(tmp_path, TRUTH, M100, flights=5, noise=0.05,
+                                         seed=4)), model="liu", drone=M100)
+    for result in (many, few):
+        assert result.covariance is not None
+        cov = np.array(result.covariance["matrix"])
+        assert result.covariance["names"] == ["k1", "c2", "c4", "c5"]
+        np.testing.assert_allclose(cov, cov.T, rtol=1e-6, atol=1e-12)
+        assert np.linalg.eigvalsh(cov).min() > -1e-12
+        np.testing.assert_allclose([result.standard_errors[n] for n in ("k1", "c2", "c4", "c5")],
+                                   np.sqrt(np.diag(cov)))
+    # More flights, a smaller spread of the prior's J/m; and it covers the truth's k.
+    assert many.prior_spread is not None and few.prior_spread is not None
+    assert 0 < many.prior_spread < few.prior_spread
+    truth_k = LiuModel(coefficients=TRUTH).prior_k_j_per_m
+    for result in (many, few):
+        assert result.prior_spread is not None
+        miss = abs(result.model.prior_k_j_per_m / truth_k - 1)
+        assert miss < 3 * result.prior_spread
+
+
+def test_climb_and_descent_measured_and_written_to_the_profile(
+        quirky_logs: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "fit.json"
+    code, text, err = cli(capsys, monkeypatch, "calibrate", "--logs", str(quirky_logs),
+                          "--out", str(out))
+    assert code == 0, err
+    data = json.loads(out.read_text())
+    vertical = data["vertical"]
+    assert vertical["climb_speed_ms"] == pytest.approx(CLIMB_MS)
+    assert vertical["descent_speed_ms"] == pytest.approx(DESCENT_MS)
+    assert data["drone"]["climb_speed"] == pytest.approx(CLIMB_MS)
+    assert data["drone"]["descent_speed"] == pytest.approx(DESCENT_MS)
+    # The measured powers are the truth's at those speeds, within the 5% flight noise.
+    truth = LiuModel(coefficients=TRUTH)
+    mean_payload = 0.25
+    assert vertical["climb_power_w"] == pytest.approx(
+        truth.vertical_power_w(mean_payload, CLIMB_MS), rel=0.08)
+    assert vertical["descent_power_w"] == pytest.approx(
+        truth.vertical_power_w(mean_payload, -DESCENT_MS), rel=0.08)
+    assert "measured climb 2.80 m/s" in text and "descent 1.30 m/s" in text
+    assert {"covariance", "standard_errors", "prior_spread", "baseline_mape"} <= set(data)
+
+
 def test_out_is_a_physics_file(clean_logs: Path, tmp_path: Path,
                                capsys: pytest.CaptureFixture[str],
                                monkeypatch: pytest.MonkeyPatch) -> None:
@@ -84,7 +364,7 @@ def test_out_is_a_physics_file(clean_logs: Path, tmp_path: Path,
     code, text, err = cli(capsys, monkeypatch, "calibrate", "--logs", str(clean_logs),
                           "--model", "liu", "--drone", "m100", "--out", str(out))
     assert code == 0, err
-    assert "held-out MAPE" in text and str(out) in text
+    assert "held-out MAPE" in text and str(out) in text and "beat it by" in text
     model = load_model_file(out)
     assert isinstance(model, LiuModel)
     assert model.coef.c2 == pytest.approx(TRUTH.c2, rel=0.02)
@@ -101,6 +381,9 @@ def test_paper_fit_runs_on_the_same_logs(clean_logs: Path) -> None:
     assert result.model.id == "paper"
     assert result.constants["mass_kg"] == M100.mass_kg
     assert 0 < result.heldout_mape < 1
+    assert result.baseline_mape is not None and result.covariance is not None
+    # The hover flight has no cruise distance for eq. 3: skipped with its reason.
+    assert any("no usable cruise segment" in s["reason"] for s in result.skipped)
 
 
 def _break(root: Path, flight: str, edit: str) -> None:
@@ -123,6 +406,7 @@ def _break(root: Path, flight: str, edit: str) -> None:
     ("backwards", r"flights/1\.csv row 6: time goes backwards"),
     ("negative", r"flights/1\.csv row 5: negative battery_voltage"),
     ("unknown", r"parameters\.csv row 4: unknown flight id 99"),
+    ("altitude", r"parameters\.csv row 1: altitude is not a number or a list of levels"),
 ])
 def test_bad_logs_are_one_line_naming_file_and_row(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
@@ -132,12 +416,22 @@ def test_bad_logs_are_one_line_naming_file_and_row(
     if edit == "unknown":
         with (root / "parameters.csv").open("a") as fh:
             fh.write("99,4,0,4,2019-04-07,12:00,R3\n")
+    elif edit == "altitude":
+        params = pd.read_csv(root / "parameters.csv", dtype=str)
+        params.loc[0, "altitude"] = "25-x"
+        params.to_csv(root / "parameters.csv", index=False)
     else:
         _break(root, "1", edit)
     code, out, err = cli(capsys, monkeypatch, "calibrate", "--logs", str(root), "--json")
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("error: ")
     assert re.search(message, err), err
+
+
+def test_too_few_flights_is_a_clear_error(tmp_path: Path) -> None:
+    root = write_logs(tmp_path, TRUTH, M100, flights=0, seed=1)  # one hover, one ground test
+    with pytest.raises(FlightLogError, match="at least 2 usable flights"):
+        calibrate(read_logs(root), model="liu", drone=M100)
 
 
 def test_calibrate_from_a_base_flown_with_liu_truth(tmp_path: Path) -> None:
@@ -186,3 +480,4 @@ def test_paper_constants_from_a_base_flown_with_paper_truth(tmp_path: Path) -> N
     assert result.constants["ad"] * result.constants["c"] == pytest.approx(truth.ad * truth.c,
                                                                          rel=1e-6)
     assert result.heldout_mape < 1e-6
+    assert math.isfinite(result.heldout_mape)

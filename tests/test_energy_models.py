@@ -120,9 +120,10 @@ def test_liu_vectorised_equals_a_per_edge_loop(kg: float, s: float, d: float, h:
 def test_take_off_and_landing_by_hand() -> None:
     c = M100_LIU
     t = (3.71 + 0.5) * 9.81
-    up = c.k1 * t * (1.25 + math.sqrt(1.25**2 + t / c.k2**2)) + c.c2 * t**1.5
-    down = c.k1 * t * (-1.0 + math.sqrt(1.0 + t / c.k2**2)) + c.c2 * t**1.5
-    leg = up * 50 / 2.5 + down * 50 / 2.0
+    # The m100's 2.8 m/s up and 1.3 m/s down (issue 19: the CMU traces' 2.5-3.1 and 1.0-1.6).
+    up = c.k1 * t * (1.4 + math.sqrt(1.4**2 + t / c.k2**2)) + c.c2 * t**1.5
+    down = c.k1 * t * (-0.65 + math.sqrt(0.65**2 + t / c.k2**2)) + c.c2 * t**1.5
+    leg = up * 50 / 2.8 + down * 50 / 1.3
     assert LIU.leg_fixed_j(0.5) == pytest.approx(leg)
     config = Configuration(0.5, 7.0, 10.0)
     assert LIU.trip_fixed_j(config) == pytest.approx(leg + LIU.leg_fixed_j(0.0))

@@ -125,3 +125,73 @@ def test_configuration_direction_normalised_and_empty() -> None:
     assert c.empty() == Configuration(0.0, 4.0, 270.0)
     with pytest.raises(ConfigurationError, match="wind_direction_deg"):
         Configuration(0.5, 1.0, float("nan"))
+
+
+def _unchecked(payload_kg: float, wind_speed: float, direction_deg: float) -> Configuration:
+    """A configuration outside the box (a wind above s_max), built as ``empty()`` builds one."""
+    config = object.__new__(Configuration)
+    object.__setattr__(config, "payload_kg", payload_kg)
+    object.__setattr__(config, "wind_speed", wind_speed)
+    object.__setattr__(config, "wind_direction_deg", direction_deg)
+    return config
+
+
+@pytest.mark.parametrize("ratio", [0.5, 0.999, 1.0, 1.001, 1.5, 3.0])
+def test_liu_over_the_full_circle_of_headings(ratio: float) -> None:
+    """Wind at ``ratio`` x the airspeed, from every whole degree: inf or a positive energy."""
+    from dronerange.physics.liu import LiuModel, edge_seconds
+
+    model = LiuModel()
+    va = model.drone.cruise_airspeed
+    wind = ratio * va
+    headings = np.arange(360.0)
+    theta = np.radians(headings)
+    # Wind from the north blows toward the south (180 deg): d = 180 - heading.
+    cos_d = np.cos(np.pi - theta)
+    along = wind * cos_d
+    cross2 = wind**2 * (1 - cos_d**2)
+    seconds = edge_seconds(np.full(360, 100.0), va, along.copy(), cross2.copy())
+    assert not np.any(np.isnan(seconds)) and np.all(seconds > 0)
+    # By hand: flyable iff a positive ground speed remains, along + sqrt(va^2 - cross^2).
+    rem = va * va - cross2
+    ground = along + np.sqrt(np.maximum(rem, 0.0))
+    flyable = (rem > 0) & (ground > 1e-6)
+    np.testing.assert_array_equal(np.isfinite(seconds), flyable)
+    np.testing.assert_allclose(seconds[flyable], 100.0 / ground[flyable])
+    if ratio < 1:
+        assert flyable.all()
+    else:  # a head wind (heading north, into the wind from the north) cannot be flown
+        assert not flyable[0] and flyable[180]
+    # The same through the model on a 360-spoke star of 100 m edges.
+    points = [(0.0, 0.0)] + [(100 * math.sin(t), 100 * math.cos(t)) for t in theta]
+    star = make_graph(points, [(0, i + 1) for i in range(360)])
+    energy = model.edge_energy(star, np.zeros(star.n_edges), _unchecked(0.3, wind, 0.0))
+    assert not np.any(np.isnan(energy)) and np.all(energy > 0)
+    out = np.flatnonzero(star.tail == 0)
+    spoke_heading = np.round(star.heading_deg[out]).astype(int) % 360
+    np.testing.assert_array_equal(np.isfinite(energy[out]), flyable[spoke_heading])
+
+
+def test_liu_within_the_box_is_unchanged_by_the_guard() -> None:
+    """Every wind in the box leaves a positive ground speed: no edge becomes inf."""
+    from dronerange.physics.liu import LiuModel
+
+    model = LiuModel()
+    for direction in range(0, 360, 15):
+        e = model.edge_energy(SQUARE, np.zeros(SQUARE.n_edges),
+                              Configuration(1.0, k.WIND_SPEED_MAX, float(direction)))
+        assert np.all(np.isfinite(e)) and np.all(e > 0)
+
+
+def test_m100_batteries_and_the_alias() -> None:
+    from dronerange.physics.drones import DRONES, M100, resolve_drone
+
+    tb47d, tb48d = resolve_drone("m100-tb47d"), resolve_drone("m100-tb48d")
+    assert tb47d is not None and tb48d is not None
+    assert tb47d.battery_wh == pytest.approx(4.5 * 22.2)  # 4,500 mAh at 22.2 V
+    assert tb48d.battery_wh == pytest.approx(5.7 * 22.8)  # 5,700 mAh at 22.8 V
+    assert DRONES["m100"] is M100
+    from dataclasses import replace
+    assert replace(M100, id="m100-tb48d") == tb48d  # the alias: the TB48D's numbers
+    assert tb47d.budget_j == pytest.approx(99.9 * 3600 * 0.8)
+    assert (M100.climb_speed, M100.descent_speed) == (2.8, 1.3)

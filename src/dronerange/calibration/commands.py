@@ -6,11 +6,14 @@ import json
 import shlex
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from dronerange.errors import ParameterError
+
+if TYPE_CHECKING:
+    from dronerange.calibration.heldout import Calibration
 
 
 def calibrate_command(
@@ -21,7 +24,8 @@ def calibrate_command(
         help="A base's log instead: sqlite:///PATH (its stored telemetry).")] = None,
     model: Annotated[str, typer.Option(help="Energy model to fit: liu or paper.")] = "liu",
     drone: Annotated[str, typer.Option(
-        help="Drone profile: m100, iris or a profile FILE.json (mass, speeds, prior).")
+        help="Drone profile: m100 (= m100-tb48d), m100-tb47d, iris or a profile FILE.json "
+             "(mass, speeds, the starting constants).")
     ] = "m100",
     folds: Annotated[int, typer.Option(help="Folds of the held-out error (over flights).")
                      ] = 5,
@@ -29,8 +33,8 @@ def calibrate_command(
         help="Write the fitted model (use it as --physics FILE.json).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
-    """Fit a model's constants by least squares; report the k-fold held-out error."""
-    from dronerange.calibration.fit import calibrate
+    """Fit a model's constants; report the held-out error, the baseline, skips and spread."""
+    from dronerange.calibration.heldout import calibrate
     from dronerange.calibration.logs import read_logs
     from dronerange.cli_paths import check_output, prepare_output
     from dronerange.physics.drones import resolve_drone
@@ -56,19 +60,56 @@ def calibrate_command(
                                    folds=folds)
     if out is not None:
         made_by = "dronerange " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-        data = model_to_file_dict(result.model, made_by=made_by,
-                                  heldout_mape=result.heldout_mape,
-                                  flights=len(result.flights))
+        data = model_to_file_dict(result.model, made_by=made_by, **result.file_extra())
         prepare_output(out, "--out").write_text(json.dumps(data, indent=2) + "\n")
+    for warning in result.warnings:
+        typer.echo(f"warning: {warning}", err=True)
     if as_json:
         typer.echo(json.dumps(result.to_json()))
         return
-    consts = ", ".join(f"{key} {value:.6g}" for key, value in result.constants.items())
-    typer.echo(f"{model} fitted on {len(result.flights)} flights ({profile.id}): {consts}")
-    typer.echo(f"held-out MAPE ({min(folds, len(result.flights))}-fold over flights): "
-               f"{result.heldout_mape:.1%}")
+    for line in summary_lines(result, drone=profile.id, folds=folds):
+        typer.echo(line)
     if out is not None:
-        typer.echo(f"wrote {out} (use it as --physics {out})")
+        typer.echo(f"wrote {out} (use it as --physics {out}; add --prior-from-fit to widen "
+                   f"the belief's prior by the fit's spread)")
+
+
+def summary_lines(result: Calibration, *, drone: str, folds: int) -> list[str]:
+    """The table ``calibrate`` prints: constants, errors, baseline verdict, skips."""
+    def constant(key: str, value: float) -> str:
+        error = result.standard_errors.get(key)
+        return f"{key} {value:.6g}" + ("" if error is None else f" ± {error:.2g}")
+
+    consts = ", ".join(constant(key, value) for key, value in result.constants.items())
+    n = len(result.flights)
+    lines = [f"{result.model.id} fitted on {n} flights ({drone}): {consts}"]
+    phases = ", ".join(f"{name} {mape:.1%}" for name, mape in result.phases.items())
+    lines.append(f"held-out MAPE ({min(folds, n)}-fold over flights): "
+                 f"{result.heldout_mape:.1%}" + (f" (per phase: {phases})" if phases else ""))
+    if result.baseline_mape is not None:
+        base, fit = result.baseline_mape, result.heldout_mape
+        if result.beat_baseline:
+            lines.append(f"baseline (the starting constants, unfitted): {base:.1%}; the fit "
+                         f"beat it by {100 * (base - fit):.1f} points ({1 - fit / base:.0%} lower)")
+        else:
+            lines.append(f"baseline (the starting constants, unfitted): {base:.1%}; the fit "
+                         f"did NOT beat it ({fit:.1%} held out): prefer the starting constants "
+                         "or check the logs")
+    if result.prior_spread is not None:
+        lines.append(f"predictive spread of the prior's J/m: {result.prior_spread:.2%}")
+    v = result.vertical
+    if v:
+        parts = [f"{name} {v[f'{name}_speed_ms']:.2f} m/s at {v[f'{name}_power_w']:.0f} W"
+                 for name in ("climb", "descent") if f"{name}_speed_ms" in v]
+        lines.append("measured " + ", ".join(parts) + " (written to the fitted profile)")
+    if result.negative_current_rows:
+        with_negative = sum(1 for f in result.flights if f["negative_current_rows"])
+        lines.append(f"negative current: {result.negative_current_rows:,} rows in "
+                     f"{with_negative} flights, integrated as signed")
+    if result.skipped:
+        lines.append(f"skipped {len(result.skipped)} flights:")
+        lines += [f"  {s['flight']}: {s['reason']}" for s in result.skipped]
+    return lines
 
 
 def register(app: typer.Typer) -> None:

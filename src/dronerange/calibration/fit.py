@@ -1,31 +1,39 @@
-"""Fit an energy model's constants to flight logs; held-out error by k-fold over flights.
+"""Fit an energy model's constants to flight logs: robust least squares in joules.
 
-Energy is ``integral V I dt`` (trapezoid). Each flight's airborne part is cut into
-segments (a climb, a descent, or <= 20 s of cruise); the fit minimises the relative
-error of the segment energies by least squares (``scipy.optimize``):
+Energy is ``integral V I dt`` (trapezoid, signed current). Each flight's airborne part
+is cut into segments (:mod:`~dronerange.calibration.design`). The residual of a
+segment is its **energy error in joules**, divided by one constant (the median segment
+energy of the fit, for conditioning), so a segment weighs what it costs: a 1 J ground
+sample counted airborne can no longer dominate, as it did when each segment's error was
+divided by its own energy. The loss is scipy's ``soft_l1`` with ``f_scale = F_SCALE``:
+errors beyond a tenth of a typical segment count linearly, not squared, so one bad
+flight cannot drag the constants.
 
-* ``liu``: the model's power at every sample (its airspeed from the anemometer, its
-  vertical speed, the drone's mass plus the flight's payload) integrated over each
-  segment; ``k1, c2, c4, c5`` are fitted (log-parametrised, so positive), ``k2`` and
-  ``c3`` stay at the drone's values: level flight sees ``k1 / k2`` and ``c2`` only as
-  their sum, and the climbs and descents separate ``k1`` but barely ``k2`` (the M100
-  refit's ``k2 = 100`` sits where ``sqrt(T) / k2`` no longer matters).
-* ``paper``: eq. 3 is linear in ``A_c D_c B_c`` and ``A_c D_c C_c`` once the drone's
-  mass and airspeed are fixed; fitted on cruise segments only (eq. 3 has no climb), by
-  bounded linear least squares, from each segment's ground distance, track and mean
-  wind over the ground.
+* ``liu``: ``k1, c2, c4, c5`` fitted (log-parametrised, so positive); ``k2`` and ``c3``
+  stay at the drone's values (level flight sees ``k1 / k2`` and ``c2`` only as their
+  sum; the M100 refit's ``k2 = 100`` sits where ``sqrt(T) / k2`` no longer matters).
+* ``paper``: eq. 3's two scales ``A_c D_c B_c`` and ``A_c D_c C_c`` (``ad = 1``) on
+  cruise segments, from each segment's ground distance, track and mean wind.
+
+**Uncertainty.** The covariance of the fitted constants is the sandwich estimate at the
+robust solution, clustered by flight: ``G/(G-1) (J'J)^-1 (sum_f g_f g_f') (J'J)^-1``
+over ``G`` flights with ``g_f = sum_{i in f} J_i r_i`` (``J`` and ``r`` the loss-weighted
+Jacobian and residuals), so samples of one flight, which share that flight's error, are not counted
+as independent evidence.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from scipy.optimize import least_squares, lsq_linear
+from scipy.optimize import least_squares
 
-from dronerange.calibration.logs import CRUISE, Flight
+from dronerange.calibration.design import Design
+from dronerange.calibration.logs import Flight
+from dronerange.calibration.phases import CRUISE
 from dronerange.errors import FlightLogError
 from dronerange.graph import FloatArray
 from dronerange.physics.base import EnergyModel
@@ -34,84 +42,67 @@ from dronerange.physics.liu import LiuModel, liu_power_w
 from dronerange.physics.paper import PaperModel
 
 LIU_FITTED = ("k1", "c2", "c4", "c5")
+PAPER_FITTED = ("b", "c")
+F_SCALE = 0.1
+LOG_BOUND = 5.0
 MIN_ALONG_MS = 0.5  # paper: segments whose airspeed budget the wind nearly cancels are skipped
 
 
-@dataclass
-class Calibration:
-    """A fitted model, its constants, and the held-out error per flight."""
+@dataclass(frozen=True)
+class Fit:
+    """A fitted model, the names of its free constants and their covariance."""
 
     model: EnergyModel
-    constants: dict[str, float]
-    heldout_mape: float
-    flights: list[dict[str, Any]] = field(default_factory=list)
-
-    def to_json(self) -> dict[str, Any]:
-        """The ``calibrate --json`` object."""
-        return {"model": self.model.id, "constants": self.constants,
-                "heldout_mape": self.heldout_mape, "flights": self.flights}
+    names: tuple[str, ...]
+    covariance: FloatArray
 
 
-@dataclass(frozen=True)
-class _Segments:
-    """Segment energies and, per flight, what a model needs to predict them."""
-
-    measured: FloatArray
-    flight_of: np.ndarray  # flight index of each segment
-
-
-def _liu_segments(flights: list[Flight]) -> tuple[list[np.ndarray], _Segments]:
-    """Per flight the segment id of every interval (-1 = not used); measured energies."""
-    ids, measured, owner = [], [], []
-    n = 0
-    for f_index, flight in enumerate(flights):
-        seg = np.full(len(flight.time) - 1, -1)
-        energy = flight.interval_energy(flight.power_w)
-        for _, idx in flight.segments():
-            seg[idx] = n
-            measured.append(energy[idx].sum())
-            owner.append(f_index)
-            n += 1
-        ids.append(seg)
-    return ids, _Segments(np.asarray(measured), np.asarray(owner))
+def _robust(residuals: Any, x0: FloatArray, bounds: tuple[Any, Any], flight_of: np.ndarray
+            ) -> tuple[FloatArray, FloatArray]:
+    """``soft_l1`` least squares; the solution and its flight-clustered covariance."""
+    fit = least_squares(residuals, x0, loss="soft_l1", f_scale=F_SCALE, bounds=bounds,
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    z = (fit.fun / F_SCALE) ** 2
+    r = fit.fun / np.sqrt(np.sqrt(1.0 + z))  # sqrt(rho'(z)) f, rho'(z) = (1 + z)^-1/2
+    jac = np.asarray(fit.jac)
+    bread = np.linalg.pinv(jac.T @ jac)
+    scores = np.zeros((int(flight_of.max()) + 1, len(x0)))
+    np.add.at(scores, flight_of, jac * r[:, None])
+    clusters = len(np.unique(flight_of))
+    meat = scores.T @ scores * (clusters / max(clusters - 1, 1))  # small-sample correction
+    return np.asarray(fit.x), bread @ meat @ bread
 
 
-def _liu_predict(coef: LiuCoefficients, drone: DroneProfile, flights: list[Flight],
-                 ids: list[np.ndarray], n_segments: int) -> FloatArray:
-    out = np.zeros(n_segments)
-    for flight, seg in zip(flights, ids, strict=True):
-        power = liu_power_w(coef, drone.mass_kg + flight.payload_kg, flight.airspeed,
-                            flight.v_z)
-        used = seg >= 0
-        out += np.bincount(seg[used], weights=flight.interval_energy(power)[used],
-                           minlength=n_segments)
-    return out
+def liu_segment_energy(coef: LiuCoefficients, design: Design) -> FloatArray:
+    """Liu's energy of every segment of ``design`` (J)."""
+    power = liu_power_w(coef, design.mass_kg, design.airspeed, design.v_z)
+    return np.asarray(design.weights @ power)
 
 
-def fit_liu(flights: list[Flight], drone: DroneProfile) -> LiuModel:
-    """Least-squares ``k1, c2, c4, c5`` on segment energies, from the drone's values."""
-    ids, segs = _liu_segments(flights)
-    if len(segs.measured) == 0:
-        raise FlightLogError("no airborne flight segments to fit (altitude never 1 m above "
-                             "the first sample?)")
+def fit_liu(design: Design, drone: DroneProfile) -> Fit:
+    """Robust least squares of ``k1, c2, c4, c5`` on segment energies, from the drone's."""
+    if design.n_segments == 0:
+        raise FlightLogError("no airborne flight segments to fit")
     prior = drone.liu
     start = np.array([getattr(prior, name) for name in LIU_FITTED])
+    scale = float(np.median(np.abs(design.measured_j))) or 1.0
 
     def coef_of(x: FloatArray) -> LiuCoefficients:
         return replace(prior, **dict(zip(LIU_FITTED, (start * np.exp(x)).tolist(),
                                          strict=True)))
 
     def residuals(x: FloatArray) -> FloatArray:
-        pred = _liu_predict(coef_of(x), drone, flights, ids, len(segs.measured))
-        return np.asarray((pred - segs.measured) / segs.measured)
+        return (liu_segment_energy(coef_of(x), design) - design.measured_j) / scale
 
-    fit = least_squares(residuals, np.zeros(len(start)), xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                        bounds=(-5.0, 5.0))
-    return LiuModel(drone=drone, coefficients=coef_of(fit.x))
+    x, cov_x = _robust(residuals, np.zeros(len(start)), (-LOG_BOUND, LOG_BOUND),
+                       design.flight_of)
+    values = start * np.exp(x)
+    return Fit(LiuModel(drone=drone, coefficients=coef_of(x)), LIU_FITTED,
+               cov_x * np.outer(values, values))
 
 
-def _paper_features(flights: list[Flight], drone: DroneProfile
-                    ) -> tuple[FloatArray, FloatArray, np.ndarray]:
+def paper_features(flights: list[Flight], drone: DroneProfile
+                   ) -> tuple[FloatArray, FloatArray, np.ndarray]:
     """Per usable cruise segment: ``[f_B, f_C]`` with energy ~ ``ADB f_B + ADC f_C``."""
     rows, measured, owner = [], [], []
     for f_index, flight in enumerate(flights):
@@ -136,62 +127,24 @@ def _paper_features(flights: list[Flight], drone: DroneProfile
             rows.append((per * va2, per))
             measured.append(energy[idx].sum())
             owner.append(f_index)
-    return np.asarray(rows).reshape(-1, 2), np.asarray(measured), np.asarray(owner)
+    return (np.asarray(rows, dtype=np.float64).reshape(-1, 2),
+            np.asarray(measured, dtype=np.float64), np.asarray(owner, dtype=np.int64))
 
 
-def fit_paper(flights: list[Flight], drone: DroneProfile) -> PaperModel:
-    """Bounded linear least squares (relative error) of eq. 3's two scales on cruise segments."""
-    features, measured, _ = _paper_features(flights, drone)
+def fit_paper(features: FloatArray, measured: FloatArray, owner: np.ndarray,
+              drone: DroneProfile) -> Fit:
+    """Robust least squares (joules, bounded >= 0) of eq. 3's two scales on cruise segments."""
     if len(measured) < 2:
         raise FlightLogError(f"only {len(measured)} usable cruise segments; the paper fit "
                              "needs at least 2")
-    fit = lsq_linear(features / measured[:, None], np.ones(len(measured)),
-                     bounds=(0.0, np.inf))
-    adb, adc = (float(v) for v in fit.x)
-    return PaperModel(ad=1.0, b=adb, c=adc, e=0.0, mass_kg=drone.mass_kg,
-                      airspeed=drone.cruise_airspeed)
+    scale = float(np.median(np.abs(measured))) or 1.0
+    x0, *_ = np.linalg.lstsq(features, measured, rcond=None)
+    x0 = np.maximum(x0, 1e-9)
 
+    def residuals(x: FloatArray) -> FloatArray:
+        return np.asarray((features @ x - measured) / scale)
 
-def flight_energies(model: EnergyModel, flights: list[Flight], drone: DroneProfile
-                    ) -> tuple[FloatArray, FloatArray]:
-    """Measured and predicted energy of each flight: airborne (liu) or cruise (paper)."""
-    measured, predicted = np.zeros(len(flights)), np.zeros(len(flights))
-    if isinstance(model, LiuModel):
-        ids, segs = _liu_segments(flights)
-        pred = _liu_predict(model.coef, drone, flights, ids, len(segs.measured))
-        np.add.at(measured, segs.flight_of, segs.measured)
-        np.add.at(predicted, segs.flight_of, pred)
-    else:
-        assert isinstance(model, PaperModel)
-        features, seg_measured, owner = _paper_features(flights, drone)
-        np.add.at(measured, owner, seg_measured)
-        np.add.at(predicted, owner, model.ad * features @ np.array([model.b, model.c]))
-    return measured, predicted
-
-
-FITS = {"liu": fit_liu, "paper": fit_paper}
-
-
-def calibrate(flights: list[Flight], *, model: str, drone: DroneProfile, folds: int = 5
-              ) -> Calibration:
-    """Fit ``model`` on all flights; ``heldout_mape`` from ``folds``-fold over flights."""
-    if model not in FITS:
-        raise FlightLogError(f"unknown model {model!r} to calibrate; known: liu, paper")
-    fit = FITS[model]
-    k = max(2, min(folds, len(flights)))
-    if len(flights) < 2:
-        raise FlightLogError("at least 2 flights are needed for a held-out error")
-    measured, predicted = np.zeros(len(flights)), np.zeros(len(flights))
-    fold = np.arange(len(flights)) % k
-    for f in range(k):
-        test = [flights[i] for i in np.flatnonzero(fold == f)]
-        train = [flights[i] for i in np.flatnonzero(fold != f)]
-        m, p = flight_energies(fit(train, drone), test, drone)
-        measured[fold == f], predicted[fold == f] = m, p
-    final = fit(flights, drone)
-    used = measured > 0
-    mape = float(np.mean(np.abs(predicted[used] - measured[used]) / measured[used]))
-    rows = [{"flight": fl.id, "measured_j": float(m), "predicted_j": float(p)}
-            for fl, m, p in zip(flights, measured, predicted, strict=True)]
-    constants = {key: float(v) for key, v in final.describe()["constants"].items()}
-    return Calibration(model=final, constants=constants, heldout_mape=mape, flights=rows)
+    x, cov = _robust(residuals, x0, (0.0, np.inf), owner)
+    model = PaperModel(ad=1.0, b=float(x[0]), c=float(x[1]), e=0.0, mass_kg=drone.mass_kg,
+                       airspeed=drone.cruise_airspeed)
+    return Fit(model, PAPER_FITTED, cov)

@@ -20,20 +20,28 @@ wind over the ground is the airspeed vector minus the ground velocity** (both as
 and ``s_a u - v_g = 0``. ``velocity_x/_y`` are east and north (ENU, as the DJI ROS
 SDK publishes them).
 
-**Phases.** Altitude above the first sample ``> 1 m`` is airborne; airborne samples
-climb when ``velocity_z > 0.5 m/s``, descend when ``< -0.5 m/s``, else cruise (a
-hover is a cruise at zero airspeed). Routes ``A1``-``A3`` (ground tests) are skipped:
-no airborne samples, and Liu's model has no idle term; ``H`` (hover) is used.
+**Phases** (:mod:`~dronerange.calibration.phases`): from current, vertical speed and
+altitude together, with median ground references before take-off and after landing.
+
+**The dataset's quirks.** Negative current rows (sensor noise around zero, and
+regeneration) are kept and integrated as signed; each flight counts its own.
+``altitude`` may list several levels (route R7 writes ``25-50-100``). ``payload`` is in
+grams; a value in (0, 5] looks like kilograms and is read as kilograms with a warning
+naming the flight. Every flight of ``parameters.csv`` is either read or **skipped with
+its reason**: ground tests (routes ``A1``-``A3``: Liu's model has no idle term) and
+flights that never leave the ground. A log that starts or ends in the air is read with a
+stated assumption and a warning naming it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from dronerange.calibration.phases import CLIMB, CRUISE, DESCENT, GROUND, detect_phases
 from dronerange.errors import FlightLogError
 from dronerange.graph import FloatArray
 
@@ -41,11 +49,10 @@ FLIGHT_COLUMNS = ("time", "wind_speed", "wind_angle", "battery_voltage", "batter
                   "position_x", "position_y", "position_z", "velocity_x", "velocity_y",
                   "velocity_z")
 PARAMETER_COLUMNS = ("flight", "speed", "payload", "altitude", "route")
-AIRBORNE_M = 1.0
-VERTICAL_MS = 0.5
 SEGMENT_S = 20.0
 GROUND_TEST_PREFIX = "A"
-GROUND, CLIMB, CRUISE, DESCENT = 0, 1, 2, 3
+KG_LOOKING_MAX = 5.0  # a payload "in grams" in (0, 5] is surely kilograms
+__all__ = ["CLIMB", "CRUISE", "DESCENT", "GROUND", "Flight", "FlightLogs", "read_logs"]
 
 
 @dataclass(frozen=True)
@@ -56,7 +63,7 @@ class Flight:
     route: str
     payload_kg: float
     speed: float
-    altitude: float
+    altitudes: tuple[float, ...]
     time: FloatArray
     power_w: FloatArray
     airspeed: FloatArray
@@ -64,6 +71,8 @@ class Flight:
     wind_from: FloatArray  # (n, 2): east, north "from" vector of the wind over the ground
     ground_v: FloatArray  # (n, 2): east, north ground velocity
     phase: np.ndarray
+    negative_current_rows: int = 0
+    notes: tuple[str, ...] = ()
 
     @property
     def dt(self) -> FloatArray:
@@ -75,13 +84,17 @@ class Flight:
         return 0.5 * (power[1:] + power[:-1]) * self.dt
 
     def airborne(self) -> np.ndarray:
-        """Intervals that start airborne."""
-        return self.phase[:-1] != GROUND
+        """Intervals airborne at both ends (the touch-down interval is the motors' spin-down)."""
+        return (self.phase[:-1] != GROUND) & (self.phase[1:] != GROUND)
 
     def segments(self) -> list[tuple[int, np.ndarray]]:
-        """``(phase, interval indices)`` runs of one phase, cruise cut into <= 20 s pieces."""
+        """``(phase, interval indices)`` runs of one phase, cruise cut into <= 20 s pieces.
+
+        An interval takes the phase of its first sample; those not airborne at both ends
+        belong to no segment.
+        """
         out: list[tuple[int, np.ndarray]] = []
-        phase = self.phase[:-1]
+        phase = np.where(self.airborne(), self.phase[:-1], GROUND)
         starts = np.flatnonzero(np.r_[True, phase[1:] != phase[:-1]])
         ends = np.r_[starts[1:], len(phase)]
         for a, b in zip(starts, ends, strict=True):
@@ -101,34 +114,39 @@ def _fail(path: Path, row: int | None, message: str) -> FlightLogError:
     return FlightLogError(f"{where}: {message}")
 
 
-def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
+def _read_csv(path: Path, columns: tuple[str, ...], *, only: bool = False) -> pd.DataFrame:
+    """The table, checked for ``columns``; ``only`` reads just those (a flight's samples)."""
     try:
-        frame = pd.read_csv(path)
+        header = pd.read_csv(path, nrows=0).columns
+        missing = [c for c in columns if c not in header]
+        frame = None if missing else pd.read_csv(path, usecols=list(columns) if only else None)
     except FileNotFoundError:
         raise _fail(path, None, "no such file") from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError,
+            ValueError) as exc:
         raise _fail(path, None, f"not a CSV table ({str(exc).splitlines()[0]})") from None
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
+    if frame is None:
         raise _fail(path, None, f"missing column {', '.join(missing)}")
     return frame
 
 
 def _numeric(path: Path, frame: pd.DataFrame, columns: tuple[str, ...]) -> pd.DataFrame:
     """The columns as floats; a non-number or NaN names its row (1 = first data row)."""
-    values = frame[list(columns)].apply(pd.to_numeric, errors="coerce")
+    values = frame[list(columns)]
+    if not all(pd.api.types.is_numeric_dtype(values[c]) for c in columns):
+        values = values.apply(pd.to_numeric, errors="coerce")
     bad = values.isna().to_numpy()
     if bad.any():
         row, col = np.argwhere(bad)[0]
         raw = frame[columns[col]].iloc[row]
         raise _fail(path, int(row) + 1, f"{columns[col]} is not a number ({raw!r})")
-    return values
+    return values.astype(np.float64)
 
 
 def read_flight(path: Path, *, flight: str, route: str, payload_kg: float, speed: float,
-                altitude: float) -> Flight:
+                altitudes: tuple[float, ...]) -> Flight:
     """One ``flights/<id>.csv``, checked: numbers everywhere, time increasing, volts > 0."""
-    values = _numeric(path, _read_csv(path, FLIGHT_COLUMNS), FLIGHT_COLUMNS)
+    values = _numeric(path, _read_csv(path, FLIGHT_COLUMNS, only=True), FLIGHT_COLUMNS)
     if len(values) < 2:
         raise _fail(path, None, "fewer than two samples")
     t = values["time"].to_numpy()
@@ -136,7 +154,7 @@ def read_flight(path: Path, *, flight: str, route: str, payload_kg: float, speed
     if back.size:
         r = int(back[0]) + 1
         raise _fail(path, r + 1, f"time goes backwards or repeats ({t[r]} s after {t[r - 1]} s)")
-    for column in ("battery_voltage", "battery_current", "wind_speed"):
+    for column in ("battery_voltage", "wind_speed"):
         negative = np.flatnonzero(values[column].to_numpy() < 0)
         if negative.size:
             r = int(negative[0])
@@ -148,25 +166,46 @@ def read_flight(path: Path, *, flight: str, route: str, payload_kg: float, speed
     ground_v = values[["velocity_x", "velocity_y"]].to_numpy()
     apparent_from = np.column_stack([airspeed * np.sin(angle), airspeed * np.cos(angle)])
     v_z = values["velocity_z"].to_numpy()
-    height = values["position_z"].to_numpy() - values["position_z"].iloc[0]
-    phase = np.where(height > AIRBORNE_M,
-                     np.where(v_z > VERTICAL_MS, CLIMB,
-                              np.where(v_z < -VERTICAL_MS, DESCENT, CRUISE)), GROUND)
+    power = volts * amps
+    phases = detect_phases(t, power, values["position_z"].to_numpy(), v_z)
     return Flight(id=flight, route=route, payload_kg=payload_kg, speed=speed,
-                  altitude=altitude, time=t, power_w=volts * amps, airspeed=airspeed,
+                  altitudes=altitudes, time=t, power_w=power, airspeed=airspeed,
                   v_z=v_z, wind_from=apparent_from - ground_v, ground_v=ground_v,
-                  phase=phase)
+                  phase=phases.phase, negative_current_rows=int(np.sum(amps < 0)),
+                  notes=phases.notes)
 
 
-def read_logs(directory: str | Path) -> list[Flight]:
-    """Every flight of ``parameters.csv`` except the ground tests, sorted by id."""
+@dataclass
+class FlightLogs:
+    """The flights read, the flights skipped (with their reasons) and the warnings."""
+
+    flights: list[Flight]
+    skipped: list[dict[str, str]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def parse_altitudes(text: str) -> tuple[float, ...]:
+    """``"50"`` or a multi-level ``"25-50-100"`` (route R7) as metres; ``()`` if not numbers.
+
+    >>> parse_altitudes("25-50-100"), parse_altitudes("50.0"), parse_altitudes("25-x")
+    ((25.0, 50.0, 100.0), (50.0,), ())
+    """
+    try:
+        levels = tuple(float(part) for part in text.strip().split("-"))
+    except ValueError:
+        return ()
+    return levels if all(np.isfinite(levels)) and min(levels) >= 0 else ()
+
+
+def read_logs(directory: str | Path) -> FlightLogs:
+    """Every flight of ``parameters.csv``, read (sorted by id) or skipped with its reason."""
     root = Path(directory)
     if not root.is_dir():
         raise FlightLogError(f"{root}: no such directory (expected parameters.csv and flights/)")
     params_path = root / "parameters.csv"
     params = _read_csv(params_path, PARAMETER_COLUMNS)
-    numbers = _numeric(params_path, params, ("speed", "payload", "altitude"))
-    flights: list[Flight] = []
+    numbers = _numeric(params_path, params, ("speed", "payload"))
+    out = FlightLogs(flights=[])
     seen: set[str] = set()
     for i, row in enumerate(params.itertuples(index=False)):
         flight, route = str(row.flight).strip(), str(row.route).strip()
@@ -177,14 +216,33 @@ def read_logs(directory: str | Path) -> list[Flight]:
         if not path.is_file():
             raise _fail(params_path, i + 1, f"unknown flight id {flight} (no {path})")
         if route.upper().startswith(GROUND_TEST_PREFIX):
+            out.skipped.append({"flight": flight, "reason": f"ground test (route {route}): "
+                                "no airborne samples, and Liu's model has no idle term"})
             continue
-        payload_g = float(numbers["payload"].iloc[i])
-        if payload_g < 0:
-            raise _fail(params_path, i + 1, f"negative payload ({payload_g} g)")
-        flights.append(read_flight(path, flight=flight, route=route,
-                                   payload_kg=payload_g / 1000.0,
-                                   speed=float(numbers["speed"].iloc[i]),
-                                   altitude=float(numbers["altitude"].iloc[i])))
-    if not flights:
-        raise _fail(params_path, None, "no flights to calibrate from (only ground tests?)")
-    return sorted(flights, key=lambda f: f.id)
+        altitudes = parse_altitudes(str(row.altitude))
+        if not altitudes:
+            raise _fail(params_path, i + 1, f"altitude is not a number or a list of levels "
+                        f"like 25-50-100 ({row.altitude!r})")
+        payload = float(numbers["payload"].iloc[i])
+        if payload < 0:
+            raise _fail(params_path, i + 1, f"negative payload ({payload} g)")
+        payload_kg = payload / 1000.0
+        if 0 < payload <= KG_LOOKING_MAX:
+            out.warnings.append(f"flight {flight}: payload {payload:g} looks like kilograms "
+                                f"where grams are expected; read as {payload:g} kg")
+            payload_kg = payload
+        read = read_flight(path, flight=flight, route=route, payload_kg=payload_kg,
+                           speed=float(numbers["speed"].iloc[i]), altitudes=altitudes)
+        out.warnings += [f"flight {flight}: {note}" for note in read.notes
+                         if not note.startswith("power never")]
+        if not read.airborne().any():
+            reason = next((n for n in read.notes if n.startswith("power never")),
+                          "never airborne (no sample at flying power above the ground)")
+            out.skipped.append({"flight": flight, "reason": reason})
+            continue
+        out.flights.append(read)
+    if not out.flights:
+        reasons = "; ".join(f"{s['flight']}: {s['reason']}" for s in out.skipped[:3])
+        raise _fail(params_path, None, f"no flights to calibrate from ({reasons})")
+    out.flights.sort(key=lambda f: f.id)
+    return out

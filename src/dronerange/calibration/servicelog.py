@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares, lsq_linear
 
-from dronerange.calibration.fit import LIU_FITTED, Calibration
+from dronerange.calibration.fit import LIU_FITTED
+from dronerange.calibration.heldout import Calibration
 from dronerange.configuration import Configuration
 from dronerange.errors import FlightLogError
 from dronerange.graph import FloatArray

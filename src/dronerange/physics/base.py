@@ -85,6 +85,11 @@ class EnergyModel(ABC):
         """Calm-air joules per metre at half the maximum payload: the belief prior's scale ``k``."""
 
     @property
+    def prior_sigma_scale(self) -> float:
+        """A factor on the belief prior's sigma (a calibrated fit's spread: physics/fitprior.py)."""
+        return 1.0
+
+    @property
     def payload_max_kg(self) -> float | None:
         """The drone's maximum payload, or ``None`` when the model has no drone."""
         return None

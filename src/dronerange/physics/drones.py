@@ -4,8 +4,9 @@ A profile is what an operator knows about the aircraft: empty mass, maximum
 payload, cruise airspeed, battery energy (Wh), the usable fraction of it and the
 reserve held back for landing, plus the cruise altitude and the climb and descent
 speeds of take-off and landing. ``budget_j = battery_wh * 3600 * usable_fraction *
-(1 - reserve)``. Built-ins: ``m100`` (DJI Matrice 100 as flown in the CMU dataset)
-and ``iris`` (3DR IRIS+ as flown by Liu et al. 2017); ``FILE.json`` loads a custom one.
+(1 - reserve)``. Built-ins: ``m100-tb47d`` and ``m100-tb48d`` (DJI Matrice 100 as flown in the CMU
+dataset, with either battery), ``m100`` (an alias of ``m100-tb48d``) and ``iris`` (3DR
+IRIS+ as flown by Liu et al. 2017); ``FILE.json`` loads a custom one.
 See docs/physics.md for every number's source.
 """
 
@@ -142,22 +143,32 @@ class DroneProfile:
 
 
 # DJI Matrice 100 as flown in the CMU dataset (Rodrigues et al. 2021): 3.71 kg with its
-# sensors; TB48D battery 129.96 Wh (DJI spec: 5700 mAh, 22.8 V); payloads flown 0-0.5 kg.
+# sensors; payloads flown 0-0.5 kg. Two batteries fit it (DJI's M100 specifications):
+# TB47D 4,500 mAh at 22.2 V = 99.9 Wh, and TB48D 5,700 mAh at 22.8 V = 129.96 Wh.
 # Cruise 12 m/s airspeed (the CMU flights' programmed ground speeds span 4-12 m/s; the
 # model needs an airspeed above the 10 m/s largest wind). 20% landing reserve. Cruise
-# altitude 50 m (CMU flew 25-100 m), 2.5 m/s up and 2.0 m/s down (the CMU study's speeds).
-M100 = DroneProfile(id="m100", mass_kg=3.71, max_payload_kg=1.0, cruise_airspeed=12.0,
-                    battery_wh=129.96, usable_fraction=1.0, reserve=0.2,
-                    cruise_altitude_m=50.0, climb_speed=2.5, descent_speed=2.0, liu=M100_LIU)
+# altitude 50 m (CMU flew 25-100 m). Vertical speeds from the CMU power and altitude
+# traces (issue 19): climbs run at 2.5-3.1 m/s, descents at 1.0-1.6 m/s; the defaults are
+# the middles, 2.8 up and 1.3 down (until 2.0 m/s down was assumed, 22% too cheap a leg).
+M100_TB48D = DroneProfile(id="m100-tb48d", mass_kg=3.71, max_payload_kg=1.0,
+                          cruise_airspeed=12.0, battery_wh=129.96, usable_fraction=1.0,
+                          reserve=0.2, cruise_altitude_m=50.0, climb_speed=2.8,
+                          descent_speed=1.3, liu=M100_LIU)
+M100_TB47D = replace(M100_TB48D, id="m100-tb47d", battery_wh=99.9)
+# ``m100`` is the TB48D under its old name: the battery the profile always assumed, so a
+# spec naming ``drone=m100`` keeps its budget.
+M100 = replace(M100_TB48D, id="m100")
 
 # 3DR IRIS+ (Liu et al.'s aircraft): 1.282 kg with battery, 0.4 kg payload, 5.1 Ah 3S
-# (11.1 V) pack = 56.61 Wh (3DR spec sheet); cruise 12 m/s, same reserve and vertical profile.
+# (11.1 V) pack = 56.61 Wh (3DR spec sheet); cruise 12 m/s, the same reserve; no traces of
+# its vertical speeds here, so it keeps the old 2.5 m/s up and 2.0 m/s down.
 IRIS = DroneProfile(id="iris", mass_kg=1.282, max_payload_kg=0.4, cruise_airspeed=12.0,
                     battery_wh=56.61, usable_fraction=1.0, reserve=0.2,
                     cruise_altitude_m=50.0, climb_speed=2.5, descent_speed=2.0,
                     liu=IRIS_PLUS_LIU)
 
-DRONES: dict[str, DroneProfile] = {"m100": M100, "iris": IRIS}
+DRONES: dict[str, DroneProfile] = {"m100": M100, "m100-tb47d": M100_TB47D,
+                                   "m100-tb48d": M100_TB48D, "iris": IRIS}
 
 
 def profile_from_dict(data: Any, *, source: str) -> DroneProfile:
@@ -186,7 +197,7 @@ def profile_from_dict(data: Any, *, source: str) -> DroneProfile:
 
 
 def resolve_drone(name: str | DroneProfile | None) -> DroneProfile | None:
-    """``m100``, ``iris``, a profile ``FILE.json``, a profile, or ``None``."""
+    """A built-in name (``DRONES``), a profile ``FILE.json``, a profile, or ``None``."""
     if name is None or isinstance(name, DroneProfile):
         return name
     if name in DRONES:

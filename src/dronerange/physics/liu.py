@@ -14,7 +14,8 @@ balances weight and drag: ``tan alpha = c4 Va^2 / (W - c5 (Va cos alpha)^2)`` (a
 fixed point, a few scalar iterations). The drone holds its cruise **airspeed** and
 crabs to stay on the edge, so the ground speed along an edge is
 ``g = w_along + sqrt(Va^2 - w_cross^2)`` with the felt (sheltered) wind, and the edge
-costs ``P (L / g)``: head- and tail-wind and payload enter physically. Take-off and
+costs ``P (L / g)``: head- and tail-wind and payload enter physically. Where the wind
+leaves no positive ground speed the edge costs ``inf`` (:func:`edge_seconds`). Take-off and
 landing climb and descend the profile's cruise altitude at its vertical speeds
 (``Va = 0``, ``T = W``), once per leg: loaded at the base and the destination, empty
 at the destination and the base.
@@ -35,6 +36,7 @@ from dronerange.physics.base import EnergyModel, wind_components
 from dronerange.physics.drones import M100, DroneProfile, LiuCoefficients
 
 G = 9.81  # m/s^2, as in the CMU refit
+UNFLYABLE_GROUND_FRACTION = 1e-9  # ground speed below this share of the airspeed: no progress
 _ALPHA_ITERATIONS = 60
 
 
@@ -62,6 +64,26 @@ def liu_power_w(coef: LiuCoefficients, mass_kg: FloatArray | float,
     return np.asarray(induced + profile + coef.c4 * va2 * np.sqrt(va2))
 
 
+def edge_seconds(length_m: FloatArray, airspeed: float, along: FloatArray,
+                 cross2: FloatArray) -> FloatArray:
+    """Seconds to fly each edge holding ``airspeed`` (m/s); ``inf`` where it cannot be flown.
+
+    ``along`` is the felt wind along the heading (+ = tailwind) and ``cross2`` its
+    square across (both overwritten). The ground speed is ``along + sqrt(Va^2 -
+    cross2)``; where the cross wind reaches the airspeed, or the ground speed is not
+    positive (up to rounding: ``UNFLYABLE_GROUND_FRACTION`` of the airspeed), the drone
+    makes no progress and the edge costs ``inf`` -- never a negative or NaN time.
+    """
+    np.subtract(airspeed * airspeed, cross2, out=cross2)
+    stalled = ~(cross2 > 0.0)  # NaN-safe: a cross wind >= the airspeed
+    np.sqrt(cross2, out=cross2, where=~stalled)
+    cross2 += along
+    stalled |= ~(cross2 > UNFLYABLE_GROUND_FRACTION * airspeed)
+    seconds = np.divide(length_m, cross2, out=cross2, where=~stalled)
+    seconds[stalled] = np.inf
+    return seconds
+
+
 @dataclass(frozen=True)
 class LiuModel(EnergyModel):
     """Liu's power model flown at ``drone``'s cruise airspeed.
@@ -70,7 +92,7 @@ class LiuModel(EnergyModel):
     """
 
     id = "liu"
-    version = "1"
+    version = "2"  # 2: m100 descends at 1.3 m/s (was 2.0); unflyable edges cost inf
 
     drone: DroneProfile = M100
     coefficients: LiuCoefficients | None = None
@@ -122,11 +144,7 @@ class LiuModel(EnergyModel):
                          ) -> FloatArray:
         """Flight time of every edge (s): length over the ground speed the wind leaves."""
         along, cross2 = wind_components(graph, shelter, config)
-        va = self.drone.cruise_airspeed
-        np.subtract(va * va, cross2, out=cross2)
-        np.sqrt(cross2, out=cross2)
-        cross2 += along
-        return np.divide(graph.length_m, cross2, out=cross2)
+        return edge_seconds(graph.length_m, self.drone.cruise_airspeed, along, cross2)
 
     def edge_energies(self, graph: Graph, shelter: FloatArray, config: Configuration
                       ) -> tuple[FloatArray, FloatArray]:

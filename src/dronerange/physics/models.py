@@ -1,14 +1,18 @@
 """The energy-model registry, calibrated model files, and ``--physics`` resolution.
 
-``physics=`` (map key) and ``--physics`` take a registered id (``paper``, ``liu``)
-or a model file written by ``dronerange calibrate --out``. Each registered entry
+``physics=`` (map key) and ``--physics`` take a registered id (``paper``, ``liu``),
+a model file written by ``dronerange calibrate --out``, or such a file with
+``+prior`` after it: its model, with the belief prior widened by the fit's spread
+(:mod:`~dronerange.physics.fitprior`). Each registered entry
 point is a factory ``f(drone=None) -> EnergyModel``.
 
 Model file (JSON)::
 
     {"format": "dronerange-energy-model", "format_version": 1, "model": "liu",
      "constants": {"k1": ..., "k2": ..., "c2": ..., "c4": ..., "c5": ...},
-     "drone": {...profile fields...}, "prior_k_j_per_m": ..., "made_by": "..."}
+     "drone": {...profile fields...}, "prior_k_j_per_m": ..., "made_by": "...",
+     "covariance": {"names": [...], "matrix": [[...]]}, "standard_errors": {...},
+     "prior_spread": ..., "heldout_mape": ..., "baseline_mape": ..., "vertical": {...}}
 
 The file's constants are the ground truth; the belief prior's scale ``k`` is the
 model's own calm-air joules per metre (recorded as ``prior_k_j_per_m``).
@@ -28,6 +32,8 @@ from dronerange.physics.drones import (
     profile_from_dict,
     resolve_drone,
 )
+from dronerange.physics.fitprior import SUFFIX as FIT_PRIOR_SUFFIX
+from dronerange.physics.fitprior import fit_prior_from_file
 from dronerange.physics.liu import LiuModel
 from dronerange.physics.paper import DEFAULT, PaperModel
 from dronerange.registry import Registry
@@ -88,15 +94,19 @@ def model_from_file_dict(data: Any, *, source: str,
     raise EnergyModelError(f"{source}: unknown model {kind!r}; known: liu, paper")
 
 
-def load_model_file(path: str | Path, *, drone: DroneProfile | None = None) -> EnergyModel:
-    """Read a calibrated model file."""
+def read_model_file(path: str | Path) -> Any:
+    """A model file's JSON."""
     try:
-        data = json.loads(Path(path).read_text())
+        return json.loads(Path(path).read_text())
     except OSError as exc:
         raise EnergyModelError(f"cannot read energy model {path}: {exc.strerror}") from None
     except json.JSONDecodeError as exc:
         raise EnergyModelError(f"{path}: not JSON ({exc.msg}, line {exc.lineno})") from None
-    return model_from_file_dict(data, source=str(path), drone=drone)
+
+
+def load_model_file(path: str | Path, *, drone: DroneProfile | None = None) -> EnergyModel:
+    """Read a calibrated model file."""
+    return model_from_file_dict(read_model_file(path), source=str(path), drone=drone)
 
 
 def resolve_energy_model(physics: str | EnergyModel | None = None,
@@ -109,6 +119,11 @@ def resolve_energy_model(physics: str | EnergyModel | None = None,
         return DEFAULT
     if physics in energy_models:
         return energy_models.make(physics, drone=profile)
+    if physics.lower().endswith(".json" + FIT_PRIOR_SUFFIX):
+        path = physics[:-len(FIT_PRIOR_SUFFIX)]
+        data = read_model_file(path)
+        model = model_from_file_dict(data, source=path, drone=profile)
+        return fit_prior_from_file(data, model, source=path)
     if Path(physics).suffix.lower() == ".json":
         return load_model_file(physics, drone=profile)
     raise EnergyModelError(f"unknown energy model {physics!r}; known: "

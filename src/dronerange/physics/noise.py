@@ -58,9 +58,14 @@ def flight_factor(rng: np.random.Generator, noise: float) -> float:
 
 
 def prior_scale(world: Any) -> dict[str, float]:
-    """The ``make_belief`` keyword of a world whose model is not the paper's: its prior ``k``.
+    """The ``make_belief`` keywords a world's model sets: its prior ``k`` and sigma factor.
 
-    Empty under the default, so beliefs see exactly today's call.
+    ``prior_k_j_per_m`` when the model is not the paper's, ``sigma_scale`` when it
+    carries a calibrated fit's spread (``physics=FIT.json+prior``); empty under the
+    default, so beliefs see exactly today's call.
     """
     k_j_per_m = world.physics.prior_k_j_per_m
-    return {} if k_j_per_m == k.PRIOR_K_J_PER_M else {"prior_k_j_per_m": k_j_per_m}
+    out = {} if k_j_per_m == k.PRIOR_K_J_PER_M else {"prior_k_j_per_m": k_j_per_m}
+    if world.physics.prior_sigma_scale != 1.0:
+        out["sigma_scale"] = world.physics.prior_sigma_scale
+    return out

@@ -55,6 +55,11 @@ class StructureCost(EnergyModel):
         return self.inner.prior_k_j_per_m
 
     @property
+    def prior_sigma_scale(self) -> float:
+        """The wrapped model's prior sigma factor."""
+        return self.inner.prior_sigma_scale
+
+    @property
     def payload_max_kg(self) -> float | None:
         """The wrapped model's payload limit."""
         return self.inner.payload_max_kg
