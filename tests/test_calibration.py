@@ -481,3 +481,41 @@ def test_paper_constants_from_a_base_flown_with_paper_truth(tmp_path: Path) -> N
                                                                          rel=1e-6)
     assert result.heldout_mape < 1e-6
     assert math.isfinite(result.heldout_mape)
+
+
+def test_a_fit_file_carries_its_spread_into_the_prior(quirky_logs: Path, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str],
+                                                      monkeypatch: pytest.MonkeyPatch
+                                                      ) -> None:
+    from dronerange.belief import make_belief
+    from dronerange.errors import EnergyModelError
+    from dronerange.physics.fitprior import FitPrior
+    from dronerange.physics.models import resolve_energy_model
+    from dronerange.physics.noise import prior_scale
+
+    out = tmp_path / "fit.json"
+    code, _, err = cli(capsys, monkeypatch, "calibrate", "--logs", str(quirky_logs),
+                       "--out", str(out))
+    assert code == 0, err
+    data = json.loads(out.read_text())
+    plain = load_world(f"grid:n=5,spacing=400,seed=1,physics={out},drone=m100")
+    wide = load_world(f"grid:n=5,spacing=400,seed=1,physics={out}+prior,drone=m100")
+    assert isinstance(wide.physics, FitPrior)
+    spread = data["prior_spread"]
+    assert wide.physics.spread == pytest.approx(spread)
+    assert wide.physics.prior_sigma_scale == pytest.approx(math.sqrt(1 + 12 * spread**2))
+    # The truth is the file's model either way; only the prior's sigma widens.
+    config = Configuration(0.3, 4.0, 70.0)
+    np.testing.assert_array_equal(wide.true_energy(config), plain.true_energy(config))
+    assert "sigma_scale" not in prior_scale(plain)
+    a = make_belief("paper", plain.graph, np.random.default_rng(0), **prior_scale(plain))
+    b = make_belief("paper", wide.graph, np.random.default_rng(0), **prior_scale(wide))
+    np.testing.assert_allclose(b.prior_sigma, a.prior_sigma * wide.physics.prior_sigma_scale)
+    # sigma' = sqrt(sigma^2 + (spread k L)^2) by hand on one edge.
+    k_l = plain.physics.prior_k_j_per_m * plain.graph.length_m[0]
+    assert b.prior_sigma[0] == pytest.approx(math.hypot(k_l / math.sqrt(12), spread * k_l))
+    # A model file without a covariance has no spread to carry: a clear error.
+    bare = tmp_path / "bare.json"
+    bare.write_text(json.dumps(model_to_file_dict(LiuModel())))
+    with pytest.raises(EnergyModelError, match="has no covariance"):
+        resolve_energy_model(f"{bare}+prior")
