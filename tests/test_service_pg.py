@@ -31,6 +31,11 @@ def pg_state(url: str, base: str | None = None, node: int | None = None,
                                         base_node=node, **options))
 
 
+def timeless(answer: dict[str, Any]) -> dict[str, Any]:
+    """An answer without its wall-clock deadline (the one key that depends on the time)."""
+    return {k: v for k, v in answer.items() if k != "deadline"}
+
+
 def sql(url: str, query: str) -> list[tuple[Any, ...]]:
     with psycopg.connect(url, autocommit=True) as conn:
         cur = conn.execute(query)
@@ -45,13 +50,13 @@ def test_the_same_requests_give_the_same_answers_and_belief_as_sqlite(
     try:
         answers_lite = drive(lite, np.random.default_rng(4), 30)
         answers_pg = drive(pg, np.random.default_rng(4), 30)
-        assert answers_pg == answers_lite
+        assert [timeless(a) for a in answers_pg] == [timeless(a) for a in answers_lite]
         assert [a["id"] for a in answers_pg] == list(range(1, 31))
         assert sum(a["accepted"] for a in answers_pg) >= 5
         assert pg.digest() == lite.digest()
         assert pg.stats() == lite.stats()
-        assert pg.recent(5) == lite.recent(5)
-        assert pg.delivery(3) == lite.delivery(3)
+        assert [timeless(a) for a in pg.recent(5)] == [timeless(a) for a in lite.recent(5)]
+        assert timeless(pg.delivery(3)) == timeless(lite.delivery(3))
     finally:
         lite.close()
         pg.close()

@@ -98,7 +98,7 @@ def test_a_decision_uses_every_report_committed_before_it(three: list[ServiceSta
         for writer in (a, c):
             drive(writer, rng, 4)
         before = b.applied_seq
-        head = b.store.head()
+        head = b.store.last_seq()
         dest = int(rng.choice(b.graph.destinations))
         answer = b.request_delivery(dest, Configuration(0.5, 3.0, 90.0))
         assert b.applied_seq == head > before or head == before == 0, round_
@@ -121,7 +121,7 @@ def test_the_same_reports_give_equal_digests_whoever_took_them(
         t.start()
     for t in threads:
         t.join()
-    head = three[0].store.head()
+    head = three[0].store.last_seq()
     until(lambda: all(s.applied_seq == head for s in three), "every base applied the log")
     digests = {s.digest()["digest"] for s in three}
     assert len(digests) == 1
@@ -171,7 +171,7 @@ def test_fly_works_against_any_base(three: list[ServiceState], pg_url: str) -> N
     for base, first, destination in rows:
         assert destination != nodes[base]
         assert first is None or int(first) == nodes[base]  # trips leave from their base
-    head = three[0].store.head()
+    head = three[0].store.last_seq()
     until(lambda: all(s.applied_seq == head for s in three), "bases caught up")
     assert len({s.digest()["digest"] for s in three}) == 1
 
@@ -251,4 +251,4 @@ def test_digest_names_the_reports_applied(three: list[ServiceState]) -> None:
     a = three[0]
     drive(a, np.random.default_rng(9), 6)
     doc = a.digest()
-    assert doc["seq"] == a.store.head() and doc["digest"] == belief_digest(a.belief)
+    assert doc["seq"] == a.store.last_seq() and doc["digest"] == belief_digest(a.belief)

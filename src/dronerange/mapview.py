@@ -72,19 +72,6 @@ def _length_label(metres: float) -> str:
     return f"{metres / 1000:g} km" if metres >= 1000 else f"{metres:g} m"
 
 
-def _pairs(graph: Any) -> np.ndarray:
-    """One ``(u, v)`` row per road segment (a two-way pair appears once)."""
-    pairs = np.column_stack([np.minimum(graph.tail, graph.head),
-                             np.maximum(graph.tail, graph.head)])
-    return np.unique(pairs, axis=0)
-
-
-def _segments(graph: Any, pairs: np.ndarray) -> np.ndarray:
-    """Line segments ``[[x0, y0], [x1, y1]]`` of ``pairs``."""
-    return np.stack([np.column_stack([graph.x[pairs[:, 0]], graph.y[pairs[:, 0]]]),
-                     np.column_stack([graph.x[pairs[:, 1]], graph.y[pairs[:, 1]]])], axis=1)
-
-
 def plot_map(world: Any, config: Configuration, path: str | Path, *,
              belief: Any | None = None, phi: float = k.PHI, title: str | None = None
              ) -> MapPicture:
@@ -100,17 +87,20 @@ def plot_map(world: Any, config: Configuration, path: str | Path, *,
     from matplotlib.collections import LineCollection
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
+    from dronerange.geo import edge_lines, street_edges
+
     g = world.graph
     truth, learned, frontier = node_sets(world, config, belief=belief, phi=phi)
 
     fig, ax = plt.subplots(figsize=(9.0, 9.6), constrained_layout=True)
     inside = truth.copy()
     inside[g.base] = True
-    pairs = _pairs(g)
-    covered = inside[pairs[:, 0]] & inside[pairs[:, 1]]
+    streets = street_edges(g)  # one a road segment, drawn as the street runs
+    lines = edge_lines(g)
+    covered = inside[g.tail[streets]] & inside[g.head[streets]]
     for mask, colour, width in ((~covered, COLOURS["edge"], 0.9),
                                 (covered, COLOURS["reachable_edge"], 1.3)):
-        ax.add_collection(LineCollection(list(_segments(g, pairs[mask])), colors=colour,
+        ax.add_collection(LineCollection([lines[e] for e in streets[mask]], colors=colour,
                                          linewidths=width, zorder=1))
     size = float(np.clip(6000.0 / max(g.n_nodes, 1), 9.0, 60.0))
     dest = np.ones(g.n_nodes, dtype=bool)
@@ -287,6 +277,7 @@ def map_command(
     data_dir: opt.DataDirOption = None,
     budget_j: opt.BudgetOption = None,
     geojson: opt.GeoJsonOption = None,
+    gpkg: opt.GpkgOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the counts as JSON.")
                        ] = False,
     bases: fleet_opt.BasesOption = None,
@@ -312,6 +303,10 @@ def map_command(
         from dronerange.cli_paths import check_output
 
         geojson = check_output(geojson, "--geojson", suffixes=opt.GEOJSON_SUFFIXES)
+    if gpkg is not None:
+        from dronerange.cli_paths import check_output
+
+        gpkg = check_output(gpkg, "--gpkg", suffixes=opt.GPKG_SUFFIXES)
     opt.apply_data_dir(data_dir)
     config = Configuration(payload_kg, wind_speed, wind_dir_deg)
     several = fleet_opt.fleet_settings(bases=bases, bases_at=bases_at)  # checks both
@@ -340,11 +335,11 @@ def map_command(
                                 at=several.bases_at, title=map_spec)
     else:
         picture = summarise(world, config, belief=belief, phi=phi)
-    if geojson is not None:
-        from dronerange.geo import reachability_geojson, write_geojson
+    if geojson is not None or gpkg is not None:
+        from dronerange.geo import write_exports
 
-        write_geojson(reachability_geojson(world, config, belief=belief, phi=phi,
-                                           label=map_spec), geojson)
+        write_exports(world, config, geojson=geojson, gpkg=gpkg, belief=belief, phi=phi,
+                      label=map_spec)
     if as_json:
         typer.echo(json.dumps(picture.as_dict()))
         return
@@ -360,7 +355,7 @@ def map_command(
     if plot is not None and several is not None:
         typer.echo(f"bases {served['bases']}: destinations served {served['served']}, by none "
                    f"{served['unserved']}")
-    for path in (plot, geojson):
+    for path in (plot, geojson, gpkg):
         if path is not None:
             typer.echo(f"wrote {path}")
 

@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares, lsq_linear
 
-from dronerange.calibration.fit import LIU_FITTED, Calibration
+from dronerange.calibration.fit import LIU_FITTED
+from dronerange.calibration.heldout import Calibration
 from dronerange.configuration import Configuration
 from dronerange.errors import FlightLogError
 from dronerange.graph import FloatArray
@@ -41,7 +42,8 @@ def read_db(path: Path) -> tuple[str, list[tuple[int, Configuration, np.ndarray,
     if not path.is_file():
         raise FlightLogError(f"{path}: no such database")
     try:
-        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        # A URI with the path percent-encoded: '#', '?' and '%' in a name stay the name's.
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
         try:
             meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
             rows = conn.execute(_QUERY).fetchall()

@@ -134,7 +134,7 @@ def bases_doc(state: ServiceState) -> dict[str, Any]:
                          timespec="milliseconds"),
                      "last_seen_s": age, "alive": me or age <= ALIVE_S,
                      "applied_seq": state.applied_seq if me else b.applied_seq})
-    return {"base": state.base_name, "log_seq": state.store.head(), "bases": rows}
+    return {"base": state.base_name, "log_seq": state.store.last_seq(), "bases": rows}
 
 
 @router.get("/bases")

@@ -26,22 +26,25 @@ from typing import Any
 from dronerange.registry import Registry
 from dronerange.service.settings import PG_SCHEMES
 from dronerange.service.store.base import (
+    ABORTED,
     DEFAULT_BASE,
     STORE_FORMAT,
+    Action,
     BaseRow,
     Counts,
     DeliveryRow,
     DuplicateReportError,
+    LoggedReport,
     LogStore,
     Measurement,
-    Report,
     TelemetryRow,
 )
 from dronerange.service.store.sqlite import Store, parse_db_url, storage_error
 
-__all__ = ["BACKENDS", "DEFAULT_BASE", "STORE_FORMAT", "BaseRow", "Counts", "DeliveryRow",
-           "DuplicateReportError", "LogStore", "LogUrl", "Measurement", "Report", "Store",
-           "TelemetryRow", "log_url", "open_store", "parse_db_url", "storage_error"]
+__all__ = ["ABORTED", "BACKENDS", "DEFAULT_BASE", "STORE_FORMAT", "Action", "BaseRow",
+           "Counts", "DeliveryRow", "DuplicateReportError", "LogStore", "LogUrl",
+           "LoggedReport", "Measurement", "Store", "TelemetryRow", "log_url", "open_store",
+           "parse_db_url", "storage_error"]
 
 
 

@@ -5,24 +5,27 @@ A backend is the durable log of one base (SQLite, one process) or of a city's ba
 settings recorded once and checked on every start (``ensure_meta``), delivery ids that
 no two writers share (``allocate_delivery_id``), deliveries and reports committed before
 they are acknowledged, each report with a sequence number ``seq`` in commit order,
-reads by id, the reports after a given ``seq`` in that order (``reports_after``) and the
-bases that serve the log (``bases``).
+reads by id, the reports after a given ``seq`` in that order (``reports_after``), the
+operators' quarantine actions, and the bases that serve the log (``bases``). A write
+whose content depends on the belief (a report's verdict, a quarantine action) is made
+while the caller ``hold``s the log's head: no other process commits meanwhile.
 """
 
 from __future__ import annotations
 
 import itertools
 from collections.abc import Iterable, Iterator
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
+from dronerange.configuration import Configuration
 from dronerange.errors import ConflictError
 
 STORE_FORMAT = "dronerange-service/1"
+ABORTED = "aborted"  # the body digest of an aborted flight's (empty) report
 DEFAULT_BASE = "default"
-
-Config = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,28 @@ class Measurement:
     energy_j: float
 
 
+class LoggedReport(NamedTuple):
+    """One committed report as the log replays it: its seq, delivery, drone and legs.
+
+    An aborted flight's report has no measurements (both legs empty).
+    """
+
+    seq: int
+    delivery_id: int
+    drone_id: int | None
+    config: Configuration
+    outbound: list[Measurement]
+    back: list[Measurement]
+
+
+class Action(NamedTuple):
+    """An operator's decision on a drone's held reports, taken after report ``after_seq``."""
+
+    after_seq: int
+    drone_id: int | None
+    action: str
+
+
 @dataclass(frozen=True)
 class Counts:
     """How many deliveries the log holds, how many were accepted and reported."""
@@ -74,19 +99,7 @@ class Counts:
     delivered: int
     measurements: int
     last_delivery_id: int
-
-
-@dataclass(frozen=True)
-class Report:
-    """One committed report as a base applies it: ``seq``, the flight and what it measured."""
-
-    seq: int
-    delivery_id: int
-    config: Config
-    outbound: list[Measurement]
-    back: list[Measurement]
-    success: bool
-    delivered: bool
+    aborted: int = 0
 
 
 @dataclass(frozen=True)
@@ -110,27 +123,30 @@ class DuplicateReportError(ConflictError):
 
 
 REPORT_QUERY = (
-    "SELECT t.seq, t.delivery_id, d.payload_kg, d.wind_speed, d.wind_direction_deg,"
-    " t.success, t.delivered, m.leg, m.idx, m.edge, m.energy_j"
+    "SELECT t.seq, t.delivery_id, {drone}, d.payload_kg, d.wind_speed, d.wind_direction_deg,"
+    " m.leg, m.idx, m.edge, m.energy_j"
     " FROM telemetry t JOIN deliveries d ON d.id = t.delivery_id"
     " LEFT JOIN measurements m ON m.delivery_id = t.delivery_id WHERE t.seq > {param}"
     " ORDER BY t.seq, m.leg = 'return', m.idx")
-"""The reports after a ``seq``, one row per measurement; :func:`reports_of` groups them."""
+"""Every report after a ``seq`` (aborted ones too), a row per measurement; see
+:func:`reports_of`. ``{drone}`` is the backend's expression for the answer's
+``drone_id``, ``{param}`` its parameter marker."""
 
 
-def reports_of(rows: Iterable[Any]) -> Iterator[Report]:
-    """:class:`Report` objects from the rows of :data:`REPORT_QUERY`, in their order."""
+def reports_of(rows: Iterable[Any]) -> Iterator[LoggedReport]:
+    """:class:`LoggedReport` objects from the rows of :data:`REPORT_QUERY`, in order."""
     for _, group in itertools.groupby(rows, key=lambda r: int(r[0])):
         legs: dict[str, list[Measurement]] = {"outbound": [], "return": []}
         head: tuple[Any, ...] = ()
         for r in group:
             head = tuple(r)
-            if r[7] is not None:
-                legs[str(r[7])].append(Measurement(str(r[7]), int(r[8]), int(r[9]),
-                                                   float(r[10])))
-        yield Report(int(head[0]), int(head[1]),
-                     (float(head[2]), float(head[3]), float(head[4])),
-                     legs["outbound"], legs["return"], bool(head[5]), bool(head[6]))
+            if r[6] is not None:
+                legs[str(r[6])].append(Measurement(str(r[6]), int(r[7]), int(r[8]),
+                                                   float(r[9])))
+        yield LoggedReport(int(head[0]), int(head[1]),
+                           None if head[2] is None else int(head[2]),
+                           Configuration(float(head[3]), float(head[4]), float(head[5])),
+                           legs["outbound"], legs["return"])
 
 
 class LogStore(Protocol):
@@ -183,12 +199,44 @@ class LogStore(Protocol):
         """The whole log's :class:`Counts`."""
         ...
 
-    def replay(self) -> Iterator[tuple[int, Config, list[Measurement], list[Measurement]]]:
-        """Every report in commit order: ``(delivery_id, config, outbound, return)``."""
+    def replay(self) -> Iterator[LoggedReport]:
+        """Every report with measurements, in commit order (aborted flights left out)."""
         ...
 
-    def reports_after(self, seq: int) -> Iterator[Report]:
-        """The committed reports with a sequence number above ``seq``, in order."""
+    def reports_after(self, seq: int) -> Iterator[LoggedReport]:
+        """The committed reports (aborted ones too) with ``seq`` above ``seq``, in order."""
+        ...
+
+    def actions(self) -> list[Action]:
+        """Every operator action on held reports, in the order taken."""
+        ...
+
+    def actions_after(self, count: int) -> list[Action]:
+        """The actions after the first ``count``, in the order taken."""
+        ...
+
+    def insert_action(self, action: Action, created_at: str) -> None:
+        """Commit one operator action (inside :meth:`hold` for a shared log)."""
+        ...
+
+    def hold(self) -> AbstractContextManager[int]:
+        """Keep every other writer from committing a report or an action; yield the head.
+
+        Within it, the reports up to the head are all committed, and this process's
+        next report gets ``seq = head + 1``.
+        """
+        ...
+
+    def log_version(self) -> tuple[int, int]:
+        """The last report's seq and the number of operator actions."""
+        ...
+
+    def read_log(self) -> tuple[tuple[int, int], list[LoggedReport], list[Action]]:
+        """:meth:`log_version`, the reports with measurements and the actions, one snapshot."""
+        ...
+
+    def last_seq(self) -> int:
+        """The seq of the last committed report (0 before the first)."""
         ...
 
     def register_base(self, name: str, node: int) -> None:
@@ -197,10 +245,6 @@ class LogStore(Protocol):
 
     def heartbeat(self, applied_seq: int) -> None:
         """Record that the base is alive and has applied every report to ``applied_seq``."""
-        ...
-
-    def head(self) -> int:
-        """The sequence number of the last committed report (0 for none)."""
         ...
 
     def bases(self) -> list[BaseRow]:

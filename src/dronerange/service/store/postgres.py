@@ -7,10 +7,13 @@ what makes one log of their writes:
 * **Acknowledged means committed on the server.** Each write is one transaction
   with ``synchronous_commit = on``, committed before the answer is sent; a server
   with ``fsync`` off is refused.
-* **Commit order.** A report's transaction increments the one row of ``log_head``
-  (``UPDATE ... RETURNING seq``); the row stays locked until the commit, so ``seq``
+* **Commit order.** A report's transaction locks the one row of ``log_head`` and
+  sets it to the report's ``seq``; the row stays locked until the commit, so ``seq``
   counts reports 1, 2, 3, ... with no gaps, in commit order. The same transaction
-  sends ``NOTIFY dronerange_log`` (delivered at commit) for the other bases.
+  sends ``NOTIFY dronerange_log`` (delivered at commit) for the other bases. A
+  report's verdict (learned or held, docs/service.md "Quarantine") and an operator's
+  quarantine action depend on the belief, so they are decided while the base holds
+  that row (:meth:`PostgresStore.hold`), after applying every report before it.
 * **Unique ids.** Delivery ids come from the sequence ``delivery_ids`` (never reused;
   a failed commit leaves a gap), and ``telemetry.delivery_id`` is unique, so a
   report sent to two bases at once is recorded once (the second is told the first's
@@ -30,19 +33,21 @@ import os
 import re
 import threading
 from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from dronerange.errors import ServiceError, StorageError
 from dronerange.service.store.base import (
+    ABORTED,
     REPORT_QUERY,
     STORE_FORMAT,
+    Action,
     BaseRow,
-    Config,
     Counts,
     DeliveryRow,
     DuplicateReportError,
+    LoggedReport,
     Measurement,
-    Report,
     TelemetryRow,
     reports_of,
 )
@@ -52,7 +57,7 @@ LOCK_CLASS = 0x44524F  # advisory lock class id ("DRO"): migrations (0) and base
 INSTALL_HINT = "pip install 'dronerange[postgres]' (psycopg 3)"
 
 MIGRATIONS: tuple[tuple[int, str, str], ...] = (
-    (1, "the log: meta, deliveries, telemetry, measurements", """
+    (1, "the log: meta, deliveries, telemetry, measurements, quarantine actions", """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE SEQUENCE delivery_ids;
 CREATE TABLE deliveries (
@@ -86,6 +91,13 @@ CREATE TABLE measurements (
     edge INTEGER NOT NULL,
     energy_j DOUBLE PRECISION NOT NULL,
     PRIMARY KEY (delivery_id, leg, idx)
+);
+CREATE TABLE quarantine_actions (
+    id BIGSERIAL PRIMARY KEY,
+    after_seq BIGINT NOT NULL,
+    drone_id BIGINT,
+    action TEXT NOT NULL CHECK (action IN ('release', 'discard')),
+    created_at TEXT NOT NULL
 );
 CREATE TABLE log_head (one BOOLEAN PRIMARY KEY DEFAULT TRUE CHECK (one),
                        seq BIGINT NOT NULL);
@@ -146,6 +158,7 @@ class PostgresStore:
         self._local = threading.local()
         self._claim: Any = None
         self._closed = False
+        self._held: int | None = None  # the head while hold() is on
         self._writer = self.connect("writer")
         try:
             self._check_durability()
@@ -363,7 +376,7 @@ class PostgresStore:
         """
         try:
             conn = self._conn(True)
-            with conn.transaction():
+            with conn.transaction():  # a savepoint inside hold(), else its own transaction
                 seq = int(conn.execute("UPDATE log_head SET seq = seq + 1 RETURNING seq"
                                        ).fetchone()[0])
                 conn.execute(
@@ -384,6 +397,39 @@ class PostgresStore:
         except self.psycopg.Error as exc:
             raise self._failure(exc) from exc
         return seq
+
+    @contextmanager
+    def hold(self) -> Iterator[int]:
+        """Hold ``log_head``'s row lock in one transaction; yield the head.
+
+        No other process commits a report or an action until it ends, and every
+        report up to the head is committed.
+        """
+        conn = self._conn(True)
+        try:
+            with conn.transaction():
+                self._held = int(conn.execute("SELECT seq FROM log_head FOR UPDATE"
+                                              ).fetchone()[0])
+                try:
+                    yield self._held
+                finally:
+                    self._held = None
+        except self.psycopg.Error as exc:
+            raise self._failure(exc) from exc
+
+    def insert_action(self, action: Action, created_at: str) -> None:
+        """Commit one operator action; it must be taken inside :meth:`hold` at its head."""
+        if self._held is None or action.after_seq != self._held:
+            raise ServiceError("a quarantine action is recorded inside hold(), after the head")
+        try:
+            conn = self._conn(True)
+            with conn.transaction():
+                conn.execute("INSERT INTO quarantine_actions (after_seq, drone_id, action,"
+                             " created_at) VALUES (%s, %s, %s, %s)",
+                             (action.after_seq, action.drone_id, action.action, created_at))
+                conn.execute("SELECT pg_notify(%s, %s)", (CHANNEL, f"action {action.after_seq}"))
+        except self.psycopg.Error as exc:
+            raise self._failure(exc) from exc
 
     # --- reads -------------------------------------------------------------------------
 
@@ -429,22 +475,64 @@ class PostgresStore:
         ((deliveries, accepted, last),) = self._read(
             False, "SELECT COUNT(*), COALESCE(SUM(accepted::int), 0), COALESCE(MAX(id), 0)"
             " FROM deliveries")
-        ((reported, successes, delivered),) = self._read(
-            False, "SELECT COUNT(*), COALESCE(SUM(success::int), 0),"
-            " COALESCE(SUM(delivered::int), 0) FROM telemetry")
+        ((reported, successes, delivered, aborted),) = self._read(
+            False, "SELECT COUNT(*) FILTER (WHERE body_sha256 != %s),"
+            " COALESCE(SUM(success::int), 0), COALESCE(SUM(delivered::int), 0),"
+            " COUNT(*) FILTER (WHERE body_sha256 = %s) FROM telemetry", (ABORTED, ABORTED))
         ((measurements,),) = self._read(False, "SELECT COUNT(*) FROM measurements")
         return Counts(int(deliveries), int(accepted), int(reported), int(successes),
-                      int(delivered), int(measurements), int(last))
+                      int(delivered), int(measurements), int(last), int(aborted))
 
-    def head(self) -> int:
-        """The last committed report's ``seq``."""
+    def last_seq(self) -> int:
+        """The last committed report's ``seq`` (0 before the first)."""
         return int(self._read(False, "SELECT seq FROM log_head")[0][0])
 
-    def reports_after(self, seq: int) -> Iterator[Report]:
-        """The committed reports with ``seq`` above ``seq``, in commit order."""
-        return reports_of(self._read(True, REPORT_QUERY.format(param="%s"), (seq,)))
+    def _reports(self, conn: Any, seq: int) -> list[LoggedReport]:
+        query = REPORT_QUERY.format(drone="(d.answer::json->>'drone_id')::bigint", param="%s")
+        return list(reports_of(conn.execute(query, (seq,)).fetchall()))
 
-    def replay(self) -> Iterator[tuple[int, Config, list[Measurement], list[Measurement]]]:
-        """Every report in commit order: ``(delivery_id, config, outbound, return)``."""
-        for r in self.reports_after(0):
-            yield r.delivery_id, r.config, r.outbound, r.back
+    def reports_after(self, seq: int) -> Iterator[LoggedReport]:
+        """The committed reports (aborted ones too) after ``seq``, in commit order."""
+        try:
+            return iter(self._reports(self._conn(True), seq))
+        except self.psycopg.OperationalError as exc:
+            raise self._failure(exc) from exc
+
+    def replay(self) -> Iterator[LoggedReport]:
+        """Every report with measurements, in commit order (aborted flights left out)."""
+        return (r for r in self.reports_after(0) if r.outbound or r.back)
+
+    def _actions(self, conn: Any, count: int = 0) -> list[Action]:
+        rows = conn.execute("SELECT after_seq, drone_id, action FROM quarantine_actions"
+                            " ORDER BY id OFFSET %s", (count,)).fetchall()
+        return [Action(int(a), None if d is None else int(d), str(act)) for a, d, act in rows]
+
+    def actions(self) -> list[Action]:
+        """Every operator action on held reports, in the order taken."""
+        return self.actions_after(0)
+
+    def actions_after(self, count: int) -> list[Action]:
+        """The actions after the first ``count``, in the order taken."""
+        try:
+            return self._actions(self._conn(True), count)
+        except self.psycopg.OperationalError as exc:
+            raise self._failure(exc) from exc
+
+    def log_version(self) -> tuple[int, int]:
+        """The last report's seq and the number of operator actions."""
+        ((seq, actions),) = self._read(False, "SELECT (SELECT seq FROM log_head),"
+                                       " (SELECT COUNT(*) FROM quarantine_actions)")
+        return int(seq), int(actions)
+
+    def read_log(self) -> tuple[tuple[int, int], list[LoggedReport], list[Action]]:
+        """:meth:`log_version`, the reports with measurements and the actions, one snapshot."""
+        conn = self._reader()
+        try:
+            with conn.transaction():
+                conn.execute("SET TRANSACTION ISOLATION LEVEL REPEATABLE READ READ ONLY")
+                reports = [r for r in self._reports(conn, 0) if r.outbound or r.back]
+                actions = self._actions(conn)
+                seq = int(conn.execute("SELECT seq FROM log_head").fetchone()[0])
+        except self.psycopg.OperationalError as exc:
+            raise self._failure(exc) from exc
+        return (seq, len(actions)), reports, actions
