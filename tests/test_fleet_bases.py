@@ -202,3 +202,48 @@ def test_map_plot_shows_every_base_and_who_serves_each_node(
         main()
     assert exc.value.code == 2 and "listed twice" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
+
+
+class Tied(Frontier):
+    """Every base answers with the same P: all accept (their own trip) or all reject."""
+
+    def __init__(self, accept: bool) -> None:
+        super().__init__(beta=0.0)
+        self.accept = accept
+        self.bases_asked: list[int] = []
+
+    def decide(self, request: Request, ctx: PlanningContext, rng: np.random.Generator
+               ) -> Decision:
+        self.bases_asked.append(ctx.graph.base)
+        if not self.accept:
+            return Decision.reject("tied", predicted_energy_j=1.0, decision_probability=0.25,
+                                   success_probability=0.25)
+        d = super().decide(request, ctx, rng)
+        assert d.trip is not None, "the budget accepts every trip"
+        return Decision.accept(d.trip, predicted_energy_j=d.predicted_energy_j,
+                               decision_probability=0.75, success_probability=0.75)
+
+
+@pytest.mark.parametrize("accept", [True, False])
+def test_bases_tied_on_p_send_the_decision_to_the_nearer_base(accept: bool) -> None:
+    """Issue 22: the tie-break is the straight-line distance to the destination, for
+    rejections as for acceptances; equal distances go to the lower node id."""
+    import dataclasses
+
+    world = dataclasses.replace(WORLD, budget_j=1e12)  # every trip passes: all bases accept
+    strategy = Tied(accept)
+    bases = (0, 35)  # opposite corners: the nearer base is sometimes the higher id
+    fleet = FleetSettings(drones=200, bases_at=bases)
+    rows = simulate_fleet(world, SimulationSettings(requests=60, seed=4), fleet,
+                          strategy=strategy).rows
+    assert len(strategy.bases_asked) == 2 * len(rows)  # both bases decided every request
+    g = world.graph
+    chosen = []
+    for _, row in rows.iterrows():
+        dest = int(row["destination"])
+        dist = {b: math.hypot(g.x[b] - g.x[dest], g.y[b] - g.y[dest]) for b in bases}
+        near = min(bases, key=lambda b: (dist[b], b))
+        assert row["base"] == near, (dest, dist)
+        assert bool(row["accepted"]) is accept
+        chosen.append(near)
+    assert set(chosen) == set(bases)  # each base was the nearer one for some destination
