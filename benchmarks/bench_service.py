@@ -14,11 +14,25 @@ Prints requests/s and p50/p99 latency per endpoint.
 With ``--repeats N`` each map runs N times on fresh logs and the table shows the
 median of each figure over the runs; the machine's load average is printed before
 and after, since the two cores are shared.
+
+``--bases 1 2 4`` compares the log backends instead (docs/service.md, "Several
+bases"): one base on SQLite (the floor), then 1, 2 and 4 bases, one process each,
+on one PostgreSQL database (a fresh one per row, on a private server started like
+the tests' in a temporary folder). The clients are spread over the bases; each delivery
+is a request plus, when accepted, its report. It prints deliveries/s, the p99 of a
+delivery's round trips, and the lag from a report's commit to every base's belief:
+a thread polls every base's ``GET /belief`` (which names the last ``seq`` applied)
+and records when each base first shows each ``seq``; the lag of a report is the last
+base's time minus the first's (the committing base applies before it answers), to
+the resolution of one polling round.
+
+    .venv/bin/python benchmarks/bench_service.py --bases 1 2 4 --maps random:n=200
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import socket
 import subprocess
@@ -56,20 +70,25 @@ def largest_city() -> str | None:
     return None if best is None else best[1]
 
 
-def start_server(spec: str, folder: Path) -> tuple[subprocess.Popen[bytes], str]:
+def start_server(spec: str, folder: Path, db: str | None = None,
+                 base: tuple[str, int] | None = None) -> tuple[subprocess.Popen[bytes], str]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = int(s.getsockname()[1])
-    log = open(folder / "server.log", "wb")  # noqa: SIM115 - lives as long as the server
+    name = "server" if base is None else base[0]
+    log = open(folder / f"{name}.log", "wb")  # noqa: SIM115 - lives as long as the server
+    extra = [] if base is None else ["--base", base[0], "--base-node", str(base[1])]
     proc = subprocess.Popen(
         [sys.executable, "-m", "dronerange.cli", "serve", "--map", spec, "--db",
-         f"sqlite:///{folder / 'log.sqlite3'}", "--port", str(port), "--token", TOKEN],
-        stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+         db or f"sqlite:///{folder / 'log.sqlite3'}", "--port", str(port), "--token", TOKEN,
+         *extra],
+        stdout=log, stderr=subprocess.STDOUT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1", "DRONERANGE_STATE_DIR": str(folder)})
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 120
     while True:
         if proc.poll() is not None:
-            raise SystemExit(f"server exited: {(folder / 'server.log').read_text()}")
+            raise SystemExit(f"server exited: {(folder / f'{name}.log').read_text()}")
         try:
             if httpx.get(f"{url}/health", timeout=1).status_code == 200:
                 return proc, url
@@ -176,6 +195,145 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
     return rows
 
 
+def _private_postgres() -> Any:
+    """A throwaway PostgreSQL server like the tests' (tests/_postgres.py)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from _postgres import INSTALL_HINT, PostgresServer, find_bin
+
+    bindir = find_bin()
+    if bindir is None:
+        raise SystemExit(INSTALL_HINT)
+    server = PostgresServer(bindir)
+    server.start()
+    return server
+
+
+def _base_nodes(spec: str, count: int) -> list[tuple[str, int]]:
+    """``count`` bases spread over the map (the fleet's k-means placement)."""
+    from dronerange.sim.bases import place_bases
+
+    world = load_world(spec)
+    nodes = place_bases(world, count=count) if count > 1 else (world.graph.base,)
+    return [(f"b{i}", int(n)) for i, n in enumerate(nodes)]
+
+
+def run_bases(spec: str, db: str | None, bases: int, clients: int, requests: int,
+              max_seconds: float) -> dict[str, Any]:
+    """``bases`` processes on one log (``db``; None: SQLite), ``clients`` spread over them."""
+    with tempfile.TemporaryDirectory() as tmp:
+        placed = _base_nodes(spec, bases) if db is not None else [("b0", -1)]
+        procs = []
+        try:
+            for name, node in placed:
+                procs.append(start_server(spec, Path(tmp), db,
+                                          None if db is None else (name, node)))
+            urls = [url for _, url in procs]
+            worlds = [load_world(spec) for _ in urls]
+            from dronerange.sim.bases import base_world
+
+            worlds = [w if db is None else base_world(w, node)
+                      for w, (_, node) in zip(worlds, placed, strict=True)]
+            cycle: list[float] = []
+            seen: dict[int, list[float]] = {}  # seq -> first time each base showed it
+            lock = threading.Lock()
+            issued = [0]
+            stop = threading.Event()
+            t0 = time.perf_counter()
+            deadline = t0 + max_seconds
+
+            def client(i: int) -> None:
+                url, world = urls[i % len(urls)], worlds[i % len(urls)]
+                rng = np.random.default_rng(i)
+                with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"},
+                                  timeout=60) as http:
+                    while time.perf_counter() < deadline:
+                        with lock:
+                            if issued[0] >= requests:
+                                return
+                            issued[0] += 1
+                        (config,) = random_configurations(rng, 1)
+                        body = {"destination": int(rng.choice(world.graph.destinations)),
+                                "payload_kg": config.payload_kg,
+                                "wind_speed": config.wind_speed,
+                                "wind_direction_deg": config.wind_direction_deg}
+                        a = time.perf_counter()
+                        answer = http.post("/deliveries", json=body).json()
+                        if answer.get("accepted"):
+                            http.post(f"/deliveries/{answer['id']}/telemetry",
+                                      json=telemetry_for(world, answer)).raise_for_status()
+                        with lock:
+                            cycle.append(time.perf_counter() - a)
+
+            def watcher() -> None:
+                with httpx.Client(timeout=60) as http:
+                    while not stop.is_set():
+                        for b, url in enumerate(urls):
+                            seq = int(http.get(f"{url}/belief").json()["seq"])
+                            now = time.perf_counter()
+                            with lock:
+                                for s in range(max(seen) + 1 if seen else 1, seq + 1):
+                                    seen[s] = [math.inf] * len(urls)
+                                for s, times in seen.items():
+                                    if s <= seq and times[b] == math.inf:
+                                        times[b] = now
+
+            threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
+            watch = threading.Thread(target=watcher)
+            watch.start()
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            elapsed = time.perf_counter() - t0
+            time.sleep(1.0)  # let the watcher see every base catch up
+            stop.set()
+            watch.join()
+        finally:
+            for proc, _ in procs:
+                proc.terminate()
+                proc.wait(timeout=30)
+    lags = [max(t) - min(t) for t in seen.values() if all(math.isfinite(v) for v in t)]
+    ms = np.array(cycle) * 1e3
+    return {"backend": "sqlite" if db is None else "postgresql", "bases": len(urls),
+            "deliveries": len(cycle), "per_s": len(cycle) / elapsed,
+            "p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99)),
+            "lag_p50_ms": float(np.percentile(lags, 50)) * 1e3 if lags else float("nan"),
+            "lag_p99_ms": float(np.percentile(lags, 99)) * 1e3 if lags else float("nan"),
+            "lag_max_ms": float(max(lags)) * 1e3 if lags else float("nan"),
+            "reports": len(lags)}
+
+
+def bases_table(maps: list[str], counts: list[int], clients: int, requests: int,
+                max_seconds: float) -> None:
+    """The backends compared: SQLite (one base) against PostgreSQL with 1, 2, 4 bases."""
+    server = _private_postgres()
+    print(f"{clients} clients spread over the bases, {requests} deliveries a row (request + "
+          f"report when accepted); {os.cpu_count()} cores; load average {_load()}")
+    header = (f"{'map':16} {'backend':10} {'bases':>5} {'deliv.':>6} {'deliv/s':>8} "
+              f"{'ratio':>6} {'p50 ms':>8} {'p99 ms':>8} {'lag p50':>8} {'lag p99':>8} "
+              f"{'lag max':>8}")
+    print(header)
+    print("-" * len(header))
+    try:
+        for spec in maps:
+            plan: list[tuple[str | None, int]] = [(None, 1)]
+            plan += [(server.database(), count) for count in counts]
+            floor = None
+            for db, count in plan:
+                r = run_bases(spec, db, count, clients, requests, max_seconds)
+                floor = floor or r["per_s"]
+                lag = ("" if db is None else
+                       f"{r['lag_p50_ms']:8.1f} {r['lag_p99_ms']:8.1f} {r['lag_max_ms']:8.1f}")
+                print(f"{spec:16} {r['backend']:10} {r['bases']:5d} {r['deliveries']:6d} "
+                      f"{r['per_s']:8.1f} {r['per_s'] / floor:6.2f} {r['p50_ms']:8.1f} "
+                      f"{r['p99_ms']:8.1f} {lag}", flush=True)
+    finally:
+        server.stop()
+    print("ratio = deliveries/s over the SQLite row's; lag = ms from a report's commit to its "
+          "last base's belief (1 base: 0)")
+    print(f"load average after: {_load()}")
+
+
 def _load() -> str:
     return " ".join(f"{v:.2f}" for v in os.getloadavg())
 
@@ -198,8 +356,14 @@ def main() -> None:
     parser.add_argument("--max-seconds", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=1,
                         help="runs per map on fresh logs; the table shows medians")
+    parser.add_argument("--bases", type=int, nargs="*", default=None,
+                        help="compare the log backends with these numbers of bases")
     args = parser.parse_args()
     maps = args.maps
+    if args.bases is not None:
+        bases_table(maps or ["random:n=200"], args.bases or [1, 2, 4], args.clients,
+                    args.requests, args.max_seconds)
+        return
     if maps is None:
         maps = ["random:n=200"]
         city = largest_city()

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import psycopg
 import pytest
 
 from _helpers import as_report, drive
@@ -22,6 +21,7 @@ from dronerange.service.client import telemetry_for
 from dronerange.service.state import ServiceSettings, ServiceState
 from dronerange.service.store.postgres import MIGRATIONS, SCHEMA_VERSION
 
+psycopg = pytest.importorskip("psycopg", reason="pip install 'dronerange[postgres]' (psycopg 3)")
 SPEC = "random:n=40,seed=3"
 
 
@@ -249,3 +249,39 @@ def test_a_report_sent_to_two_bases_at_once_is_recorded_once(pg_url: str) -> Non
     finally:
         a.close()
         b.close()
+
+
+def test_an_sqlite_log_lists_its_one_base(tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from dronerange.service.app import create_app
+
+    state = ServiceState(ServiceSettings(map_spec=SPEC, db_path=tmp_path / "log.sqlite3"))
+    with TestClient(create_app(state, token="t")) as client:
+        doc = client.get("/bases").json()
+        assert doc["base"] == "default" and doc["log_seq"] == 0
+        assert [(b["name"], b["node"], b["this"], b["alive"]) for b in doc["bases"]] == [
+            ("default", state.graph.base, True, True)]
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (("--db", "postgresql://postgres@127.0.0.1:{port}/nowhere"),
+     "error: cannot connect to the log postgresql://postgres@127.0.0.1:{port}/nowhere"),
+    (("--base", "north"), "error: --base and --base-node need a shared log"),
+    (("--db", "postgresql://postgres@127.0.0.1:{port}/x", "--base", "no spaces"),
+     "error: --base must be 1-40 letters"),
+])
+def test_serve_refuses_a_bad_shared_log_in_one_line(
+        extra: tuple[str, ...], message: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    from _helpers import cli
+    from _postgres import free_port
+
+    port = free_port()  # nothing listens there
+    monkeypatch.chdir(tmp_path)
+    code, _, err = cli(capsys, monkeypatch, "serve", "--map", SPEC, "--port",
+                       str(free_port()), "--token", "t",
+                       *[e.format(port=port) for e in extra])
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(message.format(port=port)), err

@@ -17,7 +17,6 @@ from typing import Any
 
 import httpx
 import numpy as np
-import psycopg
 import pytest
 from fastapi.testclient import TestClient
 
@@ -30,6 +29,7 @@ from dronerange.service.client import fly, telemetry_for
 from dronerange.service.state import ServiceSettings, ServiceState, belief_digest
 from test_service_pg import pg_state
 
+psycopg = pytest.importorskip("psycopg", reason="pip install 'dronerange[postgres]' (psycopg 3)")
 TOKEN = "bases-token"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 

@@ -30,7 +30,6 @@ from typing import Any
 
 import httpx
 import numpy as np
-import psycopg
 import pytest
 
 from _postgres import free_port
@@ -40,6 +39,7 @@ from dronerange.maps import load_world
 from dronerange.service.client import telemetry_for
 from dronerange.service.state import belief_digest, prior_rng
 
+psycopg = pytest.importorskip("psycopg", reason="pip install 'dronerange[postgres]' (psycopg 3)")
 SPEC = "random:n=40,seed=3"
 SEED = 7
 TOKEN = "kill-token"
