@@ -21,10 +21,10 @@ on one PostgreSQL database (a fresh one per row, on a private server started lik
 the tests' in a temporary folder). The clients are spread over the bases; each delivery
 is a request plus, when accepted, its report. It prints deliveries/s, the p99 of a
 delivery's round trips, and the lag from a report's commit to every base's belief:
-a thread polls every base's ``GET /belief`` (which names the last ``seq`` applied)
-and records when each base first shows each ``seq``; the lag of a report is the last
-base's time minus the first's (the committing base applies before it answers), to
-the resolution of one polling round.
+a thread per base polls its ``GET /bases`` (its own row's ``applied_seq``, live) and
+records when the base first shows each ``seq``; the lag of a report is the last base's
+time minus the first's (the committing base applies before it answers), to the
+resolution of one poll.
 
     .venv/bin/python benchmarks/bench_service.py --bases 1 2 4 --maps random:n=200
 """
@@ -264,22 +264,22 @@ def run_bases(spec: str, db: str | None, bases: int, clients: int, requests: int
                         with lock:
                             cycle.append(time.perf_counter() - a)
 
-            def watcher() -> None:
+            def watcher(b: int) -> None:  # one per base: when it shows each seq
+                last = 0
                 with httpx.Client(timeout=60) as http:
                     while not stop.is_set():
-                        for b, url in enumerate(urls):
-                            seq = int(http.get(f"{url}/belief").json()["seq"])
-                            now = time.perf_counter()
-                            with lock:
-                                for s in range(max(seen) + 1 if seen else 1, seq + 1):
-                                    seen[s] = [math.inf] * len(urls)
-                                for s, times in seen.items():
-                                    if s <= seq and times[b] == math.inf:
-                                        times[b] = now
+                        doc = http.get(f"{urls[b]}/bases").json()
+                        seq = next(r["applied_seq"] for r in doc["bases"] if r["this"])
+                        now = time.perf_counter()
+                        with lock:
+                            for s in range(last + 1, seq + 1):
+                                seen.setdefault(s, [math.inf] * len(urls))[b] = now
+                        last = max(last, seq)
 
             threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
-            watch = threading.Thread(target=watcher)
-            watch.start()
+            watch = [threading.Thread(target=watcher, args=(b,)) for b in range(len(urls))]
+            for w in watch:
+                w.start()
             for t in threads:
                 t.start()
             for t in threads:
@@ -287,7 +287,8 @@ def run_bases(spec: str, db: str | None, bases: int, clients: int, requests: int
             elapsed = time.perf_counter() - t0
             time.sleep(1.0)  # let the watcher see every base catch up
             stop.set()
-            watch.join()
+            for w in watch:
+                w.join()
         finally:
             for proc, _ in procs:
                 proc.terminate()

@@ -80,7 +80,6 @@ from dronerange.service.store import (
     log_url,
     open_store,
 )
-from dronerange.sim.bases import base_world
 from dronerange.strategies import PlanningContext, Request, StrategyParams, make_strategy
 
 __all__ = [  # the settings, locking and coverage names stay importable from here
@@ -102,6 +101,15 @@ def prior_rng(seed: int) -> np.random.Generator:
 def delivery_rng(seed: int, delivery_id: int) -> np.random.Generator:
     """Every random choice of one delivery's decision."""
     return np.random.default_rng(np.random.SeedSequence([seed, delivery_id]))
+
+
+def rooted(world: World, node: int) -> World:
+    """``world`` seen from a base at ``node`` (the world itself at the map's own base)."""
+    if node == world.graph.base:
+        return world
+    from dronerange.sim.bases import base_world  # the fleet engine's imports only when needed
+
+    return base_world(world, node)
 
 
 def _prior_kwargs(world: World) -> dict[str, float]:
@@ -194,7 +202,7 @@ class ServiceState:
         if not 0 <= node < self.map_world.graph.n_nodes:
             raise ParameterError(f"--base-node {node} is not a node of {self.map_world.spec} "
                                  f"(node ids are 0..{self.map_world.graph.n_nodes - 1})")
-        self.world = base_world(self.map_world, node)  # this base's trips start at node
+        self.world = rooted(self.map_world, node)  # this base's trips start at node
         self.graph = self.world.graph
         self.base_name = s.base or DEFAULT_BASE
         self.budget_j = float(s.budget_j) if s.budget_j is not None else self.world.budget_j
@@ -630,7 +638,7 @@ class ServiceState:
         with self.belief_lock:
             reader = self._readers.get(node)
             if reader is None:
-                reader = CoverageReader(base_world(self.map_world, node), self.belief,
+                reader = CoverageReader(rooted(self.map_world, node), self.belief,
                                         self.belief_lock, self.budget_j)
                 self._readers[node] = reader
         return reader
