@@ -1,10 +1,15 @@
 # Two entry points on a fresh machine: `make run` and `make test`.
 # Both install the pinned, hashed requirements.lock into .venv (created if missing) and
 # reinstall whenever the lock or pyproject.toml changes. `make lock` refreshes the lock.
+# Where cargo is on the PATH they also build the native engine (native/, Rust) from
+# native/Cargo.lock with the locked maturin; without cargo dronerange runs on the Python engine.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+NATIVE := $(VENV)/.native
+NATIVE_SRC := native/Cargo.toml native/Cargo.lock native/pyproject.toml $(wildcard native/src/*.rs)
+CARGO := $(shell command -v cargo 2>/dev/null)
 LOCK := requirements.lock
 LOCK_PYTHON ?= 3.11
 
@@ -18,19 +23,38 @@ $(STAMP): $(LOCK) pyproject.toml
 		--no-build-isolation -e .
 	touch $(STAMP)
 
+# The optional native engine, a separate package (dronerange-native) that dronerange imports
+# when it is installed. Built in release mode from the lock (--locked); ~2.5 min cold.
+$(NATIVE): $(STAMP) $(NATIVE_SRC)
+ifdef CARGO
+	PATH="$(abspath $(BIN)):$$PATH" MATURIN_PEP517_ARGS="--locked" $(BIN)/python -m pip install \
+		--quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall \
+		./native
+	touch $(NATIVE)
+else
+	@echo "cargo not found: the native engine is not built; dronerange uses the Python engine"
+endif
+
 ## Frontier on the built-in default map: progress bar, summary table, plot in out/.
-run: $(STAMP)
+run: $(STAMP) $(NATIVE)
 	mkdir -p out
 	$(BIN)/dronerange simulate --map random:seed=1 --strategy frontier --requests 2000 \
 		--plot out/frontier.png --out out/frontier.csv
 
-## Ruff, mypy, then the whole pytest suite (doctests, the API fuzz test, browser tests).
-test: $(STAMP)
+## Ruff, mypy, the native crate's tests and clippy (with cargo), then the whole pytest suite
+## (doctests, the API fuzz test, browser tests).
+test: $(STAMP) $(NATIVE)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
+ifdef CARGO
+	cd native && cargo test --locked --quiet
+	cd native && cargo clippy --locked --all-targets -- -D warnings
+	cd native && PYO3_PYTHON="$(abspath $(BIN)/python)" cargo clippy --locked --features python \
+		-- -D warnings
+endif
 	$(BIN)/pytest -q
 
-bench: $(STAMP)
+bench: $(STAMP) $(NATIVE)
 	$(BIN)/python benchmarks/bench_requests.py
 
 ## Re-resolve every dependency (pyproject ranges, all extras, requirements.in, constraints.txt)
@@ -42,4 +66,4 @@ lock: $(STAMP)
 	$(MAKE) $(STAMP)
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache native/target

@@ -50,8 +50,9 @@ MapOption = Annotated[str, typer.Option("--map", help="Map spec, e.g. random:n=2
 def _show_version(value: bool) -> None:
     if value:
         from dronerange import __version__
+        from dronerange.engines import describe
 
-        typer.echo(f"dronerange {__version__}")
+        typer.echo(f"dronerange {__version__} ({describe()})")
         raise typer.Exit()
 
 
@@ -106,6 +107,7 @@ def simulate(
     live_telemetry: fleet_opt.LiveTelemetryOption = False,
     bases: fleet_opt.BasesOption = None,
     bases_at: fleet_opt.BasesAtOption = None,
+    engine: opt.EngineOption = None,
 ) -> None:
     """Run one seeded simulation and print its summary (a fleet with --drones etc.).
 
@@ -143,7 +145,7 @@ def simulate(
 
     chosen = make_strategy(strategy)
     opt.apply_data_dir(data_dir)
-    world = load_world(spec_with_budget(map_spec, budget_j))
+    world = load_world(spec_with_budget(map_spec, budget_j), engine=opt.apply_engine(engine))
     with progress_bar(requests, f"{strategy} on {map_spec}", unit="requests") as advance:
         result = run_simulation(world, settings, fleet, strategy=chosen, progress=advance)
     if out is not None:

@@ -75,6 +75,9 @@ STRATEGY_HELP = "Strategy. " + _registry_help("strategy")
 BELIEF_HELP = "Belief (energy model). " + _registry_help("belief")
 StrategyOption = Annotated[str, typer.Option("--strategy", help=STRATEGY_HELP)]
 BeliefOption = Annotated[str, typer.Option("--belief", help=BELIEF_HELP)]
+ENGINE_HELP = ("Request engine: native (compiled) or python (the reference); both give the "
+               "same rows. Default: native where it is installed.")
+EngineOption = Annotated[str | None, typer.Option("--engine", help=ENGINE_HELP)]
 DEFAULT_PANEL_SIZE = k.EVAL_PANEL_SIZE
 GEOJSON_SUFFIXES = (".geojson", ".json")
 
@@ -85,6 +88,26 @@ def apply_data_dir(data_dir: Path | None) -> None:
         import os
 
         os.environ["DRONERANGE_DATA_DIR"] = str(data_dir)
+
+
+def apply_engine(engine: str | None, *, workers: bool = False) -> str:
+    """Check ``--engine`` and return the engine it names (None: the default).
+
+    Says in one line on stderr when no engine was asked for and the native one is not
+    installed (the Python engine runs then). With ``workers`` the engine also becomes the
+    default of this process and of the worker processes it starts (``DRONERANGE_ENGINE``).
+    """
+    import os
+    import sys
+
+    from dronerange.engines import ENV_VAR, fallback_note, native_available, resolve_engine
+
+    chosen = resolve_engine(engine)
+    if engine is None and not os.environ.get(ENV_VAR) and not native_available():
+        print(f"note: {fallback_note()}", file=sys.stderr)
+    if workers:
+        os.environ[ENV_VAR] = chosen
+    return chosen
 
 
 def format_summary_value(key: str, value: object, *, label: str | None = None) -> str:

@@ -8,6 +8,7 @@ them.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import warnings
@@ -371,6 +372,23 @@ class World:
         return self.budget_j - self.physics.trip_fixed_j(config)
 
     @property
+    def engine(self) -> str:
+        """The engine its kernel runs on (:mod:`dronerange.engines`): ``python`` or ``native``."""
+        return self.kernel.engine
+
+    def with_engine(self, engine: str | None) -> World:
+        """The same world on ``engine`` (None: the default): itself when it runs there already.
+
+        Otherwise a copy with a kernel of its own on that engine (an empty tree cache).
+        """
+        from dronerange.engines import resolve_engine
+
+        chosen = resolve_engine(engine)
+        if chosen == self.engine:
+            return self
+        return dataclasses.replace(self, kernel=TreeKernel(self.graph, engine=chosen))
+
+    @property
     def payload_max_kg(self) -> float:
         """The largest payload requests carry: the drone's, else the configuration box's."""
         if self.drone is not None:
@@ -446,12 +464,15 @@ class WorldOptions(TypedDict, total=False):
         The relative sd of the per-flight energy noise (default 0).
     budget_j
         A physical battery in joules (default: calibrated on the panel).
+    engine
+        The engine of the world's kernel (:mod:`dronerange.engines`; None: the default).
     """
 
     physics: EnergyModel
     drone: DroneProfile | None
     noise: float
     budget_j: float | None
+    engine: str | None
 
 
 def world_from_graph(spec: str, seed: int, graph: Graph, buildings: np.random.Generator,
@@ -471,7 +492,7 @@ def world_from_graph(spec: str, seed: int, graph: Graph, buildings: np.random.Ge
     noise = options.get("noise", 0.0)
     budget_j = options.get("budget_j")
     check_noise(noise)
-    kernel = TreeKernel(graph)
+    kernel = TreeKernel(graph, engine=options.get("engine"))
     shelter = place_shelter(graph, buildings)
     if budget_j is not None:  # a physical battery, given (spec key budget_j, --budget-j)
         budget = check_budget_j(budget_j, name="budget_j")
@@ -513,7 +534,7 @@ def warn_if_unreachable(world: World) -> bool:
 
 
 @lru_cache(maxsize=16)
-def _load(normal: str) -> World:
+def _load(normal: str, engine: str) -> World:
     kind, params = parse_spec(normal)
     geometry, buildings, panel = map_streams(params["seed"])
     graph = map_kinds()[kind].build(params, geometry)
@@ -522,10 +543,11 @@ def _load(normal: str) -> World:
     physics = with_structures(physics, params.get("structure_j", 0.0))
     return world_from_graph(normal, params["seed"], graph, buildings, panel,
                             physics=physics, drone=drone, noise=params.get("noise", 0.0),
-                            budget_j=params.get("budget_j") or None)
+                            budget_j=params.get("budget_j") or None, engine=engine)
 
 
-def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
+def load_world(spec: str, *, budget_j: float | str | None = None, engine: str | None = None
+               ) -> World:
     """Build (or reuse, within a process) the world a spec names.
 
     Parameters
@@ -536,11 +558,14 @@ def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
         A physical battery budget in joules (the same as the spec's ``budget_j=`` key);
         None keeps the spec's budget (by default calibrated to reach about 60% of
         destinations, DESIGN §4).
+    engine
+        The engine of its kernel, ``python`` or ``native`` (None: the default,
+        :func:`dronerange.engines.default_engine`). Both give the same results.
 
     Returns
     -------
     World
-        The same object for the same normalised spec within a process.
+        The same object for the same normalised spec and engine within a process.
 
     Examples
     --------
@@ -548,4 +573,6 @@ def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
     >>> world.graph.n_nodes, world.budget_j > 0
     (16, True)
     """
-    return _load(normalise_spec(spec_with_budget(spec, budget_j)))
+    from dronerange.engines import resolve_engine
+
+    return _load(normalise_spec(spec_with_budget(spec, budget_j)), resolve_engine(engine))

@@ -136,11 +136,12 @@ def figure(
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, figure_format: FormatOpt = "png",
-    data_dir: opt.DataDirOption = None,
+    data_dir: opt.DataDirOption = None, engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
 ) -> None:
     """Experiment 1: recall, precision, edge coverage vs requests (figure.png + tidy data)."""
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     from dronerange.experiments.figure import figure_note, write_figure
     from dronerange.experiments.profiles import make_plan
     from dronerange.experiments.report import check_formats
@@ -178,10 +179,12 @@ def table(
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, data_dir: opt.DataDirOption = None,
+    engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
 ) -> None:
     """Experiment 2 (Table I): rates, recall, precision per alpha, beside the paper's."""
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     from dronerange.experiments.profiles import make_plan
     from dronerange.experiments.sweep import ResultStore
     from dronerange.experiments.table import print_table, table_values, write_table
@@ -242,7 +245,7 @@ def report(
     workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, figure_format: FormatOpt = "png",
-    data_dir: opt.DataDirOption = None,
+    data_dir: opt.DataDirOption = None, engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
     early: Annotated[str, typer.Option(
         help="EVERY:UNTIL: the per-map-family figure also evaluates every EVERY requests "
@@ -256,6 +259,7 @@ def report(
 ) -> None:
     """Run the figure and the table (one sweep), then write OUT/REPORT.md with the comparison."""
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     import shlex
     import sys
 
@@ -316,7 +320,7 @@ def sweep(
     eval_every: Annotated[int, typer.Option(help="Panel evaluation every N requests.")
                           ] = 100,
     panel_size: opt.PanelSizeOption = opt.DEFAULT_PANEL_SIZE,
-    data_dir: opt.DataDirOption = None,
+    data_dir: opt.DataDirOption = None, engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
     keep_rows: Annotated[bool, typer.Option(help="Also save every result row per job.")
                          ] = False,
@@ -337,6 +341,7 @@ def sweep(
 
     check_output_dir(out, "--out")
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     specs, note = map_set(maps)
     specs = [spec_with_budget(spec_with_physics(spec, physics, drone), budget_j)
              for spec in specs]
@@ -390,7 +395,7 @@ def curves(
     log_x: Annotated[bool, typer.Option("--log-x/--linear-x",
                                         help="Requests on a log axis (shows the start).")
                      ] = True,
-    data_dir: opt.DataDirOption = None,
+    data_dir: opt.DataDirOption = None, engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
 ) -> None:
     """The figure readers expect: recall, precision, coverage; one row per map family.
@@ -400,6 +405,7 @@ def curves(
     OUT/curves_points.parquet.
     """
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     from dronerange.experiments.figure import draw_family_figure, figure_note, with_early
     from dronerange.experiments.profiles import make_plan
     from dronerange.experiments.report import check_formats

@@ -2,10 +2,10 @@
 
 Every row file the package writes — ``simulate --out`` (CSV or Parquet), a sweep's job files,
 ``points.parquet`` and ``rows/`` — carries the run's settings as **columns** (``map``,
-``strategy``, ``belief``, ``seed``, ``alpha``, ``phi``, ``beta``, ``budget_j`` and
-``dronerange_version``), so two files concatenated stay distinguishable, and Parquet files
-also carry them as key-value metadata under the key ``dronerange`` (JSON), read back by
-:func:`read_metadata`.
+``strategy``, ``belief``, ``seed``, ``alpha``, ``phi``, ``beta``, ``budget_j``,
+``dronerange_version`` and ``engine``, the request engine that ran it), so two files
+concatenated stay distinguishable, and Parquet files also carry them as key-value metadata
+under the key ``dronerange`` (JSON), read back by :func:`read_metadata`.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from dronerange.sim import SimulationSettings
 
 PROVENANCE_COLUMNS = ("map", "strategy", "belief", "seed", "alpha", "phi", "beta", "budget_j",
-                      "dronerange_version")
+                      "dronerange_version", "engine")
 METADATA_KEY = b"dronerange"
 ROW_SUFFIXES = (".csv", ".parquet")
 
@@ -41,7 +41,8 @@ def run_provenance(world: World, settings: SimulationSettings) -> dict[str, Any]
     return {"map": world.spec, "strategy": settings.strategy, "belief": settings.belief,
             "seed": int(settings.seed), "alpha": float(settings.alpha),
             "phi": float(settings.phi), "beta": float(settings.beta),
-            "budget_j": float(world.budget_j), "dronerange_version": package_version()}
+            "budget_j": float(world.budget_j), "dronerange_version": package_version(),
+            "engine": world.engine}
 
 
 def with_provenance(rows: pd.DataFrame, info: Mapping[str, Any]) -> pd.DataFrame:

@@ -24,6 +24,8 @@ class CachedTree:
 
     ``local`` is the tree in region ids when it was solved on a region around the base
     (:mod:`dronerange.planning._region`): variance sums then cost the region, not the map.
+    ``alone`` marks a native tree the reference would have solved on a region: its
+    variance sums run alone, as the reference's region sums do (same rounds, same bits).
     """
 
     solution: Solution
@@ -31,6 +33,7 @@ class CachedTree:
     parent_edge: IntArray | None = None
     variance: FloatArray | None = None
     local: LocalTree | None = None
+    alone: bool = False
 
 
 class TreeCache:

@@ -15,8 +15,9 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from dronerange.configuration import Configuration
+from dronerange.engines import native_module, resolve_engine
 from dronerange.graph import FloatArray, Graph, IntArray
-from dronerange.planning import _kernel
+from dronerange.planning import _kernel, _native
 from dronerange.planning._region import RegionSolver
 from dronerange.planning.cache import CachedTree, TreeCache
 from dronerange.planning.jumping import parent_edges, path_sums
@@ -125,6 +126,11 @@ class TreeKernel:
     (``cache``, 8 trees per direction); the rest are solved each time, all misses of one
     call together. Not thread-safe: the kernel overwrites shared CSR buffers on every
     solve, so give each thread its own kernel.
+
+    ``engine`` (:mod:`dronerange.engines`; None: the default) picks who solves the trees
+    and sums the variances: scipy and numpy (``python``, the reference) or the compiled
+    module (``native``), with the same results bit for bit. Caching, limits and regions
+    are decided here for both.
     """
 
     # Trees honour their jobs' limits on maps this big (where stopping early pays: the
@@ -132,9 +138,12 @@ class TreeKernel:
     # so their rows, predictions of far destinations included, are today's exactly.
     BOUNDED_MIN_NODES = 5000
 
-    def __init__(self, graph: Graph, *, cache_size: int = 8, bounded: bool | None = None
-                 ) -> None:
+    def __init__(self, graph: Graph, *, cache_size: int = 8, bounded: bool | None = None,
+                 engine: str | None = None) -> None:
         self.graph = graph
+        self.engine = resolve_engine(engine)
+        self._native = (_native.NativeTrees(native_module(), graph)
+                        if self.engine == "native" else None)
         # False: every limit is ignored (trees span the whole map); None: by map size.
         self.bounded = graph.n_nodes >= self.BOUNDED_MIN_NODES if bounded is None else bounded
         self._n = graph.n_nodes
@@ -189,7 +198,14 @@ class TreeKernel:
         if todo:
             own = [max(limits[i] for i in where) for where in slots]
             limit = max(own)
-            if self.regions is not None and limit < np.inf:
+            if self._native is not None:
+                # The bounds the reference uses: each tree its own on a region, else the
+                # call's largest (one batch); region trees sum their variances alone.
+                region = self.regions is not None and limit < np.inf
+                entries = self._native.solve(todo, self.graph.base,
+                                             own if region else [limit] * len(todo),
+                                             alone=region)
+            elif self.regions is not None and limit < np.inf:
                 entries = []
                 for (w, outbound), where, bound in zip(todo, slots, own, strict=True):
                     solution, edge, local = self.regions.solve(w, outbound, bound,
@@ -238,17 +254,18 @@ class TreeKernel:
                 entry.parent_edge = parent_edges(g, entry.solution.pred32, job.outbound)
         todo = [i for i, (entry, job) in enumerate(zip(entries, jobs, strict=False))
                 if job.variance is not None and (job.key is None or entry.variance is None)]
-        whole = [i for i in todo if entries[i].local is None]
-        sums = dict(zip(whole, path_sums(
-            [entries[i].solution.pred32 for i in whole],
-            [entries[i].parent_edge for i in whole],  # type: ignore[misc]
-            [np.asarray(jobs[i].variance, dtype=np.float64) for i in whole], self._n),
-            strict=True))
+        whole = [i for i in todo if entries[i].local is None and not entries[i].alone]
+        sums = dict(zip(whole, self._path_sums(
+            [entries[i] for i in whole],
+            [np.asarray(jobs[i].variance, dtype=np.float64) for i in whole]), strict=True))
         for i in todo:
             local = entries[i].local
             if local is not None:
                 sums[i] = local.path_sums(np.asarray(jobs[i].variance, dtype=np.float64),
                                           self._n)
+            elif entries[i].alone:
+                sums[i] = self._path_sums(
+                    [entries[i]], [np.asarray(jobs[i].variance, dtype=np.float64)])[0]
         variances: list[FloatArray] = [
             self._zeros if job.variance is None else entry.variance  # type: ignore[misc]
             for entry, job in zip(entries, jobs, strict=False)]
@@ -264,11 +281,23 @@ class TreeKernel:
                      variance=variance, limit=entry.limit)
                 for entry, job, variance in zip(entries, jobs, variances, strict=False)]
 
+    def _path_sums(self, entries: Sequence[CachedTree], values: Sequence[FloatArray]
+                   ) -> list[FloatArray]:
+        """The variance sums of ``entries`` (whole-map trees), sharing their rounds."""
+        if self._native is not None:
+            return self._native.path_sums(entries, values)
+        return path_sums([e.solution.pred32 for e in entries],
+                         [e.parent_edge for e in entries],  # type: ignore[misc]
+                         values, self._n)
+
     def distances(self, weights: FloatArray, *, outbound: bool, source: int | None = None,
                   key: Hashable | None = None) -> tuple[FloatArray, IntArray]:
         """Distances and predecessors from ``source`` (base by default) in one direction."""
         if source is None or source == self.graph.base:
             s = self._solved([(weights, outbound, key, np.inf, "")])[0].solution
+            return s.dist, s.pred
+        if self._native is not None:
+            s = self._native.solve([(weights, outbound)], source, [np.inf])[0].solution
             return s.dist, s.pred
         return _kernel.distances_from(self._buffers, weights, outbound, source)
 
@@ -278,4 +307,6 @@ class TreeKernel:
 
         ``forward=False`` follows edges backwards (nodes that can reach a source).
         """
+        if self._native is not None:
+            return self._native.reachable(mask, sources, forward)
         return _kernel.reachable_from(self._buffers, mask, sources, forward)

@@ -33,6 +33,7 @@ class CoverageReader:
                  budget_j: float) -> None:
         self.world = world
         self.graph = world.graph
+        self.engine = world.engine
         self.belief = belief
         self.belief_lock = belief_lock
         self.budget_j = budget_j
@@ -43,7 +44,7 @@ class CoverageReader:
         """The calling thread's own tree kernel (never the world's, never another thread's)."""
         kernel: TreeKernel | None = getattr(self._local, "kernel", None)
         if kernel is None:
-            kernel = self._local.kernel = TreeKernel(self.graph)
+            kernel = self._local.kernel = TreeKernel(self.graph, engine=self.engine)
         return kernel
 
     def _compute(self, moments: tuple[np.ndarray, ...], phi: float, budget_j: float

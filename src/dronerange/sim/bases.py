@@ -84,7 +84,7 @@ def base_world(world: World, base: int) -> World:
     if base == world.graph.base:
         return world
     graph = dataclasses.replace(world.graph, base=base)
-    return dataclasses.replace(world, graph=graph, kernel=TreeKernel(graph))
+    return dataclasses.replace(world, graph=graph, kernel=TreeKernel(graph, engine=world.engine))
 
 
 def destinations(world: World, bases: Sequence[int]) -> IntArray:

@@ -26,7 +26,7 @@ from dronerange.sim import SimulationSettings, simulate
 from dronerange.strategies import make_strategy
 
 JOB_COLUMNS = ("job", "map", "map_seed", "seed", "strategy", "belief", "alpha", "beta", "phi",
-               "requests", "eval_every", "panel_size", "dronerange_version")
+               "requests", "eval_every", "panel_size", "dronerange_version", "engine")
 POINT_COLUMNS = ("requests_done", "recall", "precision", "edge_coverage", "accepted",
                  "delivered", "budget_j", "run_time_s", "cpu_time_s")
 TIMING_COLUMNS = ("run_time_s", "cpu_time_s")  # the only columns that differ between reruns
@@ -229,7 +229,7 @@ class JobOutput:
 
 
 def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float,
-              cpu_time_s: float = float("nan")) -> pd.DataFrame:
+              cpu_time_s: float = float("nan"), engine: str = "python") -> pd.DataFrame:
     """The evaluated requests of one run with cumulative counts, plus the job's columns."""
     accepted = rows["accepted"].astype("int64").cumsum()
     delivered = rows["success"].fillna(False).astype(bool).astype("int64").cumsum()
@@ -246,17 +246,18 @@ def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float,
         "run_time_s": np.full(n, run_time_s, dtype="float64"),
         "cpu_time_s": np.full(n, cpu_time_s, dtype="float64"),
     })
-    return _with_job_columns(job, points)
+    return _with_job_columns(job, points, engine=engine)
 
 
-def _with_job_columns(job: Job, frame: pd.DataFrame, budget_j: float | None = None
-                      ) -> pd.DataFrame:
+def _with_job_columns(job: Job, frame: pd.DataFrame, budget_j: float | None = None, *,
+                      engine: str) -> pd.DataFrame:
     _, params = parse_spec(job.map_spec)
     values: dict[str, Any] = {
         "job": job.key, "map": job.map_spec, "map_seed": int(params["seed"]), "seed": job.seed,
         "strategy": job.strategy, "belief": job.belief, "alpha": job.alpha, "beta": job.beta,
         "phi": job.phi, "requests": job.requests, "eval_every": job.eval_every,
         "panel_size": job.panel_size, "dronerange_version": job.versions()["dronerange"],
+        "engine": engine,  # how it ran, not what: not part of the job's key
     }
     front = pd.DataFrame({name: [values[name]] * len(frame) for name in JOB_COLUMNS})
     for name in ("map_seed", "seed", "requests", "eval_every", "panel_size"):
@@ -269,14 +270,19 @@ def _with_job_columns(job: Job, frame: pd.DataFrame, budget_j: float | None = No
 
 
 def run_job(job: Job, keep_rows: bool = False) -> JobOutput:
-    """Simulate one job (a top-level function, so process pools and Dask can ship it)."""
+    """Simulate one job (a top-level function, so process pools and Dask can ship it).
+
+    On the default engine (:func:`dronerange.engines.default_engine`: a worker inherits
+    ``DRONERANGE_ENGINE`` from the process that started it); the points record it.
+    """
     world = load_world(job.map_spec)
     started, cpu_started = time.perf_counter(), time.process_time()
     result = simulate(world, job.settings())
     run_time = time.perf_counter() - started
     cpu_time = time.process_time() - cpu_started
-    points = points_of(job, result.rows, world.budget_j, run_time, cpu_time)
-    rows = _with_job_columns(job, result.rows, world.budget_j) if keep_rows else None
+    points = points_of(job, result.rows, world.budget_j, run_time, cpu_time, world.engine)
+    rows = (_with_job_columns(job, result.rows, world.budget_j, engine=world.engine)
+            if keep_rows else None)
     return JobOutput(points, rows, run_time, socket.gethostname())
 
 
