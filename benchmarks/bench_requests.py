@@ -23,6 +23,11 @@ graph), so it is below 8; the floor still counts one full tree per tree needed.
 Peak memory is measured with tracemalloc in a separate shorter run (it slows
 Python down) and printed per edge, to show it grows linearly with |E|.
 
+Every map runs on each engine asked for (``--engine``; both by default where the
+native one is installed), and beside scipy's tree the same run measures the **Rust
+binary-heap floor**: one tree of the native crate's Dijkstra with fresh weights each
+call, timed inside Rust (``rust_us``; ``ratio6r`` = ms/req over 6 of them).
+
 Finally 5,000 requests on the 200-node map, wall time on one core (single
 thread; ``--pin`` also pins it to one CPU). ``--check`` instead asserts that the
 kernel's shortcuts agree with the plain paths.
@@ -50,7 +55,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
 
-from dronerange import planning  # noqa: E402
+from dronerange import engines, planning  # noqa: E402
 from dronerange.constants import TIE_RTOL  # noqa: E402
 from dronerange.maps import World, load_world  # noqa: E402
 from dronerange.planning import _kernel, _region  # noqa: E402
@@ -102,6 +107,41 @@ class TreeSampler:
         self.count += done
         if self.count % self.every == 0:
             self.sample()
+
+
+def rust_tree_s(world: World, reps: int) -> tuple[float, float]:
+    """Wall and CPU seconds per tree of the native crate's binary-heap Dijkstra.
+
+    Fresh weights each call (8 vectors in turn), timed inside Rust (wall) and by the
+    process's CPU clock around the whole loop (CPU, less disturbed by other load).
+    """
+    module = engines.native_module()
+    if module is None:
+        return float("nan"), float("nan")
+    g = world.graph
+    kernel = module.Kernel(g.n_nodes, g.tail, g.head)
+    rng = np.random.default_rng(0)
+    weights = [rng.uniform(0.5, 1.5, g.n_edges) * g.length_m for _ in range(8)]
+    c0 = time.process_time()
+    wall = float(kernel.time_trees(weights, True, g.base, reps))
+    return wall, (time.process_time() - c0) / reps
+
+
+def gym_steps_per_s(world: World, steps: int) -> tuple[float, float]:
+    """Steps a second (wall, CPU) of ``DroneRange-v0`` on ``world`` under the Frontier policy.
+
+    Episodes of 1,000 requests (the registered length), reset as they end.
+    """
+    from dronerange.gym.env import DroneRangeEnv, frontier_policy
+
+    env = DroneRangeEnv(world)
+    _, info = env.reset(seed=0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    for i in range(steps):
+        _, _, done, truncated, info = env.step(frontier_policy(info))
+        if done or truncated or (i + 1) % 1000 == 0:
+            _, info = env.reset(seed=i + 1)
+    return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
 
 
 def warm_tree_times_s(world: World, samples: int) -> tuple[list[float], list[float]]:
@@ -227,7 +267,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="requests of the long run on random:n=200 (0 skips it)")
     parser.add_argument("--check", action="store_true",
                         help="only check the kernel's shortcuts against the plain paths")
+    parser.add_argument("--gym", type=int, default=3000,
+                        help="DroneRange-v0 steps on random:n=200 per engine (0 skips it)")
+    parser.add_argument("--engine", nargs="*", default=None,
+                        help="engines to run (default: python and, where installed, native)")
     args = parser.parse_args(argv)
+    chosen = args.engine or (["python", "native"] if engines.native_available()
+                             else ["python"])
     if args.check:
         check_fast_paths()
         return 0
@@ -236,13 +282,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# bench_requests: frontier, paper belief, eval after every request; {pinned}")
     print(f"# numpy {np.__version__}, python {sys.version.split()[0]}, repeats {repeats}")
 
-    header = (f"{'map':<24}{'nodes':>6}{'edges':>7}{'req':>5}{'ms/req':>8}{'plan':>7}"
+    header = (f"{'map':<24}{'engine':>7}{'nodes':>6}{'edges':>7}{'req':>5}{'ms/req':>8}{'plan':>7}"
               f"{'fly':>6}{'upd':>6}{'eval':>7}{'tree_us':>8}{'floor8':>7}{'ratio8':>7}"
               f"{'ratio6':>7}{'cpu8':>6}{'run_us':>7}{'rrun8':>6}{'calls':>6}{'peakMiB':>8}"
-              f"{'B/edge':>7}")
+              f"{'B/edge':>7}{'rust_us':>8}{'ratio6r':>8}{'cpu6r':>6}")
     rows = []
-    for spec in args.maps:
-        world = load_world(spec)
+    for spec, engine in ((s, e) for s in args.maps for e in chosen):
+        world = load_world(spec, engine=engine)
         g = world.graph
         big = g.n_edges > 10_000
         requests = (50 if big else 200) if args.quick else (300 if big else 1000)
@@ -269,17 +315,22 @@ def main(argv: list[str] | None = None) -> int:
         floor6 = TREES_PER_REQUEST * t_tree
         cpu8 = per_req_cpu / ((TREES_PER_REQUEST + REACH_PER_REQUEST) * t_tree_cpu)
         peak = peak_memory_mib(world, min(requests, 100))
-        rows.append((spec, g.n_nodes, g.n_edges, requests, per_req * 1e3, part["plan"] * 1e3,
-                     part["fly"] * 1e3, part["update"] * 1e3, part["evaluate"] * 1e3,
+        t_rust, t_rust_cpu = rust_tree_s(world, 50 if big else 5000)
+        rows.append((spec, engine, g.n_nodes, g.n_edges, requests, per_req * 1e3,
+                     part["plan"] * 1e3, part["fly"] * 1e3, part["update"] * 1e3,
+                     part["evaluate"] * 1e3,
                      t_tree * 1e6, floor8 * 1e3, per_req / floor8, per_req / floor6, cpu8,
                      t_run * 1e6, per_req / (8 * t_run),
-                     calls[0] / min(requests, 200), peak, peak * 2**20 / g.n_edges))
+                     calls[0] / min(requests, 200), peak, peak * 2**20 / g.n_edges,
+                     t_rust * 1e6, per_req / (TREES_PER_REQUEST * t_rust),
+                     per_req_cpu / (TREES_PER_REQUEST * t_rust_cpu)))
     print()
     print(header)
     for r in rows:
-        print(f"{r[0]:<24}{r[1]:>6}{r[2]:>7}{r[3]:>5}{r[4]:>8.3f}{r[5]:>7.3f}{r[6]:>6.3f}"
-              f"{r[7]:>6.3f}{r[8]:>7.3f}{r[9]:>8.1f}{r[10]:>7.3f}{r[11]:>7.2f}{r[12]:>7.2f}"
-              f"{r[13]:>6.2f}{r[14]:>7.1f}{r[15]:>6.2f}{r[16]:>6.2f}{r[17]:>8.1f}{r[18]:>7.0f}")
+        print(f"{r[0]:<24}{r[1]:>7}{r[2]:>6}{r[3]:>7}{r[4]:>5}{r[5]:>8.3f}{r[6]:>7.3f}"
+              f"{r[7]:>6.3f}{r[8]:>6.3f}{r[9]:>7.3f}{r[10]:>8.1f}{r[11]:>7.3f}{r[12]:>7.2f}"
+              f"{r[13]:>7.2f}{r[14]:>6.2f}{r[15]:>7.1f}{r[16]:>6.2f}{r[17]:>6.2f}{r[18]:>8.1f}"
+              f"{r[19]:>7.0f}{r[20]:>8.1f}{r[21]:>8.2f}{r[22]:>6.2f}")
     print("# ms/req: wall time per request, whole run incl. set-up (median of repeats);")
     print("#   plan/fly/upd/eval: the simulator's own split (ms/req, excludes set-up);")
     print("# tree_us: one scipy Dijkstra tree, back to back between the runs (warm caches);")
@@ -288,11 +339,19 @@ def main(argv: list[str] | None = None) -> int:
     print("#   load); run_us: one tree timed between requests during the runs (same load and")
     print("#   caches as the requests); rrun8 = ms/req over 8 x run_us;")
     print("# calls: scipy Dijkstra calls made per request;")
-    print("# peakMiB: tracemalloc peak of a run beyond the loaded world; B/edge: per edge.")
+    print("# peakMiB: tracemalloc peak of a run beyond the loaded world; B/edge: per edge;")
+    print("# rust_us: one tree of the native crate's binary heap, timed in Rust (the floor);")
+    print("#   ratio6r = ms/req over 6 x rust_us (issue 21's target: <= 1.5); cpu6r: the same")
+    print("#   in CPU time on both sides (the process's clock; steadier on a loaded machine).")
 
-    if args.long:
+    for engine in chosen if args.gym else ():
+        wall_rate, cpu_rate = gym_steps_per_s(load_world("random:n=200", engine=engine),
+                                              300 if args.quick else args.gym)
+        print(f"\nDroneRange-v0 on random:n=200 ({engine}), Frontier policy: "
+              f"{wall_rate:,.0f} steps/s wall, {cpu_rate:,.0f} steps/s CPU")
+    for engine in chosen if args.long else ():
         long_n = 1000 if args.quick else args.long
-        world = load_world("random:n=200")
+        world = load_world("random:n=200", engine=engine)
         runs, trees = [], []
         for rep in range(1 if args.quick else 3):
             trees += warm_tree_times_s(world, 200)[0]
@@ -300,7 +359,8 @@ def main(argv: list[str] | None = None) -> int:
         wall = statistics.median(r[0] for r in runs)
         cpu = statistics.median(r[1] for r in runs)
         tree = statistics.median(trees)
-        print(f"\n{long_n} requests on random:n=200, one core: {wall:.2f} s wall, {cpu:.2f} s "
+        print(f"\n{long_n} requests on random:n=200 ({engine}), one core: {wall:.2f} s wall, "
+              f"{cpu:.2f} s "
               f"CPU (median of {len(runs)}; {wall / long_n * 1e3:.3f} ms/req = "
               f"{wall / long_n / tree:.1f} warm trees of {tree * 1e6:.1f} us)")
     return 0

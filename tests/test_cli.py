@@ -259,13 +259,14 @@ def test_version_is_the_installed_distributions() -> None:
     from importlib.metadata import version
 
     import dronerange
+    from dronerange.engines import describe
 
     assert dronerange.__version__ == version("dronerange")
     exe = str(EXE) if EXE.exists() else "dronerange"
     done = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=120,
                           check=False)
     assert (done.returncode, done.stdout, done.stderr) == (
-        0, f"dronerange {dronerange.__version__}\n", "")
+        0, f"dronerange {dronerange.__version__} ({describe()})\n", "")
 
 
 def _blocked_paths(tmp_path: Path) -> dict[str, Path]:

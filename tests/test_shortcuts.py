@@ -322,7 +322,7 @@ def test_prefetch_is_one_block_diagonal_call(monkeypatch: pytest.MonkeyPatch) ->
     monkeypatch.setattr(_kernel, "dijkstra", counter)
     rng = np.random.default_rng(5)
     for count, calls in ((4, 1), (8, 1), (9, 2)):
-        kernel = TreeKernel(g)
+        kernel = TreeKernel(g, engine="python")  # the reference's scipy calls
         jobs = [(rng.uniform(0.5, 1.5, g.n_edges) * g.length_m, bool(i % 2), i)
                 for i in range(count)]
         counter.calls = 0
@@ -677,7 +677,7 @@ def test_sim_rows_equal_without_next_request_prefetch(spec: str, strategy: type[
                                                       monkeypatch: pytest.MonkeyPatch
                                                       ) -> None:
     """``plans_on_mean_trees`` switches the next request's tree prefetch off: same rows."""
-    w = world(spec)
+    w = world(spec).with_engine("python")  # counts the reference's scipy calls
     settings_ = SimulationSettings(requests=150, seed=8, belief=belief)
     counter = CountCalls(_kernel.dijkstra)
     monkeypatch.setattr(_kernel, "dijkstra", counter)

@@ -173,6 +173,50 @@ pub fn reachable(csr: &Csr, mask: &[bool], sources: &[usize]) -> Vec<bool> {
     seen
 }
 
+/// Whether edge `start -> end` closes its distance gap: `|start + weight - end| <= rtol
+/// max(end, 1)` and `end` finite, in the operation order of the reference's `tight_edges`.
+fn tight(start: f64, weight: f64, end: f64, rtol: f64) -> bool {
+    end.is_finite() && ((start + weight) - end).abs() <= end.max(1.0) * rtol
+}
+
+/// The inputs of [`optimal_edges`]: per node distances and the reachable destinations,
+/// per edge (by id) the two legs' weights and ends.
+pub struct OptimalInput<'a> {
+    pub tail: &'a [u32],
+    pub head: &'a [u32],
+    pub loaded: &'a [f64],
+    pub empty: &'a [f64],
+    pub out_dist: &'a [f64],
+    pub back_dist: &'a [f64],
+    pub reachable: &'a [bool],
+    pub rtol: f64,
+}
+
+/// Edges on some optimal outbound or return walk to a reachable destination (ties count),
+/// as the reference's `planning.optimal_edges`: tight edges that lead to (outbound) or come
+/// from (return) a reachable destination through tight edges. `forward` and `reverse` are
+/// the graph's two CSRs. A set, so the search order does not matter.
+pub fn optimal_edges(forward: &Csr, reverse: &Csr, x: &OptimalInput) -> Vec<bool> {
+    let m = x.tail.len();
+    let targets: Vec<usize> = (0..x.reachable.len()).filter(|&v| x.reachable[v]).collect();
+    if targets.is_empty() {
+        return vec![false; m];
+    }
+    let (mut tight_out, mut tight_back) = (vec![false; m], vec![false; m]);
+    for e in 0..m {
+        let (u, v) = (x.tail[e] as usize, x.head[e] as usize);
+        tight_out[e] = tight(x.out_dist[u], x.loaded[e], x.out_dist[v], x.rtol);
+        tight_back[e] = tight(x.back_dist[v], x.empty[e], x.back_dist[u], x.rtol);
+    }
+    let leads = reachable(reverse, &tight_out, &targets); // nodes that reach a target
+    let comes = reachable(forward, &tight_back, &targets); // nodes a target reaches
+    (0..m)
+        .map(|e| {
+            (tight_out[e] && leads[x.head[e] as usize]) || (tight_back[e] && comes[x.tail[e] as usize])
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -285,6 +329,32 @@ mod tests {
         assert!(check_weights(&[1.0, f64::NAN]).unwrap_err().contains("edge 1"));
         assert!(check_weights(&[-1.0]).is_err());
         assert!(check_weights(&[0.0, f64::INFINITY]).is_ok());
+    }
+
+    #[test]
+    fn optimal_edges_keep_both_tied_walks() {
+        // 0 -> 1 -> 3 and 0 -> 2 -> 3 tie (base 0); 3 -> 0 returns; 1 -> 2 is a detour.
+        let tail = [0u32, 0, 1, 1, 2, 3];
+        let head = [1u32, 2, 2, 3, 3, 0];
+        let rows: Vec<i64> = tail.iter().map(|&t| i64::from(t)).collect();
+        let cols: Vec<i64> = head.iter().map(|&h| i64::from(h)).collect();
+        let forward = Csr::build(4, &rows, &cols).unwrap();
+        let reverse = Csr::build(4, &cols, &rows).unwrap();
+        let loaded = [1.0, 1.0, 5.0, 1.0, 1.0, 1.0];
+        let input = OptimalInput {
+            tail: &tail,
+            head: &head,
+            loaded: &loaded,
+            empty: &loaded,
+            out_dist: &[0.0, 1.0, 1.0, 2.0],
+            back_dist: &[0.0, 2.0, 2.0, 1.0],
+            reachable: &[false, false, false, true],
+            rtol: 1e-9,
+        };
+        let edges = optimal_edges(&forward, &reverse, &input);
+        assert_eq!(edges, vec![true, true, false, true, true, true]);
+        let none = OptimalInput { reachable: &[false; 4], ..input };
+        assert_eq!(optimal_edges(&forward, &reverse, &none), vec![false; 6]);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use crate::dijkstra::{self, Csr};
+use crate::dijkstra::{self, Csr, OptimalInput};
 use crate::jumping;
 
 fn value_error(message: String) -> PyErr {
@@ -27,6 +27,8 @@ fn slice<'a, T: numpy::Element>(array: &'a PyReadonlyArray1<'_, T>, name: &str) 
 pub struct Kernel {
     forward: Csr,
     reverse: Csr,
+    tail: Vec<u32>,
+    head: Vec<u32>,
     n_nodes: usize,
     n_edges: usize,
 }
@@ -79,7 +81,8 @@ impl Kernel {
         let n = n_nodes as usize;
         let forward = Csr::build(n, tail, head).map_err(value_error)?;
         let reverse = Csr::build(n, head, tail).map_err(value_error)?;
-        Ok(Kernel { forward, reverse, n_nodes: n, n_edges: tail.len() })
+        let ids = |v: &[i64]| v.iter().map(|&x| x as u32).collect(); // checked by build
+        Ok(Kernel { forward, reverse, tail: ids(tail), head: ids(head), n_nodes: n, n_edges: tail.len() })
     }
 
     /// Nodes of the graph.
@@ -159,6 +162,78 @@ impl Kernel {
         }
         let sums = py.detach(|| jumping::path_sums(&ps, &es, &vs, n));
         Ok(sums.into_iter().map(|s| s.into_pyarray(py)).collect())
+    }
+
+    /// Edges on some optimal walk to a reachable destination (the reference's
+    /// `planning.optimal_edges`, ties within `rtol` included), as a boolean array.
+    #[allow(clippy::too_many_arguments)]
+    fn optimal_edges<'py>(
+        &self,
+        py: Python<'py>,
+        loaded: PyReadonlyArray1<'py, f64>,
+        empty: PyReadonlyArray1<'py, f64>,
+        reachable: PyReadonlyArray1<'py, bool>,
+        out_dist: PyReadonlyArray1<'py, f64>,
+        back_dist: PyReadonlyArray1<'py, f64>,
+        rtol: f64,
+    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let loaded = self.check_weights(&loaded, "loaded")?;
+        let empty = self.check_weights(&empty, "empty")?;
+        let reachable = slice(&reachable, "reachable")?;
+        let (out_dist, back_dist) = (slice(&out_dist, "out_dist")?, slice(&back_dist, "back_dist")?);
+        for (name, len) in [("reachable", reachable.len()), ("out_dist", out_dist.len()), ("back_dist", back_dist.len())] {
+            if len != self.n_nodes {
+                return Err(value_error(format!("{name} has {len} entries, the graph {} nodes", self.n_nodes)));
+            }
+        }
+        if out_dist.iter().chain(back_dist).any(|d| d.is_nan()) {
+            return Err(value_error("distances must not be NaN".into()));
+        }
+        if !(rtol.is_finite() && rtol >= 0.0) {
+            return Err(value_error(format!("rtol must be a finite number >= 0, got {rtol}")));
+        }
+        let input = OptimalInput {
+            tail: &self.tail,
+            head: &self.head,
+            loaded,
+            empty,
+            out_dist,
+            back_dist,
+            reachable,
+            rtol,
+        };
+        let edges = py.detach(|| dijkstra::optimal_edges(&self.forward, &self.reverse, &input));
+        Ok(edges.into_pyarray(py))
+    }
+
+    /// Seconds per tree of `reps` trees from `source`, cycling through `weights` (fresh weights
+    /// each call): the binary-heap floor `benchmarks/bench_requests.py` sets requests beside,
+    /// timed inside Rust so that no Python call is counted.
+    fn time_trees(
+        &self,
+        py: Python<'_>,
+        weights: Vec<PyReadonlyArray1<'_, f64>>,
+        outbound: bool,
+        source: i64,
+        reps: usize,
+    ) -> PyResult<f64> {
+        let source = self.check_node(source, "source")?;
+        if weights.is_empty() || reps == 0 {
+            return Err(value_error("time_trees needs weights and reps >= 1".into()));
+        }
+        let checked = weights
+            .iter()
+            .map(|w| self.check_weights(w, "weights"))
+            .collect::<PyResult<Vec<&[f64]>>>()?;
+        let csr = self.csr(outbound);
+        Ok(py.detach(|| {
+            let started = std::time::Instant::now();
+            for i in 0..reps {
+                let tree = dijkstra::solve(csr, checked[i % checked.len()], source, f64::INFINITY);
+                std::hint::black_box(&tree);
+            }
+            started.elapsed().as_secs_f64() / reps as f64
+        }))
     }
 
     /// Nodes reachable from any of `sources` over the edges in `mask` (edges backwards when

@@ -26,15 +26,14 @@ import importlib
 import os
 from types import ModuleType
 
-from dronerange.errors import ParameterError
+from dronerange.errors import EngineError
 
 ENGINES = ("python", "native")
 NATIVE_MODULE = "dronerange_native"
 ENV_VAR = "DRONERANGE_ENGINE"
 
-
-class EngineError(ParameterError):
-    """An engine that does not exist, or the native engine where it is not installed."""
+__all__ = ["ENGINES", "ENV_VAR", "NATIVE_MODULE", "EngineError", "default_engine", "describe",
+           "fallback_note", "native_available", "native_module", "resolve_engine"]
 
 
 @functools.cache

@@ -99,5 +99,9 @@ class BudgetError(ParameterError):
     """A battery budget (``budget_j``, ``--budget-j``) that is not a positive, finite number."""
 
 
+class EngineError(ParameterError):
+    """An engine that does not exist, or the native engine where it is not installed."""
+
+
 class UnreachableBudgetWarning(UserWarning):
     """A budget under which the base reaches no destination, even in calm air unloaded."""

@@ -62,7 +62,9 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
     Parameters
     ----------
     map_spec
-        The map (``random:seed=1`` by default) or a built :class:`~dronerange.maps.World`.
+        The map (``random:seed=1`` by default) or a built :class:`~dronerange.maps.World`;
+        a spec loads on the default engine, a world keeps its own (choose one with
+        ``load_world(spec, engine="python")``, :mod:`dronerange.engines`).
     belief
         The belief name (``paper`` by default).
     expansions

@@ -62,6 +62,15 @@ class NativeTrees:
             [np.ascontiguousarray(e.parent_edge, dtype=np.int64) for e in entries],
             [np.ascontiguousarray(v, dtype=np.float64) for v in values]))
 
+    def optimal_edges(self, loaded_j: FloatArray, empty_j: FloatArray, reachable: np.ndarray,
+                      out_dist: FloatArray, back_dist: FloatArray, rtol: float) -> np.ndarray:
+        """Edges on some optimal walk to a reachable destination (``reach.optimal_edges``)."""
+        f64 = np.float64
+        return np.asarray(self._kernel.optimal_edges(
+            np.ascontiguousarray(loaded_j, dtype=f64), np.ascontiguousarray(empty_j, dtype=f64),
+            np.ascontiguousarray(reachable, dtype=bool), np.ascontiguousarray(out_dist, dtype=f64),
+            np.ascontiguousarray(back_dist, dtype=f64), float(rtol)))
+
     def reachable(self, mask: np.ndarray, sources: IntArray, forward: bool) -> np.ndarray:
         """Nodes reachable from any of ``sources`` over the edges in ``mask``."""
         return np.asarray(self._kernel.reachable(

@@ -37,8 +37,12 @@ def optimal_edges(kernel: TreeKernel, loaded_j: FloatArray, empty_j: FloatArray,
     ``rtol``; it is optimal when it is tight and leads (outbound) to, or comes
     (return) from, a reachable destination through tight edges. ``trees`` (the
     trees behind ``out_dist`` and ``back_dist``) lets untied instances skip the two
-    reachability Dijkstras (:func:`reach_tight`).
+    reachability Dijkstras (:func:`reach_tight`). On the native engine the whole set is one
+    compiled call (tight edges and both searches; the same set).
     """
+    if kernel.native is not None:
+        return kernel.native.optimal_edges(loaded_j, empty_j, reachable, out_dist, back_dist,
+                                           rtol)
     g = kernel.graph
     targets = np.flatnonzero(reachable)
     if not len(targets):

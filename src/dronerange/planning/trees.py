@@ -142,8 +142,9 @@ class TreeKernel:
                  engine: str | None = None) -> None:
         self.graph = graph
         self.engine = resolve_engine(engine)
-        self._native = (_native.NativeTrees(native_module(), graph)
-                        if self.engine == "native" else None)
+        # The compiled kernel on the native engine (None on the Python engine).
+        self.native = (_native.NativeTrees(native_module(), graph)
+                       if self.engine == "native" else None)
         # False: every limit is ignored (trees span the whole map); None: by map size.
         self.bounded = graph.n_nodes >= self.BOUNDED_MIN_NODES if bounded is None else bounded
         self._n = graph.n_nodes
@@ -198,11 +199,11 @@ class TreeKernel:
         if todo:
             own = [max(limits[i] for i in where) for where in slots]
             limit = max(own)
-            if self._native is not None:
+            if self.native is not None:
                 # The bounds the reference uses: each tree its own on a region, else the
                 # call's largest (one batch); region trees sum their variances alone.
                 region = self.regions is not None and limit < np.inf
-                entries = self._native.solve(todo, self.graph.base,
+                entries = self.native.solve(todo, self.graph.base,
                                              own if region else [limit] * len(todo),
                                              alone=region)
             elif self.regions is not None and limit < np.inf:
@@ -284,8 +285,8 @@ class TreeKernel:
     def _path_sums(self, entries: Sequence[CachedTree], values: Sequence[FloatArray]
                    ) -> list[FloatArray]:
         """The variance sums of ``entries`` (whole-map trees), sharing their rounds."""
-        if self._native is not None:
-            return self._native.path_sums(entries, values)
+        if self.native is not None:
+            return self.native.path_sums(entries, values)
         return path_sums([e.solution.pred32 for e in entries],
                          [e.parent_edge for e in entries],  # type: ignore[misc]
                          values, self._n)
@@ -296,8 +297,8 @@ class TreeKernel:
         if source is None or source == self.graph.base:
             s = self._solved([(weights, outbound, key, np.inf, "")])[0].solution
             return s.dist, s.pred
-        if self._native is not None:
-            s = self._native.solve([(weights, outbound)], source, [np.inf])[0].solution
+        if self.native is not None:
+            s = self.native.solve([(weights, outbound)], source, [np.inf])[0].solution
             return s.dist, s.pred
         return _kernel.distances_from(self._buffers, weights, outbound, source)
 
@@ -307,6 +308,6 @@ class TreeKernel:
 
         ``forward=False`` follows edges backwards (nodes that can reach a source).
         """
-        if self._native is not None:
-            return self._native.reachable(mask, sources, forward)
+        if self.native is not None:
+            return self.native.reachable(mask, sources, forward)
         return _kernel.reachable_from(self._buffers, mask, sources, forward)

@@ -183,7 +183,7 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
                        fingerprint=state.world.fingerprint,
                        budget_j=state.budget_j, budget_source=state.budget_source,
                        strategy=settings.strategy, belief=settings.belief,
-                       replayed_reports=state.replayed_reports)
+                       engine=state.world.engine, replayed_reports=state.replayed_reports)
         return doc
 
     map_bytes = json.dumps(map_doc).encode()  # immutable: serialise once

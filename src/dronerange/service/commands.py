@@ -56,6 +56,7 @@ def serve(
     request_timeout: Annotated[float, typer.Option(
         help="Seconds a client has to send a complete request before it is disconnected.")
                                ] = DEFAULT_REQUEST_TIMEOUT_S,
+    engine: opt.EngineOption = None,
 ) -> None:
     """Run the base-station service: HTTP API, durable log, live coverage map at /."""
     from dronerange.service.serving import serve as run_service
@@ -68,7 +69,7 @@ def serve(
         db_path=None if db is None else parse_db_url(db),
         strategy=strategy, belief=belief, phi=phi, alpha=alpha, beta=beta, seed=seed,
         budget_j=budget_j, private_reads=private_reads, max_body_bytes=max_body_bytes,
-        max_energy_factor=max_energy_factor)
+        max_energy_factor=max_energy_factor, engine=opt.apply_engine(engine))
     # Options, paths and the port are checked before the log or the token is written.
     run_service(settings, host=host, port=port, token=token, log_level=log_level,
                 allowed_hosts=allowed_host, request_timeout_s=request_timeout,

@@ -48,10 +48,13 @@ class ServiceSettings:
     private_reads: bool = False
     max_body_bytes: int = 1 << 20
     max_energy_factor: float = DEFAULT_MAX_ENERGY_FACTOR
+    engine: str | None = None  # the request engine (dronerange.engines); None: the default
 
     def __post_init__(self) -> None:
         from dronerange.belief import belief_class
+        from dronerange.engines import resolve_engine
 
+        resolve_engine(self.engine)  # an unknown or uninstalled engine: one line, no log
         StrategyParams(phi=self.phi, alpha=self.alpha, beta=self.beta)
         belief_class(self.belief)  # an unknown name is one line before the log is opened
         if self.budget_j is not None and not (math.isfinite(self.budget_j)

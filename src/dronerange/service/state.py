@@ -161,7 +161,7 @@ class ServiceState:
                 f"strategy {s.strategy!r} needs the true energies, which a real base does not "
                 "have; choose shortest-path, frontier or random")
         self.strategy = strategy
-        self.world = load_world(s.map_spec)
+        self.world = load_world(s.map_spec, engine=s.engine)
         self.graph = self.world.graph
         self.budget_j = float(s.budget_j) if s.budget_j is not None else self.world.budget_j
         self.budget_source = "option" if s.budget_j is not None else "demo"
