@@ -157,7 +157,8 @@ def figure(
     result = _run(jobs, folder, executor,
                   profile=profile, estimate_only=estimate_only, progress=progress,
                   description="figure")
-    paths = write_figure(result.points, folder, note=figure_note(plan), formats=formats)
+    paths = write_figure(result.points, folder, note=figure_note(plan), formats=formats,
+                         metadata=plan.metadata(command="figure"))
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in paths.values():
         typer.echo(f"wrote {path}")
@@ -205,7 +206,8 @@ def table(
     values = table_values(result.points, plan.table_requests)
     print_table(values)
     paths = write_table(values, folder, requests=plan.table_requests,
-                        note=plan.describe(), points=result.points)
+                        note=plan.describe(), points=result.points,
+                        metadata=plan.metadata(command="table"))
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in paths.values():
         typer.echo(f"wrote {path}")
@@ -378,10 +380,11 @@ def curves(
     requests: Annotated[int | None, typer.Option(
         help="Requests per run (default: the profile's; "
              + opt.profile_defaults("figure_requests") + ").")] = None,
-    early: Annotated[str, typer.Option(
+    early: Annotated[str | None, typer.Option(
         help="EVERY:UNTIL: also evaluate every EVERY requests for the first UNTIL "
              "(extra runs of UNTIL requests; a run's first m requests are an m-request "
-             "run). '0:0' for none.")] = "10:500",
+             "run). Default 10:500, capped at the figure's requests. '0:0' for none.")
+    ] = None,
     eval_every: EvalOpt = None, panel_size: PanelOpt = None, phi: PhiOpt = None,
     beta: BetaOpt = None, belief: BeliefOpt = None, strategies: StrategiesOpt = None,
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
@@ -408,7 +411,7 @@ def curves(
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
                      phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
-                     early=None if early in ("0:0", "") else early, budget_j=budget_j)
+                     early="default" if early is None else early, budget_j=budget_j)
     folder = _out(out, profile)
     main_jobs, early_jobs = plan.figure_jobs(), plan.early_jobs()
     executor = _executor(workers, scheduler, dask_local)
@@ -425,7 +428,10 @@ def curves(
                                 f"{plan.early_until}" if early_jobs else "")
     written = [draw_family_figure(points, folder / f"curves.{fmt}", note=note,
                                   xscale="log" if log_x else "linear") for fmt in formats]
-    points.to_parquet(folder / "curves_points.parquet", index=False)
+    from dronerange.experiments.provenance import write_points
+
+    write_points(points, folder / "curves_points.parquet", note=note,
+                 metadata=plan.metadata(command="curves"))
     written.append(folder / "curves_points.parquet")
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in written:

@@ -11,7 +11,7 @@ plus a line style per strategy (readable in grey), and ``.png``, ``.svg`` or ``.
 from __future__ import annotations
 
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -148,15 +148,22 @@ def draw_figure(curves: pd.DataFrame, path: str | Path, *, note: str,
 
 
 def write_figure(points: pd.DataFrame, out_dir: str | Path, *, note: str,
-                 name: str = "figure", formats: Sequence[str] = ("png",)) -> dict[str, Path]:
-    """The figure (one file per format), the tidy per-run points and the curves, side by side."""
+                 name: str = "figure", formats: Sequence[str] = ("png",),
+                 metadata: Mapping[str, Any] | None = None) -> dict[str, Path]:
+    """The figure (one file per format), the tidy per-run points and the curves, side by side.
+
+    The points file carries ``metadata`` (e.g. :meth:`Plan.metadata`), the note and the
+    package version as Parquet key-value metadata (``provenance.read_metadata``).
+    """
+    from dronerange.experiments.provenance import write_points
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     curves = figure_curves(points)
     paths = {fmt: draw_figure(curves, out / f"{name}.{fmt}", note=note) for fmt in formats}
     paths["points"] = out / f"{name}_points.parquet"
     paths["curves"] = out / f"{name}_curves.csv"
-    points.to_parquet(paths["points"], index=False)
+    write_points(points, paths["points"], note=note, metadata=metadata)
     curves.to_csv(paths["curves"], index=False, float_format="%.6g")
     return paths
 
@@ -187,8 +194,8 @@ def with_early(points: pd.DataFrame, early: pd.DataFrame, until: int) -> pd.Data
     """
     keys = ["map", "seed", "strategy", "belief", "alpha", "beta", "phi", "panel_size"]
     early = early[early["requests_done"] <= until]
-    main = points[points["requests_done"] > until]
-    runs = main[keys].drop_duplicates()
+    main = points[points["requests_done"] > until]  # none when the early runs are whole
+    runs = points[keys].drop_duplicates()
     early = early.merge(runs, on=keys, how="inner")
     return pd.concat([early, main], ignore_index=True).sort_values(
         [*keys, "requests_done"]).reset_index(drop=True)

@@ -215,6 +215,23 @@ class Plan:
                                 for m in self.maps for s in self.seeds)
         return jobs
 
+    def metadata(self, **extra: Any) -> dict[str, Any]:
+        """What a points file made from this plan records (Parquet key-value metadata).
+
+        The profile, maps, seeds, strategies, beliefs, request counts, cadence, panel,
+        ``phi``, ``beta``, alphas, the early cadence and the package version; ``extra``
+        adds to them (``read_metadata`` reads them back).
+        """
+        from dronerange.experiments.provenance import package_version
+
+        info = {name: getattr(self, name) for name in (
+            "profile", "maps", "seeds", "figure_requests", "table_requests", "eval_every",
+            "panel_size", "phi", "beta", "alphas", "figure_strategies", "table_strategies",
+            "beliefs", "early_every", "early_until")}
+        info["table_beliefs"] = self.table_beliefs or self.beliefs
+        info = {key: list(v) if isinstance(v, tuple) else v for key, v in info.items()}
+        return {**info, "dronerange_version": package_version(), **extra}
+
     def describe(self) -> str:
         """One line on what the plan runs: maps, seeds, requests and the cadence."""
         return (f"profile {self.profile}: {len(self.maps)} maps ({self.maps_note}) x "
@@ -254,6 +271,21 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     if not seeds:
         raise ParameterError(f"--seeds {text!r} names no seed")
     return seeds
+
+
+# ``reproduce curves`` by default evaluates every 10 requests for the first 500, or for all
+# of a shorter run (the smoke profile's 200): every profile's defaults run.
+DEFAULT_EARLY = (10, 500)
+
+
+def default_early(figure_requests: int) -> tuple[int, int]:
+    """The default ``--early`` of a plan with ``figure_requests``: 10:500, capped by the run.
+
+    >>> default_early(5000), default_early(200), default_early(4)
+    ((10, 500), (10, 200), (4, 4))
+    """
+    until = min(DEFAULT_EARLY[1], figure_requests)
+    return min(DEFAULT_EARLY[0], until), until
 
 
 def parse_early(text: str) -> tuple[int, int]:
@@ -366,5 +398,7 @@ def make_plan(profile: str, **overrides: Unpack[PlanOverrides]) -> Plan:
         if key in o:
             changes[field_name] = parse(o[key])
     if "early" in o:
-        changes["early_every"], changes["early_until"] = parse_early(o["early"])
+        changes["early_every"], changes["early_until"] = (
+            default_early(plan.figure_requests) if o["early"] == "default"
+            else parse_early(o["early"]))
     return dataclasses.replace(plan, **changes) if changes else plan

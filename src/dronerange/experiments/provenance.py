@@ -84,6 +84,14 @@ def write_parquet(frame: pd.DataFrame, path: str | Path, *,
     return Path(path)
 
 
+def write_points(points: pd.DataFrame, path: str | Path, *, note: str,
+                 metadata: Mapping[str, Any] | None = None) -> Path:
+    """A figure's or table's tidy points as Parquet, with ``metadata``, ``note`` and version."""
+    meta = {"dronerange_version": package_version(), "note": note, "rows": len(points),
+            **(metadata or {})}
+    return write_parquet(points, path, metadata=meta)
+
+
 def read_metadata(path: str | Path) -> dict[str, Any]:
     """The ``dronerange`` key-value metadata of a Parquet file ({} when it has none)."""
     import pyarrow.parquet as pq

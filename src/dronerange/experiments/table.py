@@ -10,7 +10,9 @@ means after them.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -139,8 +141,15 @@ def markdown_table(values: pd.DataFrame, *, requests: int) -> str:
 
 
 def write_table(values: pd.DataFrame, out_dir: str | Path, *, requests: int, note: str,
-                points: pd.DataFrame | None = None, name: str = "table") -> dict[str, Path]:
-    """``table.md`` (ours beside the paper's), ``table.csv`` and the tidy per-run points."""
+                points: pd.DataFrame | None = None, name: str = "table",
+                metadata: Mapping[str, Any] | None = None) -> dict[str, Path]:
+    """``table.md`` (ours beside the paper's), ``table.csv`` and the tidy per-run points.
+
+    The points file carries ``metadata``, the note and the package version as Parquet
+    key-value metadata (``provenance.read_metadata``).
+    """
+    from dronerange.experiments.provenance import write_points
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"markdown": out / f"{name}.md", "csv": out / f"{name}.csv"}
@@ -149,5 +158,5 @@ def write_table(values: pd.DataFrame, out_dir: str | Path, *, requests: int, not
     values.to_csv(paths["csv"], index=False, float_format="%.6g")
     if points is not None:
         paths["points"] = out / f"{name}_points.parquet"
-        points.to_parquet(paths["points"], index=False)
+        write_points(points, paths["points"], note=note, metadata=metadata)
     return paths

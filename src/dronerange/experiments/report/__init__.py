@@ -118,7 +118,8 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path | No
     fig_points = store.read(plan.figure_jobs())
     table_points = store.read(plan.table_jobs(reuse_figure=True))
     note = figure_note(plan)
-    written += _write_figure(fig_points, folder, note=note, formats=formats).values()
+    written += _write_figure(fig_points, folder, note=note, formats=formats,
+                             metadata=plan.metadata(command="report")).values()
     curves = figure_curves(fig_points)
     figures: list[tuple[str, str]] = []
     rel = _relative(assets_dir, report.parent)
@@ -134,7 +135,8 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path | No
                         f"{rel}/{family[0].name}"))
     values = table_values(table_points, plan.table_requests)
     written += write_table(values, folder, requests=plan.table_requests, note=plan.describe(),
-                           points=table_points).values()
+                           points=table_points,
+                           metadata=plan.metadata(command="report")).values()
 
     final = fig_points[fig_points["requests_done"] == plan.figure_requests]
     at_table = with_rates(table_points[table_points["requests_done"] == plan.table_requests])
