@@ -24,10 +24,11 @@ run: $(STAMP)
 	$(BIN)/dronerange simulate --map random:seed=1 --strategy frontier --requests 2000 \
 		--plot out/frontier.png --out out/frontier.csv
 
-## Ruff, mypy, then the whole pytest suite (doctests, the API fuzz test, browser tests).
+## Ruff, mypy, the import contracts (pyproject: DESIGN §7 layers), then the whole pytest suite (doctests, the API fuzz test, browser tests).
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/pytest -q
 
 bench: $(STAMP)

@@ -10,9 +10,8 @@ import importlib
 import json
 import os
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
-import numpy as np
 import typer
 
 from dronerange import cli_options as opt
@@ -21,7 +20,8 @@ from dronerange import fleet_cli as fleet_opt
 from dronerange.cli_paths import check_output, prepare_output
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError, ParameterError
-from dronerange.physics.options import DroneOption, PhysicsOption, spec_with_physics
+from dronerange.layout import layout
+from dronerange.physics.options import spec_with_physics
 from dronerange.progress import progress_bar
 
 app = typer.Typer(
@@ -33,7 +33,7 @@ app = typer.Typer(
 
 # Subsystems add their commands through ``register(app)`` in these modules.
 COMMAND_MODULES = (
-    "dronerange.mapview",
+    "dronerange.cli_map",
     "dronerange.experiments.commands",
     "dronerange.service.commands",
     "dronerange.calibration.commands",
@@ -49,9 +49,9 @@ MapOption = Annotated[str, typer.Option("--map", help="Map spec, e.g. random:n=2
 
 def _show_version(value: bool) -> None:
     if value:
-        from dronerange import __version__
+        from dronerange.about import version_line
 
-        typer.echo(f"dronerange {__version__}")
+        typer.echo(version_line())
         raise typer.Exit()
 
 
@@ -76,8 +76,8 @@ def config_from_options(payload_kg: float, wind_speed: float, wind_dir_deg: floa
 @app.command()
 def simulate(
     map_spec: MapOption = "random:seed=1",
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     strategy: opt.StrategyOption = "frontier",
     belief: opt.BeliefOption = "paper",
     requests: Annotated[int, typer.Option(help="Number of delivery requests.")] = 1000,
@@ -177,35 +177,11 @@ def simulate(
             typer.echo(f"wrote {path}")
 
 
-def layout(world: Any, config: Configuration) -> dict[str, Any]:
-    """The node/edge layout shared by ``reachable --json`` and the service's ``/map``."""
-    from dronerange.planning import truly_reachable
-
-    g = world.graph
-    loaded = world.true_energy(config)
-    empty = world.true_energy(config.empty())
-    mask, _, _ = truly_reachable(world.kernel, loaded, empty, world.budget_for(config))
-    nodes = [{"id": i, "x": float(g.x[i]), "y": float(g.y[i])} for i in range(g.n_nodes)]
-    if g.osm_id is not None:
-        for node, osm in zip(nodes, g.osm_id, strict=True):
-            node["osm_id"] = int(osm)
-    edges = [
-        {"id": e, "u": int(g.tail[e]), "v": int(g.head[e]), "length_m": float(g.length_m[e]),
-         "heading_deg": float(g.heading_deg[e]), "energy_loaded_j": float(loaded[e]),
-         "energy_empty_j": float(empty[e])}
-        for e in range(g.n_edges)
-    ]
-    return {"map": world.spec, "budget_j": world.budget_j, "base": g.base,
-            "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
-            "wind_direction_deg": config.wind_direction_deg, "nodes": nodes, "edges": edges,
-            "reachable": [int(v) for v in np.flatnonzero(mask)]}
-
-
 @app.command()
 def reachable(
     map_spec: MapOption = "random:seed=1",
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     payload_kg: opt.PayloadOption = 0.0,
     wind_speed: opt.WindSpeedOption = 0.0,
     wind_dir_deg: opt.WindDirectionOption = 0.0,

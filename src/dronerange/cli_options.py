@@ -70,6 +70,13 @@ LoadBeliefOption = Annotated[Path | None, typer.Option(
 GeoJsonOption = Annotated[Path | None, typer.Option(
     "--geojson", help="Write nodes and streets with their reachability as GeoJSON (lon/lat "
                       "for OSM maps) for QGIS or kepler.gl.")]
+PhysicsOption = Annotated[str | None, typer.Option(
+    "--physics", help="Energy model (ground truth): paper (eq. 3, default), liu "
+                      "(Liu et al. 2017), or a calibrated model FILE.json.")]
+DroneOption = Annotated[str | None, typer.Option(
+    "--drone", help="Drone profile: m100, iris or a profile FILE.json; the budget then comes "
+                    "from its battery and the payload box from its maximum payload "
+                    "(default: none, the paper's drone and calibrated budget).")]
 PhiOption = Annotated[float, typer.Option("--phi", help="Success-probability threshold.")]
 STRATEGY_HELP = "Strategy. " + _registry_help("strategy")
 BELIEF_HELP = "Belief (energy model). " + _registry_help("belief")
@@ -100,22 +107,6 @@ def format_summary_value(key: str, value: object, *, label: str | None = None) -
     if isinstance(value, float):
         return f"{value:,.0f}" if key.endswith("_j") else f"{value:.4f}"
     return str(value)
-
-
-def profile_defaults(field: str) -> str:
-    """What each experiment profile sets ``field`` to, for a ``--help`` text.
-
-    >>> profile_defaults("panel_size")  # doctest: +SKIP
-    'smoke 4, quick 8, paper 8'
-    """
-    from dronerange.experiments.profiles import PROFILES
-
-    def show(value: object) -> str:
-        if isinstance(value, tuple):
-            return f"{value[0]}..{value[-1]}" if len(value) > 1 else str(value[0])
-        return str(value)
-
-    return ", ".join(f"{name} {show(getattr(p, field))}" for name, p in PROFILES.items())
 
 
 def one_line_warnings() -> None:

@@ -9,10 +9,27 @@ import typer
 
 from dronerange import cli_options as opt
 from dronerange import constants as k
-from dronerange.physics.options import DroneOption, PhysicsOption, spec_with_physics
+from dronerange.experiments.profiles import PROFILES
+from dronerange.physics.options import spec_with_physics
 
 if TYPE_CHECKING:
     from dronerange.experiments.sweep import Executor, Job, SweepResult
+
+
+def profile_defaults(field: str) -> str:
+    """What each experiment profile sets ``field`` to, for a ``--help`` text.
+
+    >>> profile_defaults("panel_size")  # doctest: +SKIP
+    'smoke 4, quick 8, paper 8'
+    """
+
+    def show(value: object) -> str:
+        if isinstance(value, tuple):
+            return f"{value[0]}..{value[-1]}" if len(value) > 1 else str(value[0])
+        return str(value)
+
+    return ", ".join(f"{name} {show(getattr(p, field))}" for name, p in PROFILES.items())
+
 
 reproduce = typer.Typer(help="Reproduce the paper's figure and table; run sweeps (Dask too).",
                         no_args_is_help=True)
@@ -21,18 +38,18 @@ ProfileOpt = Annotated[str, typer.Option(
     help="smoke (seconds), quick (< 15 min on 2 cores) or paper (the paper's size).")]
 MapsOpt = Annotated[str | None, typer.Option(
     "--maps", help="Map set: paper, synthetic, smoke, or specs separated by ';' (default: "
-                   "the profile's; " + opt.profile_defaults("maps") + ").")]
+                   "the profile's; " + profile_defaults("maps") + ").")]
 PerKindOpt = Annotated[int | None, typer.Option(
     help="Use only the first N maps of each kind (random, grid, city...).")]
 SeedsOpt = Annotated[str | None, typer.Option(
     help="Run seeds: a count (5 = 1..5), a range (3-7) or a list (1,4,9) (default: the "
-         "profile's; " + opt.profile_defaults("seeds") + ").")]
+         "profile's; " + profile_defaults("seeds") + ").")]
 EvalOpt = Annotated[int | None, typer.Option(
     help="Evaluate on the panel every N requests (and after the last; default: the "
-         "profile's; " + opt.profile_defaults("eval_every") + ").")]
+         "profile's; " + profile_defaults("eval_every") + ").")]
 PanelOpt = Annotated[int | None, typer.Option(
     help="Configurations in the evaluation panel (default: the profile's; "
-         + opt.profile_defaults("panel_size") + ").")]
+         + profile_defaults("panel_size") + ").")]
 PhiOpt = Annotated[float | None, typer.Option(
     help=f"Success-probability threshold (default {k.PHI}).")]
 BetaOpt = Annotated[float | None, typer.Option(
@@ -62,18 +79,9 @@ FormatOpt = Annotated[str, typer.Option(
 
 def register(app: typer.Typer) -> None:
     """Add ``dronerange reproduce`` and its subcommands to the CLI."""
-    from dronerange.experiments.fleet import add_command  # reproduce fleet (docs/fleet.md)
+    from dronerange.experiments.study_commands import add_commands
 
-    add_command(reproduce)
-    from dronerange.experiments.explorers import command as explorers  # docs/strategies.md
-
-    reproduce.command("explorers")(explorers)
-    from dronerange.experiments.sensitivity import add_command as add_sensitivity
-
-    add_sensitivity(reproduce)  # reproduce sensitivity (docs/sensitivity.md)
-    from dronerange.experiments.theorem import add_command as add_theorem
-
-    add_theorem(reproduce)  # reproduce theorem (docs/theorem.md)
+    add_commands(reproduce)  # fleet, explorers, sensitivity, theorem
     app.add_typer(reproduce, name="reproduce")
 
 
@@ -130,7 +138,7 @@ def figure(
     seeds: SeedsOpt = None,
     requests: Annotated[int | None, typer.Option(
         help="Requests per run (default: the profile's; "
-             + opt.profile_defaults("figure_requests") + ").")] = None,
+             + profile_defaults("figure_requests") + ").")] = None,
     eval_every: EvalOpt = None, panel_size: PanelOpt = None, phi: PhiOpt = None,
     beta: BetaOpt = None, belief: BeliefOpt = None, strategies: StrategiesOpt = None,
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
@@ -169,7 +177,7 @@ def table(
     seeds: SeedsOpt = None,
     requests: Annotated[int | None, typer.Option(
         help="Requests per run (default: the profile's; "
-             + opt.profile_defaults("table_requests") + ").")] = None,
+             + profile_defaults("table_requests") + ").")] = None,
     alphas: Annotated[str | None, typer.Option(
         "--alpha", "--alphas",
         help="Alphas as fractions, comma-separated (default 0,0.1,...,0.5).")] = None,
@@ -217,10 +225,10 @@ def report(
     seeds: SeedsOpt = None, eval_every: EvalOpt = None, panel_size: PanelOpt = None,
     figure_requests: Annotated[int | None, typer.Option(
         help="Requests per figure run (default: the profile's; "
-             + opt.profile_defaults("figure_requests") + ").")] = None,
+             + profile_defaults("figure_requests") + ").")] = None,
     table_requests: Annotated[int | None, typer.Option(
         help="Requests per table run (default: the profile's; "
-             + opt.profile_defaults("table_requests") + ").")] = None,
+             + profile_defaults("table_requests") + ").")] = None,
     alphas: Annotated[str | None, typer.Option(
         "--alpha", "--alphas",
         help="Alphas for the table, comma-separated (default 0,0.1,...,0.5).")] = None,
@@ -297,8 +305,8 @@ def report(
 def sweep(
     maps: Annotated[str, typer.Option("--maps", help="Map set or specs separated by ';'.")],
     out: Annotated[Path, typer.Option(help="Results folder (resumable).")],
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     seeds: Annotated[str, typer.Option(help="Count, range (3-7) or list (1,4,9).")] = "5",
     strategies: Annotated[str, typer.Option(
         "--strategy", "--strategies",
@@ -377,7 +385,7 @@ def curves(
     seeds: SeedsOpt = None,
     requests: Annotated[int | None, typer.Option(
         help="Requests per run (default: the profile's; "
-             + opt.profile_defaults("figure_requests") + ").")] = None,
+             + profile_defaults("figure_requests") + ").")] = None,
     early: Annotated[str, typer.Option(
         help="EVERY:UNTIL: also evaluate every EVERY requests for the first UNTIL "
              "(extra runs of UNTIL requests; a run's first m requests are an m-request "

@@ -15,15 +15,11 @@ off by about 10% because a bucket spans ±36°, ±1.25 m/s and ±1/6 kg) for ``p
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING
 
 import numpy as np
-import typer
-
-from dronerange import cli_options as opt
 
 if TYPE_CHECKING:  # pandas is imported when a run starts, not when the CLI does
     import pandas as pd
@@ -210,54 +206,19 @@ def section(summary: pd.DataFrame, diagnostic: pd.DataFrame | None, *, figure: s
     return "\n".join(lines) + "\n"
 
 
-def command(  # noqa: PLR0913  (a typer command: one parameter per option)
-    maps: Annotated[str, typer.Option("--maps", help="Map specs separated by ';'.")
-                    ] = ";".join(MAPS),
-    seeds: Annotated[str, typer.Option(help="Run seeds, comma-separated.")] = "1,2",
-    alphas: Annotated[str, typer.Option(
-        "--alpha", "--alphas", help="Alphas, comma-separated.")] = "0,0.1,0.2,0.3",
-    requests: Annotated[int, typer.Option(help="Requests per run.")] = 2000,
-    eval_every: Annotated[int, typer.Option(help="Evaluate on the panel every N.")] = 500,
-    workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
-    out: Annotated[Path, typer.Option(help="Folder for the data, figure and section.")
-                   ] = Path("out/experiments/explorers"),
-    data_dir: opt.DataDirOption = None,
-    diagnostic: Annotated[bool, typer.Option("--diagnostic/--no-diagnostic",
-                                             help="Also the belief diagnostic.")] = True,
-) -> None:
-    """Every exploration rule on one Pareto plot (success rate vs recall, 95% CIs)."""
-    from dronerange.errors import ParameterError
+def write_explorers(folder: Path, final: pd.DataFrame, *,
+                    diagnostic: pd.DataFrame | None = None, note: str = "") -> str:
+    """Write the study's data, figure and section into ``folder``; the section.
 
-    opt.apply_data_dir(data_dir)
-
-    try:
-        seed_list = [int(s) for s in seeds.split(",") if s.strip()]
-        alpha_list = [float(a) for a in alphas.split(",") if a.strip()]
-    except ValueError:
-        raise ParameterError(f"--seeds and --alpha are comma-separated numbers, got "
-                             f"{seeds!r} and {alphas!r}") from None
-    if requests < 1 or eval_every < 1 or workers < 1 or not seed_list or not alpha_list:
-        raise ParameterError("--requests, --eval-every and --workers must be >= 1, and "
-                             "--seeds and --alpha non-empty")
-    from dronerange.cli_paths import check_output_dir
-
-    check_output_dir(out, "--out")  # before the runs: a file in the way is one line now
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # worker processes: one BLAS thread
-    map_list = [m for m in maps.split(";") if m.strip()]
-    final = run_explorers(map_list, seeds=seed_list, alphas=alpha_list, requests=requests,
-                          eval_every=eval_every, workers=workers, progress=True)
-    out.mkdir(parents=True, exist_ok=True)
-    final.to_csv(out / "explorers_final.csv", index=False)
+    ``final`` is :func:`run_explorers`' table, ``diagnostic`` :func:`belief_diagnostic`'s.
+    Writes ``explorers_final.csv``, ``explorers_summary.csv``, ``explorers.png`` and
+    ``explorers.md``.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    final.to_csv(folder / "explorers_final.csv", index=False)
     summary = summarise(final)
-    summary.to_csv(out / "explorers_summary.csv", index=False)
-    figure = plot_pareto(summary, out / "explorers.png")
-    diag = belief_diagnostic(map_list[0], seeds=seed_list, requests=requests) if diagnostic \
-        else None
-    note = (f"Made by `dronerange reproduce explorers --maps '{maps}' --seeds {seeds} "
-            f"--alphas {alphas} --requests {requests} --eval-every {eval_every}`: "
-            f"{len(map_list)} map(s) x {len(seed_list)} seed(s) per point, panel of 16 "
-            f"configurations at the last request.")
-    text = section(summary, diag, figure=figure.name, note=note)
-    (out / "explorers.md").write_text(text)
-    typer.echo(text)
-    typer.echo(f"wrote {out / 'explorers.md'}, {figure}, {out / 'explorers_summary.csv'}")
+    summary.to_csv(folder / "explorers_summary.csv", index=False)
+    figure = plot_pareto(summary, folder / "explorers.png")
+    text = section(summary, diagnostic, figure=figure.name, note=note)
+    (folder / "explorers.md").write_text(text)
+    return text

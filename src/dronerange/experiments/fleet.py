@@ -23,15 +23,12 @@ variant shortens the lag).
 from __future__ import annotations
 
 import math
-import os
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
-
-import typer
+from typing import TYPE_CHECKING, Any
 
 from dronerange.errors import ParameterError
 
@@ -423,28 +420,15 @@ def _bases_text(bases: pd.DataFrame) -> list[str]:
     return ["", text]
 
 
-def fleet_command(
-    profile: Annotated[str, typer.Option(help="smoke, small, quick or paper.")] = "small",
-    out: Annotated[Path | None, typer.Option(
-        help="Results folder (runs CSV, figure, section); default out/experiments/fleet-PROFILE.")
-                   ] = None,
-    workers: Annotated[int, typer.Option(help="Worker processes.")] = 1,
-) -> None:
-    """Fleet speed-up: N drones (and K bases) against one, to coverage and recall 0.9."""
-    if profile not in PROFILES:
-        raise ParameterError(f"--profile {profile!r}: choose one of {', '.join(PROFILES)}")
-    if workers < 1:
-        raise ParameterError(f"--workers must be >= 1, got {workers}")
-    from dronerange.cli_paths import check_output_dir
-    from dronerange.progress import progress_bar
+def write_fleet(folder: Path, profile: str, *, workers: int = 1,
+                on_done: Callable[[int], None] | None = None) -> pd.DataFrame:
+    """Run the fleet study of a named profile into ``folder``; its runs.
 
+    Writes ``fleet_runs.csv``, ``fleet_summary.csv``, ``fleet.png`` and ``fleet.md``.
+    """
     chosen = PROFILES[profile]
-    folder = check_output_dir(out if out is not None
-                              else Path("out") / "experiments" / f"fleet-{profile}", "--out")
-    todo = jobs(chosen)
     folder.mkdir(parents=True, exist_ok=True)
-    with progress_bar(len(todo), f"fleet sweep ({profile})", unit="runs") as advance:
-        runs = run_sweep(chosen, workers=workers, on_done=advance)
+    runs = run_sweep(chosen, workers=workers, on_done=on_done)
     runs.to_csv(folder / "fleet_runs.csv", index=False)
     summary = summarise(runs)
     summary.to_csv(folder / "fleet_summary.csv", index=False)
@@ -452,14 +436,7 @@ def fleet_command(
     command = f"dronerange reproduce fleet --profile {profile}"
     text = section(summary, chosen, figure_name="fleet.png", command=command)
     (folder / "fleet.md").write_text(text)
-    typer.echo(f"wrote {folder / 'fleet.md'}, {folder / 'fleet.png'}, "
-               f"{folder / 'fleet_runs.csv'} ({len(runs)} runs; load "
-               f"{', '.join(f'{x:.1f}' for x in os.getloadavg())})")
-
-
-def add_command(reproduce: typer.Typer) -> None:
-    """Register ``reproduce fleet`` on the experiments' ``reproduce`` group."""
-    reproduce.command("fleet")(fleet_command)
+    return runs
 
 
 def profile_with(name: str, **changes: Any) -> FleetProfile:
@@ -467,5 +444,5 @@ def profile_with(name: str, **changes: Any) -> FleetProfile:
     return replace(PROFILES[name], **changes)
 
 
-__all__ = ["PROFILES", "FleetJob", "FleetProfile", "add_command", "figure", "first_reach",
-           "jobs", "profile_with", "run_job", "run_sweep", "section", "summarise"]
+__all__ = ["PROFILES", "FleetJob", "FleetProfile", "figure", "first_reach", "jobs",
+           "profile_with", "run_job", "run_sweep", "section", "summarise", "write_fleet"]

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
+from dronerange.about import package_version
 from dronerange.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -27,13 +28,6 @@ PROVENANCE_COLUMNS = ("map", "strategy", "belief", "seed", "alpha", "phi", "beta
                       "dronerange_version")
 METADATA_KEY = b"dronerange"
 ROW_SUFFIXES = (".csv", ".parquet")
-
-
-def package_version() -> str:
-    """The installed ``dronerange`` version (``0+unknown`` when not installed)."""
-    from dronerange.experiments.sweep._jobs import package_version as version
-
-    return version()
 
 
 def run_provenance(world: World, settings: SimulationSettings) -> dict[str, Any]:

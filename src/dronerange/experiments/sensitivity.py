@@ -18,11 +18,9 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Annotated
 
 import numpy as np
 import pandas as pd
-import typer
 
 from dronerange import constants as k
 from dronerange.belief import BELIEF_REGISTRY, register_belief
@@ -397,62 +395,23 @@ def run_study(profile: StudyProfile, settings: Sequence[Setting], out: Path, *,
     return pd.concat(frames, ignore_index=True), wall
 
 
-def sensitivity_command(
-    profile: Annotated[str, typer.Option(help="smoke, quick (a few minutes) or paper.")
-                       ] = "quick",
-    settings: Annotated[str | None, typer.Option(
-        help="Settings, comma-separated (default: all): " + ", ".join(
-            s.id for s in SETTINGS) + ".")] = None,
-    out: Annotated[Path | None, typer.Option(
-        help="Results folder (resumable); default out/experiments/sensitivity-PROFILE.")
-                   ] = None,
-    section: Annotated[Path | None, typer.Option(
-        help="The Markdown section; default OUT/sensitivity.md (docs/sensitivity.md for "
-             "the repository's).")] = None,
-    workers: Annotated[int | None, typer.Option(
-        help="Local worker processes (default: every core).")] = None,
-    progress: Annotated[bool, typer.Option("--progress/--no-progress",
-                                           help="Show a progress bar with an ETA.")] = True,
-    estimate_only: Annotated[bool, typer.Option(
-        "--estimate", help="Print the expected wall time of the jobs not yet done, then stop.")
-                             ] = False,
-) -> None:
-    """Sensitivity: each open choice of the paper as a setting, paired against the baseline."""
-    import shlex
-    import sys
+def write_sensitivity(folder: Path, target: Path, profile: StudyProfile,
+                      settings: Sequence[Setting], *, workers: int | None = None,
+                      progress: bool = True, command: str = "") -> Path:
+    """Run the study into ``folder`` (resumable) and write its section to ``target``.
 
-    from dronerange.cli_paths import check_output, check_output_dir
-
-    prof = study_profile(profile)
-    chosen = select_settings(settings)
-    folder = check_output_dir(out or Path("out") / "experiments" / f"sensitivity-{profile}",
-                              "--out")
-    target = check_output(section or folder / "sensitivity.md", "--section",
-                          suffixes=(".md",))
-    if estimate_only:
-        from dronerange.experiments.sweep import Executor, ResultStore, estimate
-
-        store = ResultStore(folder)
-        todo = [j for js in study_jobs(prof, chosen).values() for j in js if not store.done(j)]
-        est = estimate(todo, workers=Executor(workers=workers).n_workers, progress=progress)
-        typer.echo(f"{len(todo)} jobs to run; expected: {est.describe()}")
-        return
-    final, wall = run_study(prof, chosen, folder, workers=workers, progress=progress)
+    Writes ``sensitivity_final.csv`` in the folder and ``sensitivity.png`` beside the
+    section; returns the figure's path.
+    """
+    final, wall = run_study(profile, settings, folder, workers=workers, progress=progress)
     final.to_csv(folder / "sensitivity_final.csv", index=False)
-    figure = draw_figure(final, chosen, target.parent / "sensitivity.png")
-    command = "dronerange " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] \
-        else ""
-    target.write_text(section_md(final, chosen, profile=prof, wall_s=wall,
+    figure = draw_figure(final, settings, target.parent / "sensitivity.png")
+    target.write_text(section_md(final, settings, profile=profile, wall_s=wall,
                                  figure=figure.name, command=command))
-    typer.echo(f"wrote {target}, {figure} and {folder / 'sensitivity_final.csv'}")
-
-
-def add_command(reproduce: typer.Typer) -> None:
-    """Register ``reproduce sensitivity`` on the experiments' ``reproduce`` group."""
-    reproduce.command("sensitivity")(sensitivity_command)
+    return figure
 
 
 __all__ = ["ALPHAS", "BELIEF_VARIANTS", "NOT_BUILT", "SETTINGS", "STUDY_PROFILES", "Setting",
-           "StudyJob", "StudyProfile", "add_command", "claims_md", "draw_figure",
+           "StudyJob", "StudyProfile", "claims_md", "draw_figure",
            "ensure_variants", "final_rows", "paired_difference", "run_study", "section_md",
-           "select_settings", "study_jobs", "study_profile"]
+           "select_settings", "study_jobs", "study_profile", "write_sensitivity"]

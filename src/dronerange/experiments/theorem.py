@@ -18,10 +18,8 @@ from collections.abc import Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
 
 import numpy as np
-import typer
 
 from dronerange import constants as k
 from dronerange.configuration import Configuration, random_configurations
@@ -199,55 +197,16 @@ def theorem_md(search: Search, outcomes: Sequence[Outcome], skipped: Sequence[st
     return "\n".join(out) + "\n"
 
 
-def theorem_command(
-    maps: Annotated[str | None, typer.Option(
-        "--maps", help=f"Map specs separated by ';' (default: {GRID};{CITY}; a city "
-                       "needs its data file and is skipped with a reason otherwise).")
-                    ] = None,
-    configurations: Annotated[int, typer.Option(help="Fixed configurations to try.")] = 4,
-    seeds: Annotated[str, typer.Option(help="Request seeds, comma-separated.")] = "1,2",
-    requests: Annotated[int, typer.Option(help="Requests per run.")] = 1000,
-    out: Annotated[Path, typer.Option(help="The Markdown result.")
-                   ] = Path("out/experiments/theorem.md"),
-    progress: Annotated[bool, typer.Option("--progress/--no-progress",
-                                           help="Show a progress bar with an ETA.")] = True,
-) -> None:
-    """Search a grid and a city for Theorem 1: ShortestPath stalls, Frontier reaches D."""
-    import shlex
-    import sys
-
-    from dronerange.cli_paths import check_output
-    from dronerange.errors import ParameterError
-
-    target = check_output(out, "--out", suffixes=(".md",))
-    try:
-        seed_list = tuple(int(s) for s in seeds.split(",") if s.strip())
-    except ValueError:
-        raise ParameterError(f"--seeds {seeds!r}: give integers separated by commas") from None
-    if configurations < 1 or requests < 1 or not seed_list:
-        raise ParameterError("--configurations, --requests and --seeds must be positive")
-    search = Search(maps=tuple(m.strip() for m in maps.split(";") if m.strip())
-                    if maps else (GRID, CITY), configurations=configurations,
-                    seeds=seed_list, requests=requests, every=max(1, requests // 20))
-    from dronerange.maps import parse_spec
-
-    for spec in search.maps:  # a typo is an error; only a missing data file is skipped
-        parse_spec(spec)
+def write_theorem(target: Path, search: Search, *, progress: bool = True,
+                  command: str = "") -> list[Outcome]:
+    """Run the search and write its Markdown result to ``target``; the outcomes."""
     started = time.perf_counter()
     outcomes, skipped = run_search(search, progress=progress)
-    command = "dronerange " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] \
-        else ""
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text(theorem_md(search, outcomes, skipped,
                                  wall_s=time.perf_counter() - started, command=command))
-    typer.echo(f"{sum(o.found for o in outcomes)} of {len(outcomes)} run pairs found; "
-               f"wrote {target}")
+    return outcomes
 
 
-def add_command(reproduce: typer.Typer) -> None:
-    """Register ``reproduce theorem`` on the experiments' ``reproduce`` group."""
-    reproduce.command("theorem")(theorem_command)
-
-
-__all__ = ["THEOREM_TITLE", "Outcome", "Search", "add_command", "learn", "run_search",
-           "stalled_from", "theorem_md"]
+__all__ = ["THEOREM_TITLE", "Outcome", "Search", "learn", "run_search", "stalled_from",
+           "theorem_md", "write_theorem"]

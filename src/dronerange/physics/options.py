@@ -1,23 +1,11 @@
-"""``--physics`` and ``--drone``: the command-line face of the ``physics=``/``drone=`` map keys.
+"""The ``physics=``/``drone=`` map keys set on a spec (what ``--physics``/``--drone`` do).
 
-Every map-loading command takes both and passes its ``--map`` through
-:func:`spec_with_physics`, so a command line and a map spec name the same world
-(and the same sweep job key).
+Every map-loading command takes both options (:mod:`dronerange.cli_options`) and passes
+its ``--map`` through :func:`spec_with_physics`, so a command line and a map spec name
+the same world (and the same sweep job key).
 """
 
 from __future__ import annotations
-
-from typing import Annotated
-
-import typer
-
-PhysicsOption = Annotated[str | None, typer.Option(
-    "--physics", help="Energy model (ground truth): paper (eq. 3, default), liu "
-                      "(Liu et al. 2017), or a calibrated model FILE.json.")]
-DroneOption = Annotated[str | None, typer.Option(
-    "--drone", help="Drone profile: m100, iris or a profile FILE.json; the budget then comes "
-                    "from its battery and the payload box from its maximum payload "
-                    "(default: none, the paper's drone and calibrated budget).")]
 
 
 def spec_with_physics(spec: str, physics: str | None = None, drone: str | None = None

@@ -16,7 +16,7 @@ import numpy as np
 
 from dronerange.configuration import Configuration
 from dronerange.graph import FloatArray, Graph, IntArray
-from dronerange.planning import _kernel
+from dronerange.planning._kernel import CsrBuffers, distances_from, reachable_from, solve_trees
 from dronerange.planning._region import RegionSolver
 from dronerange.planning.cache import CachedTree, TreeCache
 from dronerange.planning.jumping import parent_edges, path_sums
@@ -138,7 +138,7 @@ class TreeKernel:
         # False: every limit is ignored (trees span the whole map); None: by map size.
         self.bounded = graph.n_nodes >= self.BOUNDED_MIN_NODES if bounded is None else bounded
         self._n = graph.n_nodes
-        self._buffers = _kernel.CsrBuffers(graph)
+        self._buffers = CsrBuffers(graph)
         self._keys = graph.tail * self._n + graph.head
         # Bounded trees on a region around the base (identical to the whole map's).
         self.regions = (RegionSolver(graph, self._buffers.reverse_order)
@@ -197,7 +197,7 @@ class TreeKernel:
                     entries.append(CachedTree(solution, bound, edge, local=local))
             else:
                 entries = [CachedTree(solution, limit) for solution in
-                           _kernel.solve_trees(self._buffers, todo, self.graph.base, limit)]
+                           solve_trees(self._buffers, todo, self.graph.base, limit)]
             for entry, where in zip(entries, slots, strict=True):
                 for i in where:
                     out[i] = entry
@@ -270,7 +270,7 @@ class TreeKernel:
         if source is None or source == self.graph.base:
             s = self._solved([(weights, outbound, key, np.inf, "")])[0].solution
             return s.dist, s.pred
-        return _kernel.distances_from(self._buffers, weights, outbound, source)
+        return distances_from(self._buffers, weights, outbound, source)
 
     def reach_within(self, mask: np.ndarray, sources: IntArray, *, forward: bool
                      ) -> np.ndarray:
@@ -278,4 +278,4 @@ class TreeKernel:
 
         ``forward=False`` follows edges backwards (nodes that can reach a source).
         """
-        return _kernel.reachable_from(self._buffers, mask, sources, forward)
+        return reachable_from(self._buffers, mask, sources, forward)

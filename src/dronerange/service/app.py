@@ -29,9 +29,9 @@ from fastapi.staticfiles import StaticFiles
 from starlette.requests import Request
 
 from dronerange import constants as k
-from dronerange.cli import layout
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError, NotFoundError, ServiceError
+from dronerange.layout import layout
 from dronerange.service.fleet import router as fleet_router
 from dronerange.service.http import PUBLIC_PATHS, Guard
 from dronerange.service.http import error as _error

@@ -11,14 +11,14 @@ import typer
 
 from dronerange import cli_options as opt
 from dronerange import constants as k
-from dronerange.physics.options import DroneOption, PhysicsOption, spec_with_physics
+from dronerange.physics.options import spec_with_physics
 from dronerange.service.settings import DEFAULT_MAX_ENERGY_FACTOR, DEFAULT_REQUEST_TIMEOUT_S
 
 
 def serve(
     map_spec: Annotated[str, typer.Option("--map", help="Map spec, e.g. random:n=200,seed=3.")],
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     db: Annotated[str | None, typer.Option(
         help="Log database, sqlite:///PATH (relative) or sqlite:////PATH (absolute). "
              "Default: ./state/service-<fingerprint>.sqlite3 ($DRONERANGE_STATE_DIR).")
@@ -80,8 +80,8 @@ def fly(
     map_spec: Annotated[str | None, typer.Option(
         "--map", help="The map the server serves (default: the server's own); if given, "
                       "checked against the server's.")] = None,
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     requests: Annotated[int, typer.Option(help="Number of delivery requests.")] = 100,
     token: Annotated[str | None, typer.Option(help="Bearer token (else $DRONERANGE_TOKEN).")
                      ] = None,

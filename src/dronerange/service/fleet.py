@@ -27,7 +27,8 @@ from dronerange.errors import ConflictError
 from dronerange.strategies import InFlightTrip
 
 if TYPE_CHECKING:
-    from dronerange.service.state import ServiceState
+    from collections.abc import Iterable
+
     from dronerange.service.store import DeliveryRow
 
 router = APIRouter()
@@ -114,13 +115,16 @@ class FleetBoard:
                 "flights": [f.as_dict() for f in flights]}
 
 
-def board_from_log(state: ServiceState) -> FleetBoard:
-    """The board of a service just started: accepted deliveries the log has no report for."""
-    return FleetBoard(state.graph.base, [Flight.of(row) for row in state.store.in_flight()])
+def board_from_log(base: int, in_flight: Iterable[DeliveryRow]) -> FleetBoard:
+    """The board of a service just started, from the log's deliveries in flight.
+
+    ``in_flight`` are the accepted deliveries without a report (``store.in_flight()``).
+    """
+    return FleetBoard(base, [Flight.of(row) for row in in_flight])
 
 
 @router.get("/fleet")
 def fleet(request: Request, _auth: Auth = None) -> dict[str, Any]:
     """Which deliveries are in flight, on which drones, with their trips."""
-    state: ServiceState = request.app.state.service
-    return state.fleet.snapshot()
+    board: FleetBoard = request.app.state.service.fleet
+    return board.snapshot()

@@ -205,7 +205,8 @@ class ServiceState:
         self._counters = _Counters(c.deliveries, c.accepted, c.reported, c.successes,
                                    c.delivered, c.measurements)
         self.replayed_reports = c.reported
-        self.fleet = board_from_log(self)  # deliveries in flight (docs/fleet.md)
+        # deliveries in flight (docs/fleet.md)
+        self.fleet = board_from_log(self.graph.base, self.store.in_flight())
         self._publish()
 
     def close(self) -> None:

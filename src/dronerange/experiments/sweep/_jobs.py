@@ -11,7 +11,6 @@ import socket
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any, TypedDict, Unpack
 
@@ -20,6 +19,7 @@ import pandas as pd
 
 from dronerange import constants as k
 from dronerange.errors import DroneRangeError, ParameterError
+from dronerange.experiments.provenance import package_version
 from dronerange.maps import load_world, normalise_spec, parse_spec
 from dronerange.registry import Registry
 from dronerange.sim import SimulationSettings, simulate
@@ -168,14 +168,6 @@ def _digest(path: str, size: int, mtime_ns: int) -> str:
 
 
 @functools.cache
-def package_version() -> str:
-    """The installed ``dronerange`` version (``0+unknown`` when not installed)."""
-    try:
-        return metadata.version("dronerange")
-    except metadata.PackageNotFoundError:
-        return "0+unknown"
-
-
 class GridOptions(TypedDict, total=False):
     """The optional axes and settings of :func:`job_grid` (defaults in brackets).
 
