@@ -77,6 +77,9 @@ DroneOption = Annotated[str | None, typer.Option(
     "--drone", help="Drone profile: m100, iris or a profile FILE.json; the budget then comes "
                     "from its battery and the payload box from its maximum payload "
                     "(default: none, the paper's drone and calibrated budget).")]
+GpkgOption = Annotated[Path | None, typer.Option(
+    "--gpkg", help="Write the same as a GeoPackage with 'nodes' and 'streets' layers "
+                   "(column types kept) for QGIS, ArcGIS or geopandas.")]
 PhiOption = Annotated[float, typer.Option("--phi", help="Success-probability threshold.")]
 STRATEGY_HELP = "Strategy. " + _registry_help("strategy")
 BELIEF_HELP = "Belief (energy model). " + _registry_help("belief")
@@ -84,6 +87,7 @@ StrategyOption = Annotated[str, typer.Option("--strategy", help=STRATEGY_HELP)]
 BeliefOption = Annotated[str, typer.Option("--belief", help=BELIEF_HELP)]
 DEFAULT_PANEL_SIZE = k.EVAL_PANEL_SIZE
 GEOJSON_SUFFIXES = (".geojson", ".json")
+GPKG_SUFFIXES = (".gpkg",)
 
 
 def apply_data_dir(data_dir: Path | None) -> None:
