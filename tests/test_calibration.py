@@ -519,3 +519,60 @@ def test_a_fit_file_carries_its_spread_into_the_prior(quirky_logs: Path, tmp_pat
     bare.write_text(json.dumps(model_to_file_dict(LiuModel())))
     with pytest.raises(EnergyModelError, match="has no covariance"):
         resolve_energy_model(f"{bare}+prior")
+
+
+def test_prior_success_falls_for_long_trips_when_the_fit_is_uncertain(
+        quirky_logs: Path, tmp_path: Path) -> None:
+    import matplotlib.image
+
+    from dronerange.calibration.uncertainty import plot_prior_spread, prior_success
+
+    fit = calibrate(read_logs(quirky_logs), model="liu", drone=M100)
+    # An uncertain fit: the same model with a 30% predictive spread.
+    extra = {**fit.file_extra(), "covariance": {"names": ["c2"], "matrix": [[0.0]]}}
+    path = tmp_path / "fit.json"
+    path.write_text(json.dumps(model_to_file_dict(fit.model, **extra)))
+    spec = f"random:n=60,size=10000,seed=2,drone=m100,physics={path}"
+    plain = load_world(spec)
+    # Hand the wrapper its spread directly (the file's zero covariance gives 0).
+    from dronerange.physics.fitprior import FitPrior
+    assert load_world(spec + "+prior").physics.prior_sigma_scale == 1.0
+    widened = replace(plain, physics=FitPrior(plain.physics, 0.3))
+    config = Configuration(0.5, 5.0, 90.0)
+    mean, p_plain = prior_success(plain, config, seed=1)
+    mean_w, p_wide = prior_success(widened, config, seed=1)
+    np.testing.assert_array_equal(mean, mean_w)  # the same prior means
+    ratio = mean / plain.budget_for(config)
+    inside, outside = ratio < 1 - 1e-9, ratio > 1 + 1e-9
+    assert inside.sum() > 5 and outside.sum() > 5
+    # A wider sigma pulls every P toward 1/2: down inside the budget, up beyond it.
+    assert np.all(p_wide[inside] <= p_plain[inside] + 1e-12)
+    assert np.all(p_wide[outside] >= p_plain[outside] - 1e-12)
+    out = tmp_path / "prior.png"
+    numbers = plot_prior_spread(plain, widened, config, out, seed=1, spread=0.3)
+    assert numbers["long_trips"] > 0
+    assert numbers["mean_p_long_widened"] < numbers["mean_p_long_plain"]
+    assert matplotlib.image.imread(out).shape[2] in (3, 4)
+
+
+def test_simulate_with_the_prior_from_a_fit(quirky_logs: Path, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str],
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    fit = tmp_path / "fit.json"
+    code, _, err = cli(capsys, monkeypatch, "calibrate", "--logs", str(quirky_logs),
+                       "--out", str(fit))
+    assert code == 0, err
+    spec = "random:n=40,size=5000,seed=1"
+    common = ("simulate", "--map", spec, "--drone", "m100", "--physics", str(fit),
+              "--requests", "30", "--json")
+    code, plain, err = cli(capsys, monkeypatch, *common)
+    assert code == 0, err
+    code, wide, err = cli(capsys, monkeypatch, *common, "--prior-from-fit")
+    assert code == 0, err
+    # The world names the widened prior (and so does every sweep key made from it).
+    assert f"physics={fit}+prior" in json.loads(wide)["map"]
+    assert "+prior" not in json.loads(plain)["map"]
+    code, out, err = cli(capsys, monkeypatch, "simulate", "--map", spec, "--physics", "liu",
+                         "--prior-from-fit")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "--prior-from-fit needs --physics FIT.json" in err

@@ -106,12 +106,21 @@ def simulate(
     live_telemetry: fleet_opt.LiveTelemetryOption = False,
     bases: fleet_opt.BasesOption = None,
     bases_at: fleet_opt.BasesAtOption = None,
+    prior_from_fit: Annotated[bool, typer.Option(
+        "--prior-from-fit", help="With --physics FIT.json (calibrate --out): widen the "
+                                 "belief prior's sigma by the fit's predictive spread.")
+                              ] = False,
 ) -> None:
     """Run one seeded simulation and print its summary (a fleet with --drones etc.).
 
     The summary's recall, precision and edge coverage are those of the last evaluation:
     at the last request's configuration (--eval-every 0) or on the panel (--eval-every N).
     """
+    if prior_from_fit:
+        if physics is None or not physics.lower().endswith(".json"):
+            raise ParameterError("--prior-from-fit needs --physics FIT.json (a model file "
+                                 "written by `dronerange calibrate --out`)")
+        physics += "+prior"  # physics/fitprior.py
     map_spec = spec_with_physics(map_spec, physics, drone)
     from dronerange.belief import save_belief as write_belief
     from dronerange.fleet_cli import run_simulation
