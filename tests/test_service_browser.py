@@ -2,7 +2,8 @@
 
 Asserts on what is drawn: one circle per node, each carrying the probability
 ``/coverage`` gives, in the colours of the ``dronerange map`` pictures; the street
-layer; tooltips; colours that change when a slider moves (configuration, phi, and the
+layer, drawn as the streets run; HTML tooltips on hover and on tap; a header that counts
+what is drawn; colours that change when a slider moves (configuration, phi, and the
 time slider of snapshots replayed from the log); the frontier set, recent trips, the wind
 arrow; a refresh when new telemetry arrives; zoom and pan changing the view box with the
 scale bar following; an OSM map drawn from its lon/lat.
@@ -85,7 +86,7 @@ def server(tmp_path: Path) -> Iterator[ThreadServer]:
 def drawn(page: Any) -> list[dict[str, Any]]:
     return list(page.eval_on_selector_all("circle.node", """els => els.map(e => ({
         id: Number(e.dataset.nodeId), p: Number(e.dataset.probability),
-        fill: e.getAttribute('fill'), title: e.querySelector('title').textContent,
+        fill: e.getAttribute('fill'), title: e.dataset.tip,
         base: e.dataset.base === 'true', frontier: e.classList.contains('frontier'),
         reachable: e.dataset.reachable === 'true'}))"""))
 
@@ -139,14 +140,14 @@ def test_page_draws_the_coverage_and_follows_sliders_and_telemetry(
     assert len(nodes) == g.n_nodes
     segments = {(min(t, h), max(t, h)) for t, h in zip(g.tail.tolist(), g.head.tolist(),
                                                          strict=True)}
-    assert page.locator("line.street").count() == len(segments)  # the street layer
+    assert page.locator(".street").count() == len(segments)  # the street layer
     assert [n["id"] for n in nodes if n["base"]] == [g.base]
     cov = coverage(server.url, 0, 0, 0)
     assert_painted(nodes, cov["probability"], set(cov["reachable"]), set(cov["frontier"]),
                    g.base)
     # Streets inside the reachable area take the pictures' reachable-street colour.
     inside = set(cov["reachable"]) | {g.base}
-    for street in page.eval_on_selector_all("line.street", """els => els.map(e => ({
+    for street in page.eval_on_selector_all(".street", """els => els.map(e => ({
             u: Number(e.dataset.u), v: Number(e.dataset.v), stroke: e.getAttribute('stroke')
             }))"""):
         want = "reachable_edge" if {street["u"], street["v"]} <= inside else "edge"
@@ -344,6 +345,95 @@ def test_private_page_asks_for_the_token(browser: Any, tmp_path: Path) -> None:
         page.wait_for_selector("#map[data-coverage-key='0,0,0']", timeout=20_000)
         assert page.locator("circle.node").count() == s.state.graph.n_nodes
         assert page.is_hidden("#token-form")
+        page.close()
+    finally:
+        s.stop()
+
+
+def test_tooltips_are_html_and_show_on_hover_and_on_tap(browser: Any, server: ThreadServer
+                                                        ) -> None:
+    """A touch screen has no hover, and never shows an SVG <title>: the tooltip is a div."""
+    page = browser.new_page()
+    page.goto(f"{server.url}/?poll=150")
+    page.wait_for_selector("#map[data-coverage-key='0,0,0']", timeout=20_000)
+    assert page.locator("#map title").count() == 0
+    node = "circle.node:not(.base)"
+    want = page.get_attribute(node, "data-tip")
+    assert want and want.startswith("node ")
+    assert page.is_hidden("#tooltip")
+    page.hover(node)
+    assert page.is_visible("#tooltip")
+    text = page.text_content("#tooltip") or ""
+    assert text.replace(" ", "") == want.replace(" · ", "").replace(" ", "")
+    assert page.get_attribute("#tooltip", "data-node-id") == page.get_attribute(
+        node, "data-node-id")
+    page.mouse.move(1, 1)  # off the node: closed
+    assert page.is_hidden("#tooltip")
+    page.close()
+
+    touch = browser.new_context(has_touch=True, is_mobile=True,
+                                viewport={"width": 800, "height": 900})
+    phone = touch.new_page()
+    phone.goto(f"{server.url}/?poll=150")
+    phone.wait_for_selector("#map[data-coverage-key='0,0,0']", timeout=20_000)
+    ids = phone.eval_on_selector_all("circle.node", "els => els.map(e => e.dataset.nodeId)")
+    for target in ids[:3]:
+        box = phone.locator(f"circle.node[data-node-id='{target}']").bounding_box()
+        assert box is not None
+        x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        hit = phone.evaluate("([x, y]) => document.elementFromPoint(x, y).dataset.nodeId",
+                             [x, y])
+        if hit != target:  # covered by a neighbour at this zoom: tap another one
+            continue
+        phone.touchscreen.tap(x, y)
+        phone.wait_for_selector("#tooltip:not([hidden])", timeout=5_000)
+        assert phone.get_attribute("#tooltip", "data-node-id") == target
+        assert (phone.text_content("#tooltip") or "").startswith(f"node {target}: P = ")
+        break
+    else:
+        pytest.fail("no node could be tapped on its own")
+    # A tap on empty map closes it.
+    wrap = phone.locator("#map").bounding_box()
+    assert wrap is not None
+    phone.touchscreen.tap(wrap["x"] + 2, wrap["y"] + 2)
+    phone.wait_for_selector("#tooltip[hidden]", state="attached", timeout=5_000)
+    touch.close()
+
+
+def test_the_header_counts_what_the_page_draws(browser: Any, server: ThreadServer) -> None:
+    page = browser.new_page()
+    page.goto(f"{server.url}/?poll=150")
+    page.wait_for_selector("#map[data-coverage-key='0,0,0']", timeout=20_000)
+    g = server.state.graph
+    nodes, streets = page.locator("circle.node").count(), page.locator(".street").count()
+    assert nodes == g.n_nodes and streets < g.n_edges  # two-way streets are one line each
+    assert f"{nodes} nodes, {streets} streets" in (page.text_content("#map-name") or "")
+    page.close()
+
+
+def test_an_osm_map_draws_its_streets_as_they_run(browser: Any, tmp_path: Path) -> None:
+    """grid6's corners fold into their roads: those streets are drawn as an L, not a chord."""
+    from dronerange.geo import street_edges
+
+    fixture = Path(__file__).parent / "fixtures" / "osm" / "grid6.osm"
+    s = ThreadServer(tmp_path, spec=f"osm:path={fixture}")
+    try:
+        page = browser.new_page()
+        page.goto(f"{s.url}/?poll=150")
+        page.wait_for_selector("#map[data-coverage-key='0,0,0']", timeout=20_000)
+        g = s.state.graph
+        drawn = page.eval_on_selector_all(".street", """els => els.map(e => ({
+            u: Number(e.dataset.u), v: Number(e.dataset.v),
+            points: e.getAttribute('points').split(' ').map(p => p.split(',').map(Number))
+            }))""")
+        assert len(drawn) == len(street_edges(g))
+        bent = [d for d in drawn if len(d["points"]) > 2]
+        assert g.shape_ptr is not None and len(bent) == int((np.diff(g.shape_ptr) > 0).sum()) // 2
+        for d in drawn:  # drawn from lon/lat, as long as the edge to 1%
+            (e,) = g.edge_ids([d["u"]], [d["v"]])
+            pts = np.array(d["points"])
+            assert float(np.hypot(*np.diff(pts, axis=0).T).sum()) == pytest.approx(
+                float(g.length_m[e]), rel=0.01)
         page.close()
     finally:
         s.stop()

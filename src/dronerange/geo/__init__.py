@@ -33,6 +33,7 @@ from dronerange.geo._crs import (
     line_lengths,
     lonlat,
     street_edges,
+    to_lonlat,
 )
 from dronerange.geo._features import (
     GPKG_LAYERS,
@@ -57,6 +58,6 @@ __all__ = [
     "GPKG_LAYERS", "LOCAL_CRS_NOTE", "LOCAL_CRS_WKT", "LOCAL_PROJECTED_CRS", "NETWORKX_KIND",
     "WGS84", "Features", "check_geojson_path", "check_gpkg_path", "edge_lines", "frame_crs",
     "from_networkx", "is_local_crs", "line_lengths", "lonlat", "reachability_features",
-    "reachability_geojson", "street_counts", "street_edges", "to_geodataframes", "to_networkx",
-    "write_exports", "write_geojson", "write_gpkg",
+    "reachability_geojson", "street_counts", "street_edges", "to_geodataframes", "to_lonlat",
+    "to_networkx", "write_exports", "write_geojson", "write_gpkg",
 ]

@@ -2,9 +2,10 @@
 // a /history snapshot (the time slider), trips from /deliveries, counts from /stats.
 // SVG units are metres (x east, y = -north), in lon/lat-derived local metres when the
 // map has coordinates on Earth, so the scale bar is exact at every zoom. No external
-// scripts, fonts or tiles. Every drawn element carries data attributes (data-node-id,
-// data-probability, data-reachable, data-frontier, data-u, data-v, data-delivery-id) so
-// tests and tools can read what is shown.
+// scripts, fonts or tiles. Streets are drawn as they run (the /map edges' shapes). Every
+// drawn element carries data attributes (data-node-id, data-probability, data-reachable,
+// data-frontier, data-tip, data-u, data-v, data-delivery-id) so tests and tools can read
+// what is shown; a node's tooltip is HTML (#tooltip), on hover and on tap.
 "use strict";
 
 const SVG_NS = "http://www.w3.org/2000/svg";
@@ -72,15 +73,21 @@ function configQuery(c) {
 
 // --- geometry: positions, view box, zoom and pan, scale bar -------------------------------
 
+// Node positions in SVG units and the map from a point of the document (node or street
+// shape) to them: lon/lat -> local metres around the nodes' centroid on Earth, else x/y.
 function positions(doc) {
   const geographic = doc.nodes.every((n) => Number.isFinite(n.lon) && Number.isFinite(n.lat));
-  if (!geographic) return [new Map(doc.nodes.map((n) => [n.id, [n.x, -n.y]])), "metres"];
+  if (!geographic) {
+    const flat = ([x, y]) => [x, -y];
+    return [new Map(doc.nodes.map((n) => [n.id, flat([n.x, n.y])])), "metres", flat, "shape"];
+  }
   const lat0 = doc.nodes.reduce((s, n) => s + n.lat, 0) / doc.nodes.length;
   const lon0 = doc.nodes.reduce((s, n) => s + n.lon, 0) / doc.nodes.length;
   const k = (Math.PI / 180) * EARTH_RADIUS_M;
   const cos0 = Math.cos(lat0 * Math.PI / 180);
-  return [new Map(doc.nodes.map((n) => [n.id,
-    [(n.lon - lon0) * k * cos0, -(n.lat - lat0) * k]])), "lonlat"];
+  const project = ([lon, lat]) => [(lon - lon0) * k * cos0, -(lat - lat0) * k];
+  return [new Map(doc.nodes.map((n) => [n.id, project([n.lon, n.lat])])), "lonlat", project,
+    "shape_lonlat"];
 }
 
 function setBox(b) {
@@ -153,7 +160,10 @@ function bindZoomAndPan() {
     setBox([drag.box[0] - dx, drag.box[1] - dy, drag.box[2], drag.box[3]]);
   });
   const end = () => { drag = null; svg.classList.remove("dragging"); };
-  svg.addEventListener("pointerup", end);
+  svg.addEventListener("pointerup", (event) => {
+    if (drag && event.pointerType === "touch") tapped(event, drag);
+    end();
+  });
   svg.addEventListener("pointercancel", end);
   svg.addEventListener("keydown", (event) => {  // keyboard: + / - zoom, arrows pan, 0 resets
     const step = { ArrowLeft: [-0.1, 0], ArrowRight: [0.1, 0], ArrowUp: [0, -0.1],
@@ -202,7 +212,7 @@ function drawMap(doc) {
     $("phi").value = String(doc.phi);
     $("phi-value").textContent = $("phi").value;
   }
-  const [where, frame] = positions(doc);
+  const [where, frame, project, shapeKey] = positions(doc);
   position = where;
   const edges = $("edges"), nodes = $("nodes");
   edges.replaceChildren();
@@ -212,18 +222,19 @@ function drawMap(doc) {
     const u = Math.min(e.u, e.v), v = Math.max(e.u, e.v);
     if (seen.has(`${u},${v}`)) continue;
     seen.add(`${u},${v}`);
-    const [x1, y1] = position.get(u), [x2, y2] = position.get(v);
-    edges.appendChild(element("line", { class: "street", x1, y1, x2, y2,
-      stroke: colours.street, "data-u": u, "data-v": v }));
+    // Drawn as the street runs: through its shape's points, from e.u to e.v.
+    const inner = (e[shapeKey] || []).map(project);
+    const line = [position.get(e.u), ...inner, position.get(e.v)];
+    edges.appendChild(element("polyline", { class: "street",
+      points: line.map((p) => p.join(",")).join(" "), stroke: colours.street,
+      "data-u": u, "data-v": v, "data-points": line.length }));
   }
   for (const n of doc.nodes) {
     const [cx, cy] = position.get(n.id);
     const isBase = n.id === doc.base;
-    const circle = element("circle", { class: isBase ? "node base" : "node", cx, cy, r: 1,
+    nodes.appendChild(element("circle", { class: isBase ? "node base" : "node", cx, cy, r: 1,
       "data-node-id": n.id, "data-base": isBase,
-      fill: isBase ? colours.base : colours.unreachable });
-    circle.appendChild(element("title", {}));
-    nodes.appendChild(circle);
+      fill: isBase ? colours.base : colours.unreachable }));
   }
   const xs = [...position.values()].map((p) => p[0]);
   const ys = [...position.values()].map((p) => p[1]);
@@ -237,8 +248,10 @@ function drawMap(doc) {
   svg.dataset.frame = frame;
   setBox([...home]);
   const label = doc.budget_source === "demo" ? "demo value" : "set by the operator";
+  // The header counts what the map draws: nodes and streets (a street flown both ways is
+  // one line, two edges).
   $("map-name").textContent = `${view.label} · ${doc.nodes.length} nodes, ` +
-    `${doc.edges.length} edges · budget ${Math.round(doc.budget_j).toLocaleString("en")} J ` +
+    `${seen.size} streets · budget ${Math.round(doc.budget_j).toLocaleString("en")} J ` +
     `(${label}) · ${doc.strategy} / ${doc.belief}, phi = ${doc.phi}`;
 }
 
@@ -256,10 +269,13 @@ function paint(cov, energies) {
     circle.dataset.frontier = String(frontier.has(id));
     circle.classList.toggle("frontier", frontier.has(id) && !isBase);
     const energy = energies ? ` · predicted trip ${Math.round(energies[id])} J` : "";
-    circle.firstChild.textContent = `node ${id}: P = ${p.toFixed(3)}${energy} · ` +
+    const tip = `node ${id}: P = ${p.toFixed(3)}${energy} · ` +
       (isBase ? "base" : inside ? `reachable (P ≥ ${cov.phi})` : "not reachable") +
       (frontier.has(id) && !isBase ? " · frontier" : "");
+    circle.dataset.tip = tip;
+    circle.setAttribute("aria-label", tip);
   }
+  if (shownTip !== null) showTip(shownTip);  // an open tooltip follows the new colours
   for (const line of $("edges").children) {
     const u = Number(line.dataset.u), v = Number(line.dataset.v);
     const covered = (reachable.has(u) || u === layout.base) &&
@@ -299,6 +315,62 @@ function timeChanged() {
   $("time-value").textContent = isLive ? "live"
     : `after ${frames[index].reports} reports`;
   if (isLive) showLive(); else showFrame(index);
+}
+
+// --- tooltips: HTML, shown on hover (mouse, pen) and on tap (touch) ------------------------
+
+let shownTip = null;     // the circle whose tooltip is open
+
+function showTip(circle, clientX, clientY) {
+  const tip = $("tooltip");
+  const [head, ...rest] = (circle.dataset.tip || `node ${circle.dataset.nodeId}`).split(" · ");
+  const title = document.createElement("strong");
+  title.textContent = head;
+  const lines = rest.map((text) => {
+    const line = document.createElement("div");
+    line.textContent = text;
+    return line;
+  });
+  tip.replaceChildren(title, ...lines);
+  tip.dataset.nodeId = circle.dataset.nodeId;
+  if (clientX !== undefined) {  // beside the pointer, kept inside the map
+    const wrap = $("map-wrap").getBoundingClientRect();
+    tip.style.left = `${Math.min(clientX - wrap.left + 12, wrap.width - 220)}px`;
+    tip.style.top = `${Math.max(clientY - wrap.top - 12, 0)}px`;
+  }
+  tip.hidden = false;
+  shownTip = circle;
+}
+
+function hideTip() {
+  $("tooltip").hidden = true;
+  shownTip = null;
+}
+
+function nodeAt(clientX, clientY) {
+  const hit = document.elementFromPoint(clientX, clientY);
+  return hit && hit.classList && hit.classList.contains("node") ? hit : null;
+}
+
+function bindTooltips() {
+  const group = $("nodes");
+  group.addEventListener("pointerover", (event) => {
+    if (event.pointerType !== "touch" && event.target.classList.contains("node")) {
+      showTip(event.target, event.clientX, event.clientY);
+    }
+  });
+  group.addEventListener("pointerout", (event) => {
+    if (event.pointerType !== "touch" && event.target === shownTip) hideTip();
+  });
+  document.addEventListener("keydown", (event) => { if (event.key === "Escape") hideTip(); });
+}
+
+// A tap (a pointer that went down and up without dragging) opens the node under it, or
+// closes the tooltip when it hit no node.
+function tapped(event, start) {
+  if (Math.hypot(event.clientX - start.x, event.clientY - start.y) > 6) return;
+  const circle = nodeAt(event.clientX, event.clientY);
+  if (circle) showTip(circle, event.clientX, event.clientY); else hideTip();
 }
 
 function drawTrips(deliveries) {
@@ -450,5 +522,6 @@ $("token-form").addEventListener("submit", (event) => {
 
 bindSliders();
 bindZoomAndPan();
+bindTooltips();
 drawWind();
 start();
