@@ -10,7 +10,10 @@ Rates and panel metrics lie in [0, 1], where a Student-t interval can leave the 
 (``recall_high`` 1.009). For them :func:`summarise` takes ``interval="bootstrap"``: the
 95% bootstrap percentile interval of the mean over runs (:func:`bootstrap_ci`,
 2,000 resamples of the runs from a fixed seed, so reruns give the same bounds), which
-stays inside the values' range. Paired differences keep the Student-t interval.
+stays inside the values' range. ``interval="cluster"`` respects the design instead: the
+runs of one map are not independent, so :func:`dronerange.experiments.stats.bootstrap_columns`
+resamples maps within each map family (the spec's kind: random, grid, city), then seeds
+within each drawn map, and weights the families equally (docs/experiments.md).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from dronerange.errors import ParameterError
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0xB007  # fixed: the same runs always give the same bounds
-INTERVALS = ("t", "bootstrap")
+INTERVALS = ("t", "bootstrap", "cluster")
 RATE_COLUMNS = ("acceptance_rate", "success_rate", "delivery_rate")
 METRIC_COLUMNS = ("recall", "precision", "edge_coverage")
 
@@ -122,11 +125,15 @@ def summarise(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
     ``runs``, the number of runs in the group.
 
     ``per_run`` holds one row per run and group (e.g. the points of each job);
-    ``interval`` is ``"t"`` (Student-t, :func:`mean_ci`) or ``"bootstrap"``
-    (:func:`bootstrap_ci`, bounded: for rates and metrics in [0, 1]).
+    ``interval`` is ``"t"`` (Student-t, :func:`mean_ci`), ``"bootstrap"``
+    (:func:`bootstrap_ci`, bounded: for rates and metrics in [0, 1]) or ``"cluster"`` (the
+    two-stage bootstrap over maps then seeds, families weighted equally; ``per_run`` needs
+    a ``map`` column; the mean is then the equal-family-weight mean).
     """
     if interval not in INTERVALS:
         raise ParameterError(f"interval must be one of {INTERVALS}, got {interval!r}")
+    if interval == "cluster":
+        return _summarise_clustered(per_run, by, values, confidence)
     ci_of = mean_ci if interval == "t" else bootstrap_ci
     records = []
     for key, group in per_run.groupby(list(by), sort=True, dropna=False):
@@ -139,5 +146,28 @@ def summarise(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
             record[f"{name}_ci"] = ci.half_width
             record[f"{name}_low"] = ci.low
             record[f"{name}_high"] = ci.high
+        records.append(record)
+    return pd.DataFrame.from_records(records)
+
+
+def _summarise_clustered(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
+                         confidence: float) -> pd.DataFrame:
+    """:func:`summarise` with the two-stage cluster bootstrap (one draw for every value)."""
+    from dronerange.experiments.stats import bootstrap_columns
+
+    records = []
+    for key, group in per_run.groupby(list(by), sort=True, dropna=False):
+        keys = key if isinstance(key, tuple) else (key,)
+        record: dict[str, object] = dict(zip(by, keys, strict=True))
+        record["runs"] = len(group)
+        maps = group["map"].astype(str).to_numpy()
+        families = [m.split(":", 1)[0] for m in maps]
+        means, lows, highs = bootstrap_columns(group[list(values)].to_numpy(dtype=float),
+                                               maps, families, confidence=confidence)
+        for j, name in enumerate(values):
+            record[name] = float(means[j])
+            record[f"{name}_ci"] = float((highs[j] - lows[j]) / 2)
+            record[f"{name}_low"] = float(lows[j])
+            record[f"{name}_high"] = float(highs[j])
         records.append(record)
     return pd.DataFrame.from_records(records)

@@ -1,0 +1,321 @@
+"""Statistics for clustered runs: runs nest in maps, maps in families (docs/experiments.md).
+
+A run is a map x seed. Seeds of one map share its geometry, its buildings and its budget,
+so two runs on one map are not independent draws: treating the 560 runs of the paper
+profile as 560 independent values understates every interval. Here the unit of
+replication is the **map** (a cluster), and a result is given per **family** (random
+graphs, grids, cities) and pooled over the families with **equal weights** (each family
+counts once, whatever its number of runs).
+
+Two tools, one per kind of quantity:
+
+* **Paired differences** (the verdicts): :func:`cluster_t`, the cluster-robust (CR1)
+  standard error of a mean with a Student-t interval on ``G - 1`` degrees of freedom (``G``
+  maps). It is analytic, so it also gives the p-values that the multiple-comparison
+  corrections (:func:`holm`, :func:`fdr_bh`) need. :func:`pool` averages the families
+  with equal weights; its degrees of freedom come from Welch-Satterthwaite.
+* **Levels in [0, 1]** (the table's cells, the curves): :func:`two_stage_bootstrap`, which
+  resamples maps within each family, then seeds within each drawn map, from a seeded
+  :class:`numpy.random.Generator`, and weights the families equally. Its percentile
+  interval never leaves the values' range.
+
+Half-widths print with :func:`format_effect` / :func:`format_half`: enough digits to be
+non-zero, or ``< 0.0005``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+CONFIDENCE = 0.95
+RESAMPLES = 2000
+SEED = 0xC1A5  # the bootstrap's generator: the same runs always give the same bounds
+SMALLEST = 0.0005  # half-widths below this print as "< 0.0005"
+
+
+@dataclass(frozen=True)
+class Effect:
+    """A mean with its cluster-robust standard error and Student-t degrees of freedom.
+
+    ``runs`` counts the finite values, ``maps`` the clusters they fall in. ``se`` and
+    ``df`` are NaN when the effect has fewer than two clusters (no interval).
+    """
+
+    mean: float
+    se: float
+    df: float
+    runs: int
+    maps: int
+
+    def half_width(self, confidence: float = CONFIDENCE) -> float:
+        """Half the width of the two-sided ``confidence`` interval."""
+        if not (np.isfinite(self.se) and np.isfinite(self.df)):
+            return float("nan")
+        return float(stats.t.ppf(0.5 + confidence / 2, self.df) * self.se)
+
+    def interval(self, confidence: float = CONFIDENCE) -> tuple[float, float]:
+        """The two-sided ``confidence`` interval (NaN bounds without one)."""
+        h = self.half_width(confidence)
+        return self.mean - h, self.mean + h
+
+    def p_above(self, bound: float = 0.0) -> float:
+        """One-sided p-value of ``mean > bound`` (H0: the true mean is ``<= bound``).
+
+        NaN without an interval; a zero standard error gives 0 or 1.
+        """
+        if not (np.isfinite(self.se) and np.isfinite(self.df)) or not np.isfinite(self.mean):
+            return float("nan")
+        if self.se == 0.0:
+            return 0.0 if self.mean > bound else 1.0
+        return float(stats.t.sf((self.mean - bound) / self.se, self.df))
+
+    def p_below(self, bound: float = 0.0) -> float:
+        """One-sided p-value of ``mean < bound``."""
+        return Effect(-self.mean, self.se, self.df, self.runs, self.maps).p_above(-bound)
+
+    def p_within(self, margin: float) -> float:
+        """p-value of ``|mean| < margin`` (two one-sided tests, TOST: the larger p)."""
+        return max(self.p_above(-margin), self.p_below(margin))
+
+
+def cluster_t(values: Sequence[float] | np.ndarray, clusters: Sequence[object] | np.ndarray
+              ) -> Effect:
+    """The mean of finite ``values`` and its CR1 cluster-robust standard error.
+
+    ``clusters[i]`` names the cluster (the map) of ``values[i]``. For the intercept-only
+    model ``y = mu + u`` the sandwich estimator is
+    ``V = G / (G - 1) * sum_g (sum_{i in g} (y_i - ybar))^2 / N^2`` with ``G`` clusters and
+    ``N`` values; the interval is Student-t with ``G - 1`` degrees of freedom. With one
+    value a cluster it is the ordinary t interval (up to ``N / (N - 1)`` against ``ddof=1``:
+    identical); with equal cluster sizes it is the t interval over the cluster means.
+
+    >>> e = cluster_t([1.0, 3.0, 2.0, 4.0], ["a", "a", "b", "b"])
+    >>> e.mean, round(e.se, 6), e.df, e.maps
+    (2.5, 0.5, 1.0, 2)
+    """
+    y = np.asarray(values, dtype=float)
+    g = np.asarray(clusters, dtype=object)
+    keep = np.isfinite(y)
+    y, g = y[keep], g[keep]
+    n = len(y)
+    if n == 0:
+        return Effect(float("nan"), float("nan"), float("nan"), 0, 0)
+    mean = float(y.mean())
+    _, index = np.unique(g.astype(str), return_inverse=True)
+    n_clusters = int(index.max()) + 1
+    if n_clusters < 2:
+        return Effect(mean, float("nan"), float("nan"), n, n_clusters)
+    score = np.bincount(index, weights=y - mean, minlength=n_clusters)
+    var = n_clusters / (n_clusters - 1) * float((score ** 2).sum()) / n ** 2
+    return Effect(mean, float(np.sqrt(var)), float(n_clusters - 1), n, n_clusters)
+
+
+def pool(effects: Sequence[Effect]) -> Effect:
+    """The families' effects averaged with equal weights.
+
+    ``mean = sum(m_f) / F``, ``se^2 = sum(se_f^2) / F^2`` (the families' maps are
+    disjoint, so independent), degrees of freedom by Welch-Satterthwaite:
+    ``(sum a_f)^2 / sum(a_f^2 / df_f)`` with ``a_f = se_f^2 / F^2``. A family without an
+    interval leaves the pool without one. A single family is returned as it is.
+
+    >>> a, b = Effect(0.1, 0.02, 9.0, 200, 10), Effect(0.3, 0.02, 9.0, 200, 10)
+    >>> p = pool([a, b])
+    >>> round(p.mean, 6), round(p.se, 6), round(p.df, 6), p.runs, p.maps
+    (0.2, 0.014142, 18.0, 400, 20)
+    """
+    effects = [e for e in effects if e.runs > 0]
+    if not effects:
+        return Effect(float("nan"), float("nan"), float("nan"), 0, 0)
+    if len(effects) == 1:
+        return effects[0]
+    f = len(effects)
+    mean = float(np.mean([e.mean for e in effects]))
+    runs, maps = sum(e.runs for e in effects), sum(e.maps for e in effects)
+    parts = np.array([e.se ** 2 / f ** 2 for e in effects])
+    dfs = np.array([e.df for e in effects])
+    if not (np.isfinite(parts).all() and np.isfinite(dfs).all()):
+        return Effect(mean, float("nan"), float("nan"), runs, maps)
+    total = float(parts.sum())
+    denominator = float((parts ** 2 / dfs).sum())
+    df = total ** 2 / denominator if denominator > 0 else float(dfs.sum())
+    return Effect(mean, float(np.sqrt(total)), df, runs, maps)
+
+
+def by_family(values: Sequence[float] | np.ndarray, maps: Sequence[object] | np.ndarray,
+              families: Sequence[object] | np.ndarray) -> dict[str, Effect]:
+    """:func:`cluster_t` per family, and ``"pooled"``: the families with equal weights."""
+    y = np.asarray(values, dtype=float)
+    m = np.asarray(maps, dtype=object)
+    fam = np.asarray(families, dtype=object).astype(str)
+    out: dict[str, Effect] = {}
+    for name in dict.fromkeys(fam):
+        mask = fam == name
+        out[str(name)] = cluster_t(y[mask], m[mask])
+    out["pooled"] = pool(list(out.values()))
+    return out
+
+
+def two_stage_bootstrap(values: Sequence[float] | np.ndarray,
+                        maps: Sequence[object] | np.ndarray,
+                        families: Sequence[object] | np.ndarray | None = None, *,
+                        confidence: float = CONFIDENCE, resamples: int = RESAMPLES,
+                        rng: np.random.Generator | None = None
+                        ) -> tuple[float, float, float]:
+    """The equal-family-weight mean of finite ``values`` and its two-stage bootstrap interval.
+
+    Per resample and family: draw the family's maps with replacement, then, within each
+    drawn map, its seeds (values) with replacement; the family's resampled mean is the
+    mean of the drawn values, and the pooled one the mean over the families. The bounds
+    are the ``(1 -+ confidence) / 2`` quantiles of the resampled pooled means. ``rng``
+    defaults to ``numpy.random.default_rng(SEED)``, so the same runs give the same bounds.
+
+    Returns ``(mean, low, high)``; NaN bounds when a family has one value only.
+
+    >>> m, lo, hi = two_stage_bootstrap([0.6, 0.7, 0.8, 0.9], ["a", "a", "b", "b"])
+    >>> round(m, 3), 0.6 <= lo <= m <= hi <= 0.9
+    (0.75, True)
+    """
+    y = np.asarray(values, dtype=float).reshape(-1, 1)
+    means, lows, highs = bootstrap_columns(y, maps, families, confidence=confidence,
+                                           resamples=resamples, rng=rng)
+    return float(means[0]), float(lows[0]), float(highs[0])
+
+
+def bootstrap_columns(values: np.ndarray, maps: Sequence[object] | np.ndarray,
+                      families: Sequence[object] | np.ndarray | None = None, *,
+                      confidence: float = CONFIDENCE, resamples: int = RESAMPLES,
+                      rng: np.random.Generator | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`two_stage_bootstrap` of every column of ``values`` (runs x columns) at once.
+
+    The columns share the resampled maps and seeds (one draw serves every metric of a
+    run); NaN values are left out of their column only. Returns the means, the lower and
+    the upper bounds, one per column.
+    """
+    y = np.asarray(values, dtype=float)
+    m = np.asarray(maps, dtype=object).astype(str)
+    fam = (np.zeros(len(y), dtype=object) if families is None
+           else np.asarray(families, dtype=object)).astype(str)
+    k = y.shape[1]
+    nan = np.full(k, np.nan)
+    if len(y) == 0:
+        return nan, nan.copy(), nan.copy()
+    rng = rng if rng is not None else np.random.default_rng(SEED)
+    names = list(dict.fromkeys(fam))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        finite = np.isfinite(y)
+        fam_means = np.array([np.where(finite[fam == f], y[fam == f], 0.0).sum(axis=0)
+                              / finite[fam == f].sum(axis=0) for f in names])
+        point = np.nanmean(np.where(np.isfinite(fam_means), fam_means, np.nan), axis=0) \
+            if np.isfinite(fam_means).any() else nan.copy()
+        enough = np.all([finite[fam == f].sum(axis=0) >= 2 for f in names], axis=0)
+        draws = np.zeros((resamples, k))
+        for name in names:
+            draws += _family_draws(y[fam == name], m[fam == name], resamples, rng)
+        draws /= len(names)
+    low = np.full(k, np.nan)
+    high = np.full(k, np.nan)
+    for j in np.flatnonzero(enough):
+        low[j], high[j] = np.quantile(draws[:, j], [0.5 - confidence / 2,
+                                                    0.5 + confidence / 2])
+    return point, low, high
+
+
+def _family_draws(y: np.ndarray, maps: np.ndarray, resamples: int,
+                  rng: np.random.Generator) -> np.ndarray:
+    """One family's resampled means (resamples x columns): maps, then seeds within each."""
+    y = y.reshape(len(y), -1)
+    _, index = np.unique(maps, return_inverse=True)
+    order = np.argsort(index, kind="stable")
+    sizes = np.bincount(index)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    ordered = y[order]
+    n_maps = len(sizes)
+    chosen = rng.integers(0, n_maps, size=(resamples, n_maps))  # stage 1: maps
+    width = int(sizes.max())
+    # stage 2: within each drawn map, as many seeds as it has, drawn with replacement
+    u = rng.random((resamples, n_maps, width))
+    pick = np.floor(u * sizes[chosen][..., None]).astype(np.int64)
+    valid = np.arange(width)[None, None, :] < sizes[chosen][..., None]
+    drawn = ordered[starts[chosen][..., None] + np.where(valid, pick, 0)]  # (R, G, W, K)
+    ok = valid[..., None] & np.isfinite(drawn)
+    total = np.where(ok, drawn, 0.0).sum(axis=(1, 2))
+    return np.asarray(total / ok.sum(axis=(1, 2)))
+
+
+def holm(p_values: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Holm's step-down adjusted p-values (family-wise error); NaN stays NaN.
+
+    >>> [round(float(p), 3) for p in holm([0.01, 0.04, 0.03])]
+    [0.03, 0.06, 0.06]
+    """
+    p = np.asarray(p_values, dtype=float)
+    out = np.full(p.shape, np.nan)
+    finite = np.flatnonzero(np.isfinite(p))
+    m = len(finite)
+    if m == 0:
+        return out
+    order = finite[np.argsort(p[finite], kind="stable")]
+    adjusted = np.maximum.accumulate((m - np.arange(m)) * p[order])
+    out[order] = np.minimum(adjusted, 1.0)
+    return out
+
+
+def fdr_bh(p_values: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Benjamini-Hochberg adjusted p-values (false discovery rate); NaN stays NaN.
+
+    >>> [round(float(p), 3) for p in fdr_bh([0.01, 0.04, 0.03])]
+    [0.03, 0.04, 0.04]
+    """
+    p = np.asarray(p_values, dtype=float)
+    out = np.full(p.shape, np.nan)
+    finite = np.flatnonzero(np.isfinite(p))
+    m = len(finite)
+    if m == 0:
+        return out
+    order = finite[np.argsort(p[finite], kind="stable")]
+    scaled = p[order] * m / np.arange(1, m + 1)
+    adjusted = np.minimum.accumulate(scaled[::-1])[::-1]
+    out[order] = np.minimum(adjusted, 1.0)
+    return out
+
+
+CORRECTIONS = {"holm": holm, "fdr": fdr_bh}
+
+
+def format_half(half: float) -> str:
+    """A half-width with enough digits to be non-zero, or ``< 0.0005``.
+
+    >>> format_half(0.0123), format_half(0.0012), format_half(0.0001), format_half(float("nan"))
+    ('0.012', '0.0012', '< 0.0005', '—')
+    """
+    if not np.isfinite(half):
+        return "—"
+    if half < SMALLEST:
+        return "< 0.0005"
+    return f"{half:.3f}" if half >= 0.005 else f"{half:.4f}"
+
+
+def format_effect(mean: float, half: float, *, signed: bool = True) -> str:
+    """``+0.012 ± 0.004``; four digits when the half-width is below 0.005.
+
+    >>> format_effect(-0.00213, 0.00031), format_effect(0.02, 0.011), format_effect(0.5, 0.0)
+    ('-0.0021 ± < 0.0005', '+0.020 ± 0.011', '+0.5000 ± < 0.0005')
+    """
+    if not np.isfinite(mean):
+        return "—"
+    digits = 3 if np.isfinite(half) and half >= 0.005 else 4
+    text = f"{mean:+.{digits}f}" if signed else f"{mean:.{digits}f}"
+    if not np.isfinite(half):
+        return text
+    return f"{text} ± {format_half(half)}"
+
+
+__all__ = ["CONFIDENCE", "CORRECTIONS", "RESAMPLES", "SEED", "Effect", "bootstrap_columns",
+           "by_family",
+           "cluster_t", "fdr_bh", "format_effect", "format_half", "holm", "pool",
+           "two_stage_bootstrap"]
