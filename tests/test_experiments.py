@@ -252,7 +252,8 @@ def test_markdown_table_puts_the_paper_beside_ours_and_flags_its_bad_rows() -> N
     assert "0.650 [0.600, 0.700]" in text
     assert f"{PAPER_TABLE['shortest-path'][0.0][0]:.3f}" in text  # 0.534
     assert "0.458 [" in text and "0.965 [" in text
-    assert "0.645 x 0.752 = 0.485" in text and "0.487 / 0.588 = 0.83" in text
+    assert "| ShortestPath 10% | 0.645 | 0.752 | 0.458 | 0.485 |" in text  # 0.645 x 0.752
+    assert "| Frontier 10% | 0.965 | 0.588 | 0.487 | 0.567 | 0.828 |" in text  # 0.487 / 0.588
     with pytest.raises(ParameterError, match="eval-every"):
         table_values(pd.DataFrame(rows), 7)
 
@@ -447,32 +448,37 @@ def test_cli_errors_are_one_line(tmp_path: Path) -> None:
         make_plan("huge")
 
 
-def test_report_checks_pair_runs_by_map_and_seed() -> None:
-    from dronerange.experiments.report import figure_checks, table_checks
+def test_report_claims_pair_runs_by_map_and_seed_clustered_by_map() -> None:
+    from dronerange.experiments.report._claims import figure_claims, table_claims
 
     rows = []
-    for seed, (fp, sp) in enumerate([(0.90, 0.80), (0.92, 0.83), (0.94, 0.86)], start=1):
+    # precision differences: map 1 seeds 0.10, 0.08; map 2 seeds 0.09, 0.07 (mean 0.085)
+    cases = {("grid:n=7,seed=1", 1): (0.90, 0.80), ("grid:n=7,seed=1", 2): (0.92, 0.84),
+             ("grid:n=7,seed=2", 1): (0.94, 0.85), ("grid:n=7,seed=2", 2): (0.93, 0.86)}
+    for (spec, seed), (fp, sp) in cases.items():
         for strategy, precision in (("frontier", fp), ("shortest-path", sp)):
-            rows.append({"map": TINY, "seed": seed, "strategy": strategy, "belief": "paper",
+            rows.append({"map": spec, "seed": seed, "strategy": strategy, "belief": "paper",
                          "precision": precision, "recall": 0.9, "edge_coverage": 0.5})
-    checks = {c.key: c for c in figure_checks(pd.DataFrame(rows), "paper", 100)}
-    # differences 0.10, 0.09, 0.08: mean 0.09, s = 0.01, half-width t_{0.975,2} 0.01 / sqrt(3)
-    assert checks["frontier-precision"].holds
-    assert f"+0.090 ± {4.302652729911275 * 0.01 / math.sqrt(3):.3f}" in \
-        checks["frontier-precision"].evidence
-    assert not checks["frontier-edge_coverage"].holds  # equal: not above
-    assert checks["frontier-recall"].holds  # equal: similar
+    claims = {c.key: c for c in figure_claims(pd.DataFrame(rows), "paper")}
+    # equal seeds a map: the t interval over the map means 0.09, 0.08 on 1 degree of freedom
+    half = 12.706204736174698 * (0.01 / math.sqrt(2)) / math.sqrt(2)
+    prec = claims["frontier-precision"]
+    assert prec.holds("grid") and prec.holds("pooled")  # one family: pooled = the family
+    assert prec.verdicts["pooled"].text == f"+0.085 ± {half:.3f}"
+    assert not claims["frontier-edge_coverage"].holds("pooled")  # equal: not above
+    # equal recall everywhere: se 0, within +-0.02 holds
+    assert claims["frontier-recall"].holds("pooled")
 
     per_run = []
-    for seed in (1, 2, 3):
-        for alpha, acc in ((0.0, 0.5), (0.5, 0.7)):
-            per_run.append({"map": TINY, "seed": seed, "strategy": "shortest-path",
-                            "belief": "paper", "alpha": alpha, "requests_done": 10,
-                            "accepted": int(10 * acc) + (seed == 3), "delivered": 4,
-                            "recall": 0.8, "precision": 0.9})
+    for spec in ("grid:n=7,seed=1", "grid:n=7,seed=2"):
+        for seed in (1, 2, 3):
+            for alpha, acc in ((0.0, 0.5), (0.5, 0.7)):
+                per_run.append({"map": spec, "seed": seed, "strategy": "shortest-path",
+                                "belief": "paper", "alpha": alpha, "requests_done": 10,
+                                "accepted": int(10 * acc) + (seed == 3), "delivered": 4,
+                                "recall": 0.8, "precision": 0.9})
     frame = with_rates(pd.DataFrame(per_run))
-    values = table_values(pd.DataFrame(per_run), 10)
-    trend = {c.claim.split(": ")[1]: c for c in table_checks(values, frame, "paper")}
-    assert trend["acceptance rises with alpha"].holds
-    assert trend["success falls with alpha"].holds  # 4/5 (4/6 in run 3) -> 4/7 (4/8)
-    assert not trend["precision rises with alpha"].holds  # flat
+    trend = {c.claim.split(": ")[1]: c for c in table_claims(frame, "paper")}
+    assert trend["acceptance rises with alpha, every step"].holds("pooled")
+    assert trend["success falls with alpha, every step"].holds("pooled")  # 4/5 -> 4/7
+    assert not trend["precision rises with alpha, every step"].holds("pooled")  # flat

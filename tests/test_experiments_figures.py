@@ -63,7 +63,7 @@ def fake_points() -> pd.DataFrame:
             for seed in range(4):
                 for done in (50, 100, 150):
                     rows.append({"belief": belief, "strategy": strategy, "seed": seed,
-                                 "requests_done": done,
+                                 "map": f"random:seed={seed % 2}", "requests_done": done,
                                  "recall": float(np.clip(0.97 + rng.normal(0, 0.03), 0, 1)),
                                  "precision": float(np.clip(0.99 + rng.normal(0, 0.02), 0, 1)),
                                  "edge_coverage": float(rng.uniform(0.5, 1.0))})

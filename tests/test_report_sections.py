@@ -57,10 +57,14 @@ def test_levels_text_states_what_was_measured() -> None:
     text = levels_md(values, 2000)
     assert "ShortestPath: acceptance 0.500 (paper 0.534)" in text
     assert text.rstrip().endswith(LEVELS_MEASURED)
-    # The measured reasons replace the assumed one (the panel) and name the conflict.
-    assert "at most 0.01" in LEVELS_MEASURED and "line 560" in LEVELS_MEASURED
-    assert "-0.0025" in REASONS["frontier-precision"]
-    assert "understated sigma" in REASONS["alpha-precision"]
+    # No number typed by hand: the reasons quote only the report's own numbers (templates).
+    import re
+
+    from dronerange.experiments.report import RESIDUAL_LARGE, RESIDUAL_SMALL
+
+    assert "line 560" in LEVELS_MEASURED
+    for text in (LEVELS_MEASURED, RESIDUAL_SMALL, RESIDUAL_LARGE, *REASONS.values()):
+        assert not re.findall(r"\d+\.\d+", text), text
 
 
 def test_city_table_measures_each_extract_against_the_paper_square(

@@ -118,19 +118,34 @@ def test_paired_difference_by_hand() -> None:
     final = pd.concat([_final("baseline", [0.5, 0.6, 0.7]), _final("x", [0.6, 0.8, 0.7]),
                        _final("y", [0.9, 0.9, 0.9]).iloc[:2]])
     m, h, n = sens.paired_difference(final, "x", "recall", "frontier", 0.0)
-    assert (round(m, 12), n) == (0.1, 3)  # differences 0.1, 0.2, 0.0
-    assert h == pytest.approx(4.302653 * 0.1 / np.sqrt(3), rel=1e-5)  # t(0.975, 2) sd/sqrt n
+    assert (round(m, 12), n) == (0.1, 3)  # differences 0.1, 0.2 (map 1), 0.0 (map 2)
+    # clustered by map: scores (0.1-0.1)+(0.2-0.1) = 0.1 and -0.1; CR1 variance
+    # 2/1 * (0.1^2 + 0.1^2) / 3^2, Student-t on 1 degree of freedom
+    assert h == pytest.approx(12.706205 * np.sqrt(2 * 0.02 / 9), rel=1e-5)
     m, _, n = sens.paired_difference(final, "y", "recall", "frontier", 0.0)
     assert n == 2 and m == pytest.approx(0.35)  # only the runs both settings have
 
 
-def test_claims_md_lists_claims_held_nowhere(monkeypatch: pytest.MonkeyPatch) -> None:
-    verdicts = {"baseline": {"A": True, "B": False}, "x": {"A": False, "B": False}}
-    monkeypatch.setattr(sens, "claims_under", lambda final, sid: verdicts[sid])
+def test_claims_md_lists_claims_held_nowhere_before_and_after_holm(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from dronerange.experiments.report._claims import Claim, Verdict
+    from dronerange.experiments.stats import Effect
+
+    e = Effect(0.0, 1.0, 9.0, 20, 10)
+
+    def claim(name: str, p: float) -> Claim:
+        return Claim(name, name, "figure", {"pooled": Verdict(e, p, "")})
+
+    # four tests; Holm multiplies the smallest p by 4, the next by 3, ...
+    ps = {"baseline": {"A": 0.001, "B": 0.5, "C": 0.02}, "x": {"A": 0.9, "B": 0.6, "C": 0.7}}
+    monkeypatch.setattr(sens, "claims_under",
+                        lambda final, sid: [claim(n, p) for n, p in ps[sid].items()])
     settings = (*sens.select_settings("small-grid-n8")[:1], sens.Setting("x", "test setting"))
     text = "\n".join(sens.claims_md(pd.DataFrame(), settings))
     assert "| A | holds | no |" in text and "| B | no | no |" in text
-    assert "**Under no setting:** B." in text and "**Under every setting:** none." in text
+    assert "| C | holds; no after Holm | no |" in text  # 0.02 * 5 = 0.1 after Holm
+    assert "6 tests: 2 hold before Holm's correction over the whole grid, 1 after it" in text
+    assert "**Under no setting:** B; C." in text and "**Under every setting:** none." in text
     assert "**Only under some settings:** A (baseline)." in text
 
 

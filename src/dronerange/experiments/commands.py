@@ -253,6 +253,11 @@ def report(
                           "(out/experiments/sensitivity-PROFILE/sensitivity.md or "
                           "docs/sensitivity.md; out/experiments/theorem.md or "
                           "docs/theorem.md).")] = None,
+    points: Annotated[Path | None, typer.Option(
+        "--points", help="Make the report from this points file alone (a points.parquet "
+                         "that an earlier report wrote beside its figures): no simulation, "
+                         "the plan read from the file; the sweep options are ignored.")
+                      ] = None,
 ) -> None:
     """Run the figure and the table (one sweep), then write OUT/REPORT.md with the comparison."""
     opt.apply_data_dir(data_dir)
@@ -263,6 +268,12 @@ def report(
     from dronerange.experiments.report import check_formats, default_sections, write_report
 
     formats = check_formats(figure_format.split(","))
+    command = "dronerange " + shlex.join(["reproduce", "report", *sys.argv[3:]]) \
+        if sys.argv[1:3] == ["reproduce", "report"] else ""
+    if points is not None:
+        _report_from_points(points, out=out, report_path=report_path, assets=assets,
+                            formats=formats, include=include, command=command)
+        return
     sections = include if include else default_sections(profile)
 
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
@@ -284,11 +295,43 @@ def report(
     result = _run(figure_jobs + table_jobs, folder, executor,
                   profile=profile, estimate_only=estimate_only, progress=progress,
                   description="report")
-    command = "dronerange " + shlex.join(["reproduce", "report", *sys.argv[3:]]) \
-        if sys.argv[1:3] == ["reproduce", "report"] else ""
     written = write_report(plan, folder, report_path=report_path, assets=assets,
                            formats=formats, command=command, sections=sections)
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
+    for path in written:
+        typer.echo(f"wrote {path}")
+
+
+def _report_from_points(points: Path, *, out: Path | None, report_path: Path | None,
+                        assets: Path | None, formats: tuple[str, ...],
+                        include: list[Path] | None, command: str) -> None:
+    """``reproduce report --points FILE``: the report from one points file, in seconds."""
+    import time
+
+    from dronerange.cli_paths import check_output, check_output_dir
+    from dronerange.experiments.report import (
+        default_assets,
+        default_sections,
+        read_points,
+        report_from_points,
+    )
+    from dronerange.experiments.report._points import plan_from_metadata
+
+    started = time.perf_counter()
+    frame, meta = read_points(points)
+    plan = plan_from_metadata(meta["plan"])
+    folder = _out(out, plan.profile)
+    report = report_path if report_path is not None else folder / "REPORT.md"
+    check_output(report, "--report-path", suffixes=(".md",))
+    if assets is not None:
+        check_output_dir(assets, "--assets")
+    written = report_from_points(
+        frame, meta, report_path=report, formats=formats,
+        assets=assets if assets is not None else default_assets(report, folder),
+        sections=include if include else default_sections(plan.profile),
+        command=command or None)
+    typer.echo(f"report from {points} ({len(frame):,} points) in "
+               f"{time.perf_counter() - started:.1f} s")
     for path in written:
         typer.echo(f"wrote {path}")
 

@@ -1,11 +1,12 @@
 """The paper's Experiment 1 (its figure): recall, precision and edge coverage vs requests.
 
-Each curve is the mean over runs (map x seed) of the metric on the run's fixed
-evaluation panel, with a 95% bootstrap percentile band (bounded to [0, 1]; see
-:mod:`dronerange.experiments.aggregate`). Figures for papers: one panel per metric
-(columns) and per belief (rows, small multiples), the full 0–1 y-range, one legend
-shared by every panel, the Okabe–Ito colour-blind-safe palette of the map pictures
-plus a line style per strategy (readable in grey), and ``.png``, ``.svg`` or ``.pdf``.
+Each curve is the mean over the map families (weighted equally) of the runs' (map x seed)
+metric on the run's fixed evaluation panel, with a 95% two-stage bootstrap band (maps,
+then seeds within a map; bounded to [0, 1]; see :mod:`dronerange.experiments.stats`).
+Figures for papers: one panel per metric (columns) and per belief (rows, small
+multiples), the full 0–1 y-range, one legend shared by every panel, the Okabe–Ito
+colour-blind-safe palette of the map pictures plus a line style per strategy (readable
+in grey), and ``.png``, ``.svg`` or ``.pdf``.
 """
 
 from __future__ import annotations
@@ -35,8 +36,8 @@ TITLES = {"recall": "recall", "precision": "precision", "edge_coverage": "edge c
           "delivery_rate": "delivery"}
 FIGURE_FORMATS = ("png", "svg", "pdf")
 FAMILY_ORDER = ("random", "grid", "city", "osm")
-INTERVAL_NOTE = ("95% bootstrap percentile interval of the mean over runs (2,000 resamples; "
-                 "bounded to [0, 1])")
+INTERVAL_NOTE = ("95% two-stage bootstrap interval (maps, then seeds within a map; 2,000 "
+                 "resamples; map families weighted equally; bounded to [0, 1])")
 
 
 def label(strategy: str) -> str:
@@ -54,7 +55,7 @@ def figure_curves(points: pd.DataFrame, by: Sequence[str] = ("belief", "strategy
                   ) -> pd.DataFrame:
     """Mean and bounded 95% interval of each metric per (``by``, requests done), over runs."""
     return summarise(points, by=[*by, "requests_done"], values=list(METRIC_COLUMNS),
-                     interval="bootstrap")
+                     interval="cluster")
 
 
 def figure_format(path: str | Path) -> str:
@@ -167,7 +168,8 @@ def figure_note(plan: Plan) -> str:
     return (f"{runs} runs ({len(plan.maps)} maps x {len(plan.seeds)} seeds, profile "
             f"{plan.profile}); alpha 0, phi {plan.phi}, beta {plan.beta}; evaluated every "
             f"{plan.eval_every} requests on a panel of {plan.panel_size} configurations; "
-            "mean and 95% bootstrap percentile band")
+            "mean over map families (weighted equally), 95% two-stage bootstrap band "
+            "(maps, then seeds)")
 
 
 # --- the figure readers expect (issue 14 item 4) ----------------------------------------------

@@ -4,9 +4,10 @@ The paper leaves several choices open. Each is a :class:`Setting` here: a docume
 non-default change to the map spec (a map key) and/or the belief (a registered variant
 of the ``paper`` belief with other keyword options). Every setting runs ShortestPath and
 Frontier at alpha 0 and 0.3 on the same maps x seeds as the baseline (today's defaults),
-so each level is read as a paired difference (setting - baseline, 95% Student-t over
-runs) beside Table I's number; the paper's claims are tested under each setting with the
-same checks as the report (:mod:`dronerange.experiments.report._checks`).
+so each level is read as a paired difference (setting - baseline, 95% cluster-robust
+interval, maps as clusters) beside Table I's number; the paper's claims are tested under
+each setting with the same tests as the report (:mod:`dronerange.experiments.report._claims`),
+with Holm's correction over the whole grid.
 
 Jobs go through the sweep machinery (:func:`~dronerange.experiments.sweep.run_sweep`):
 one file per finished job under ``--out``, so a killed study resumes where it stopped.
@@ -18,7 +19,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import pandas as pd
@@ -28,11 +29,14 @@ from dronerange import constants as k
 from dronerange.belief import BELIEF_REGISTRY, register_belief
 from dronerange.belief.paper import PaperBelief
 from dronerange.errors import ParameterError
-from dronerange.experiments.aggregate import mean_ci, with_rates
+from dronerange.experiments.aggregate import with_rates
 from dronerange.experiments.profiles import SYNTHETIC_MAPS, first_of_each_kind
 from dronerange.experiments.sweep import Job, format_seconds, machine
 from dronerange.experiments.table import PAPER_TABLE, alpha_label
 from dronerange.maps import normalise_spec, parse_spec
+
+if TYPE_CHECKING:
+    from dronerange.experiments.report._claims import Claim
 
 ALPHAS = (0.0, 0.3)
 STRATEGIES = ("shortest-path", "frontier")
@@ -230,7 +234,13 @@ def final_rows(points: pd.DataFrame, setting: str) -> pd.DataFrame:
 
 def paired_difference(final: pd.DataFrame, setting: str, metric: str, strategy: str,
                       alpha: float, baseline: str = "baseline") -> tuple[float, float, int]:
-    """Mean and 95% half-width of setting - baseline over the runs both have."""
+    """Mean and 95% half-width of setting - baseline over the runs both have.
+
+    Cluster-robust (maps as clusters), pooled over the map kinds with equal weights
+    (:mod:`dronerange.experiments.stats`); ``n`` counts the paired runs.
+    """
+    from dronerange.experiments.stats import by_family
+
     keys = ["kind", "map_seed", "seed"]
 
     def pick(name: str) -> pd.Series:
@@ -239,29 +249,29 @@ def paired_difference(final: pd.DataFrame, setting: str, metric: str, strategy: 
         return rows.set_index(keys)[metric]
 
     diff = (pick(setting) - pick(baseline)).dropna()
-    ci = mean_ci(diff.to_numpy())
-    return ci.mean, ci.half_width, ci.n
+    kinds = list(diff.index.get_level_values("kind").astype(str))
+    maps = [f"{kind}:{m}" for kind, m in zip(kinds, diff.index.get_level_values("map_seed"),
+                                             strict=True)]
+    e = by_family(diff.to_numpy(dtype=float), maps, kinds)["pooled"]
+    return e.mean, e.half_width(), e.runs
 
 
-def claims_under(final: pd.DataFrame, setting: str) -> dict[str, bool]:
-    """The report's checks (figure claims at alpha 0, the alpha trends) under one setting."""
-    from dronerange.experiments.report._checks import figure_checks, table_checks
-    from dronerange.experiments.table import table_values
+def claims_under(final: pd.DataFrame, setting: str) -> list[Claim]:
+    """The report's claims (figure claims at alpha 0, the alpha trends) under one setting."""
+    from dronerange.experiments.report._claims import all_claims
 
     rows = final[final["setting"] == setting]
     if rows.empty:
-        return {}
+        return []
     requests = int(rows["requests"].iloc[0])
-    checks = figure_checks(rows[rows["alpha"] == 0.0], "paper", requests)
-    values = table_values(rows, requests)
-    checks += table_checks(values, rows, "paper")
-    return {c.claim: c.holds for c in checks}
+    return all_claims(rows, "paper", figure_requests=requests, table_requests=requests,
+                      speed=False)
 
 
 def _cell(mean: float, half: float) -> str:
-    if not np.isfinite(mean):
-        return "—"
-    return f"{mean:+.3f}" + ("" if not np.isfinite(half) else f" ± {half:.3f}")
+    from dronerange.experiments.stats import format_effect
+
+    return format_effect(mean, half)
 
 
 def section_md(final: pd.DataFrame, settings: Sequence[Setting], *, profile: StudyProfile,
@@ -285,8 +295,9 @@ def section_md(final: pd.DataFrame, settings: Sequence[Setting], *, profile: Stu
     out += [f"* `{s.id}`: {s.about}." for s in settings]
     out += [f"* *{name}*: {why}." for name, why in NOT_BUILT.items()]
     out += ["", "Levels after the last request (mean over runs) and the paired difference "
-            "setting - baseline (95% Student-t over the runs both have: same map seed and "
-            "run seed); Table I's number in brackets.", ""]
+            "setting - baseline over the runs both have (same map seed and run seed; mean ± "
+            "95% cluster-robust half-width, maps as clusters, map kinds weighted equally); "
+            "Table I's number in brackets.", ""]
     header = "| setting | strategy | alpha | runs | " + " | ".join(
         m.replace("_rate", "").replace("_", " ") for m in METRICS) + " |"
     out += [header, "|---|---|---:|---:|" + "---|" * len(METRICS)]
@@ -315,23 +326,48 @@ def section_md(final: pd.DataFrame, settings: Sequence[Setting], *, profile: Stu
 
 
 def claims_md(final: pd.DataFrame, settings: Sequence[Setting]) -> list[str]:
-    """Which of the paper's claims hold under which setting, and which under none."""
-    verdicts = {s.id: claims_under(final, s.id) for s in settings}
-    claims = list(dict.fromkeys(c for v in verdicts.values() for c in v))
-    out = ["Which of the paper's claims hold under which setting (the report's checks on "
-           "these runs; alpha trends from 0% to 30%):", "",
+    """Which of the paper's claims hold under which setting, before and after Holm.
+
+    One test per claim and setting (pooled over the map families, weighted equally);
+    Holm's correction runs over every test of the grid.
+    """
+    from dronerange.experiments.report._claims import LEVEL, POOLED
+    from dronerange.experiments.stats import holm
+
+    found = {s.id: {c.claim: c for c in claims_under(final, s.id)} for s in settings}
+    names = list(dict.fromkeys(name for v in found.values() for name in v))
+    cells = [(sid, name) for sid, v in found.items() for name in v
+             if POOLED in v[name].verdicts and v[name].verdicts[POOLED].testable]
+    adjusted = dict(zip(cells, holm([found[sid][n].verdicts[POOLED].p for sid, n in cells]),
+                        strict=True))
+    before = sum(found[sid][n].verdicts[POOLED].p < LEVEL for sid, n in cells)
+    after = sum(adjusted[c] < LEVEL for c in cells)
+    out = ["Which of the paper's claims hold under which setting (the report's tests on "
+           "these runs, pooled over the map families with equal weights; alpha trends from "
+           f"the smallest to the largest alpha studied). {len(cells)} tests: {before} hold "
+           f"before Holm's correction over the whole grid, {after} after it; a cell reads "
+           "\"holds\", \"holds; no after Holm\" or \"no\".", "",
            "| claim | " + " | ".join(f"`{s.id}`" for s in settings) + " |",
            "|---|" + "---|" * len(settings)]
     none: list[tuple[str, list[str]]] = []
     some: list[tuple[str, list[str]]] = []
-    for claim in claims:
-        marks = [verdicts[s.id].get(claim) for s in settings]
-        out.append(f"| {claim} | " + " | ".join(
-            "—" if m is None else ("holds" if m else "no") for m in marks) + " |")
-        held = [s.id for s, m in zip(settings, marks, strict=True) if m]
-        (some if held else none).append((claim, held))
+    for name in names:
+        marks: list[tuple[bool, bool] | None] = []
+        for s in settings:
+            claim = found[s.id].get(name)
+            if claim is None or (s.id, name) not in adjusted:
+                marks.append(None)
+                continue
+            raw = claim.verdicts[POOLED].p < LEVEL
+            marks.append((bool(raw), bool(adjusted[(s.id, name)] < LEVEL)))
+        out.append(f"| {name} | " + " | ".join(
+            "—" if m is None else ("holds" if all(m) else "holds; no after Holm" if m[0]
+                                   else "no") for m in marks) + " |")
+        held = [s.id for s, m in zip(settings, marks, strict=True) if m and m[1]]
+        (some if held else none).append((name, held))
     every = [c for c, h in some if len(h) == len(settings)]
-    out += ["", "**Under every setting:** " + ("; ".join(every) or "none") + ".",
+    out += ["", "After the correction:", "",
+            "**Under every setting:** " + ("; ".join(every) or "none") + ".",
             "", "**Under no setting:** " + ("; ".join(c for c, _ in none) or "none") + ".",
             "", "**Only under some settings:** " + ("; ".join(
                 f"{c} ({', '.join(h)})" for c, h in some if len(h) < len(settings))

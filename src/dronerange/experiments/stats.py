@@ -287,6 +287,25 @@ def fdr_bh(p_values: Sequence[float] | np.ndarray) -> np.ndarray:
 CORRECTIONS = {"holm": holm, "fdr": fdr_bh}
 
 
+def format_level(mean: float, low: float, high: float) -> str:
+    """``0.955 [0.948, 0.961]``; four digits when the interval is narrower than +-0.005.
+
+    >>> format_level(0.5, 0.4, 0.6), format_level(0.9971, 0.9968, 0.9975)
+    ('0.500 [0.400, 0.600]', '0.9971 [0.9968, 0.9975]')
+    >>> format_level(0.99712, 0.99711, 0.99714), format_level(0.5, float("nan"), 0.6)
+    ('0.9971 (± < 0.0005)', '0.500')
+    """
+    if not np.isfinite(mean):
+        return "—"
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return f"{mean:.3f}"
+    half = (high - low) / 2
+    if half < SMALLEST:
+        return f"{mean:.4f} (± < 0.0005)"
+    d = 3 if half >= 0.005 else 4
+    return f"{mean:.{d}f} [{low:.{d}f}, {high:.{d}f}]"
+
+
 def format_half(half: float) -> str:
     """A half-width with enough digits to be non-zero, or ``< 0.0005``.
 
@@ -317,5 +336,5 @@ def format_effect(mean: float, half: float, *, signed: bool = True) -> str:
 
 __all__ = ["CONFIDENCE", "CORRECTIONS", "RESAMPLES", "SEED", "Effect", "bootstrap_columns",
            "by_family",
-           "cluster_t", "fdr_bh", "format_effect", "format_half", "holm", "pool",
+           "cluster_t", "fdr_bh", "format_effect", "format_half", "format_level", "holm", "pool",
            "two_stage_bootstrap"]

@@ -2,14 +2,16 @@
 
 For each strategy and alpha: acceptance, success (of accepted), delivery (=
 acceptance x success), recall and precision after the last request, each the
-mean over runs (map x seed) with a 95% bootstrap percentile interval (bounded to
-[0, 1]; :func:`dronerange.experiments.aggregate.bootstrap_ci`). The rates count the
+mean over the map families (weighted equally) of the runs' values (map x seed) with a
+95% two-stage bootstrap interval (maps, then seeds within a map; bounded to [0, 1];
+:func:`dronerange.experiments.stats.bootstrap_columns`). The rates count the
 first ``requests`` requests of a run; recall and precision are the run's panel
 means after them.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -41,15 +43,24 @@ PAPER_TABLE: dict[str, dict[float, tuple[float, float, float, float, float]]] = 
         0.5: (0.989, 0.498, 0.492, 0.827, 0.985),
     },
 }
-# The two printed rows where delivery != acceptance x success (DESIGN §6).
+# The two printed rows where delivery != acceptance x success (DESIGN §6): the cell that is
+# off, and what the row's other two cells make of it.
 PAPER_INCONSISTENT: dict[tuple[str, float, str], str] = {
-    ("shortest-path", 0.1, "delivery_rate"):
-        "ShortestPath 10%: 0.645 x 0.752 = 0.485, but the paper prints delivery 0.458 "
-        "(the same value as the 0% row)",
-    ("frontier", 0.1, "acceptance_rate"):
-        "Frontier 10%: delivery / success = 0.487 / 0.588 = 0.83, but the paper prints "
-        "acceptance 0.965 (also above the 20% row's 0.903, against the trend)",
+    ("shortest-path", 0.1, "delivery_rate"): "the same delivery as the 0% row",
+    ("frontier", 0.1, "acceptance_rate"): "acceptance above the 20% row's, against the trend",
 }
+
+
+def paper_inconsistent_md(keys: Sequence[tuple[str, float, str]]) -> list[str]:
+    """A table of the paper's rows where delivery != acceptance x success, computed."""
+    lines = ["| row | acceptance | success | delivery | acceptance x success | delivery / "
+             "success | note |", "|---|---:|---:|---:|---:|---:|---|"]
+    for strategy, alpha, _ in keys:
+        acc, suc, dlv = PAPER_TABLE[strategy][alpha][:3]
+        note = PAPER_INCONSISTENT[(strategy, alpha, _)]
+        lines.append(f"| {label(strategy)} {alpha_label(alpha)} | {acc:.3f} | {suc:.3f} | "
+                     f"{dlv:.3f} | {acc * suc:.3f} | {dlv / suc:.3f} | {note} |")
+    return lines
 
 
 def alpha_label(alpha: float) -> str:
@@ -64,16 +75,14 @@ def table_values(points: pd.DataFrame, requests: int) -> pd.DataFrame:
         raise ParameterError(f"no run was evaluated after {requests} requests; the table "
                              "needs eval-every to divide the table's request count")
     return summarise(with_rates(at), by=["belief", "strategy", "alpha"],
-                     values=list(TABLE_COLUMNS), interval="bootstrap")
+                     values=list(TABLE_COLUMNS), interval="cluster")
 
 
 def _cell(row: pd.Series, name: str) -> str:
-    mean, low, high = row[name], row[f"{name}_low"], row[f"{name}_high"]
-    if pd.isna(mean):
-        return "—"
-    if pd.isna(low) or pd.isna(high):
-        return f"{mean:.3f}"
-    return f"{mean:.3f} [{low:.3f}, {high:.3f}]"
+    from dronerange.experiments.stats import format_level
+
+    return format_level(float(row[name]), float(row[f"{name}_low"]),
+                        float(row[f"{name}_high"]))
 
 
 def print_table(values: pd.DataFrame) -> None:
@@ -87,7 +96,7 @@ def print_table(values: pd.DataFrame) -> None:
     for (belief, strategy), group in values.groupby(["belief", "strategy"], sort=False):
         runs = int(group["runs"].min())
         table = Table(title=f"{label(str(strategy))} ({belief} belief, {runs} runs, "
-                            "mean [95% bootstrap interval])")
+                            "mean [95% two-stage bootstrap interval])")
         table.add_column("alpha", justify="right")
         for name in TABLE_COLUMNS:
             table.add_column(HEADERS[name], justify="right")
@@ -106,8 +115,8 @@ def markdown_table(values: pd.DataFrame, *, requests: int) -> str:
         paper = PAPER_TABLE.get(strategy, {}) if belief == "paper" else {}
         runs = int(group["runs"].min())
         lines.append(f"**{label(strategy)}**, `{belief}` belief, after {requests} requests, "
-                     f"{runs} runs (map x seed); ours: mean [95% bootstrap percentile "
-                     "interval]"
+                     f"{runs} runs (map x seed); ours: mean over the map families "
+                     "(weighted equally) [95% two-stage bootstrap interval, maps then seeds]"
                      + ("; paper: its Table I" if paper else "") + "\n")
         header = ["alpha"]
         for name in TABLE_COLUMNS:
@@ -131,9 +140,8 @@ def markdown_table(values: pd.DataFrame, *, requests: int) -> str:
         lines.append("")
     if notes:
         lines.append("The paper's Table I has two rows where delivery != acceptance x "
-                     "success:\n")
-        for key, number in notes.items():
-            lines.append(f"* [{number}] {PAPER_INCONSISTENT[key]}.")
+                     "success (marked [1], [2] above, in that order):\n")
+        lines += paper_inconsistent_md(list(notes))
         lines.append("")
     return "\n".join(lines)
 

@@ -1,14 +1,19 @@
 """``REPORT.md``: the figure, the table, the settings, the wall time, and an honest comparison.
 
-Every number in the report is computed from the job files of a results folder; the
-verdicts ("holds" / "does not hold") come from paired comparisons over runs (the same
-map x seed meets the same requests under every strategy), with 95% Student-t intervals
-on the per-run differences.
+Every number in the report is computed from one points file (``_points``: one row per
+map, seed, strategy, belief, alpha and evaluated request count, with the plan in its
+metadata); the verdicts ("holds" / "does not hold") come from paired comparisons over
+runs (the same map x seed meets the same requests under every strategy), per map family
+and pooled with the families weighted equally, with cluster-robust intervals (maps as
+clusters) and Holm's correction (:mod:`dronerange.experiments.stats`).
 
-The package, by task: ``_checks`` (the paper's claims, tested), ``_diagnostic`` (the
+The package, by task: ``_points`` (the points file), ``_claims`` (the paper's claims,
+tested per family), ``_checks`` (the reasons behind failed claims, the residual belief's
+differences), ``_differences`` (the paired-difference figure), ``_diagnostic`` (the
 belief diagnostic, a short simulation), ``_prose`` (the Markdown template and its
-pieces); :func:`write_report` reads the results, runs the checks and the diagnostic,
-draws the figures and fills the template.
+pieces); :func:`write_report` reads a results folder, writes the points file and makes
+the report from it with :func:`report_from_points`, which ``reproduce report --points``
+calls directly.
 
 By default everything goes under the results folder (``OUT/REPORT.md``, figures in
 ``OUT/figures/``); the repository's ``REPORT.md`` is written only when asked for
@@ -18,9 +23,11 @@ By default everything goes under the results folder (``OUT/REPORT.md``, figures 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from dronerange.experiments.aggregate import with_rates
@@ -31,32 +38,38 @@ from dronerange.experiments.figure import (
     figure_curves,
     figure_note,
     map_family_of,
-    with_early,
 )
 from dronerange.experiments.figure import write_figure as _write_figure
 from dronerange.experiments.profiles import Plan
 from dronerange.experiments.report._checks import (
-    MONOTONE_SLACK,
     REASONS,
     RESIDUAL_LARGE,
     RESIDUAL_SMALL,
-    SIMILAR,
-    Check,
-    figure_checks,
+    reason_context,
     residual_changes,
-    table_checks,
 )
 from dronerange.experiments.report._cities import city_extracts_md
+from dronerange.experiments.report._claims import Claim, all_claims, families_of
 from dronerange.experiments.report._diagnostic import _diagnostic_md, belief_diagnostic
+from dronerange.experiments.report._differences import difference_curves, draw_differences
+from dronerange.experiments.report._points import (
+    POINTS_COLUMNS,
+    as_sweep_points,
+    plan_from_metadata,
+    plan_metadata,
+    read_points,
+    report_points,
+    write_points,
+)
 from dronerange.experiments.report._prose import TEMPLATE, ReportFacts, render
 from dronerange.experiments.sweep import ResultStore
 from dronerange.experiments.table import table_values, write_table
 
 __all__ = [
-    "MONOTONE_SLACK", "REASONS", "RESIDUAL_LARGE", "RESIDUAL_SMALL", "SIMILAR", "TEMPLATE",
-    "Check", "ReportFacts", "belief_diagnostic", "default_assets", "default_sections",
-    "figure_checks", "included_sections",
-    "render", "residual_changes", "table_checks", "write_report",
+    "POINTS_COLUMNS", "REASONS", "RESIDUAL_LARGE", "RESIDUAL_SMALL", "TEMPLATE", "Claim",
+    "ReportFacts", "all_claims", "belief_diagnostic", "default_assets", "default_sections",
+    "included_sections", "read_points", "render", "report_from_points", "residual_changes",
+    "write_report",
 ]
 
 
@@ -82,6 +95,10 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path | No
                  formats: Sequence[str] = ("png",), command: str = "",
                  sections: Sequence[str | Path] = ()) -> list[Path]:
     """Read the finished figure and table jobs of ``plan`` in ``folder``; write the report.
+
+    The report's data go first into one points file (``points.parquet`` beside the
+    figures, :mod:`._points`), and the report is then made from that file alone
+    (:func:`report_from_points`), as ``reproduce report --points FILE`` makes it.
 
     Parameters
     ----------
@@ -111,15 +128,48 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path | No
     formats = check_formats(formats)
     report = Path(report_path) if report_path is not None else folder / "REPORT.md"
     assets_dir = Path(assets) if assets is not None else default_assets(report, folder)
-    assets_dir.mkdir(parents=True, exist_ok=True)
     store = ResultStore(folder)
-    written: list[Path] = []
-
     fig_points = store.read(plan.figure_jobs())
     table_points = store.read(plan.table_jobs(reuse_figure=True))
+    early_points = store.read(plan.early_jobs())
+    written: list[Path] = []
+    written += _write_figure(fig_points, folder, note=figure_note(plan),
+                             formats=formats).values()
+    written += write_table(table_values(table_points, plan.table_requests), folder,
+                           requests=plan.table_requests, note=plan.describe(),
+                           points=table_points).values()
+    meta = {"plan": plan_metadata(plan), "history": store.history(), "command": command,
+            "folder": str(folder), "compute": _compute(fig_points, table_points, early_points),
+            "diagnostics": diagnostics_for(plan), "cities_md": city_extracts_md(plan.maps)}
+    points = report_points(fig_points, table_points, early_points)
+    written.append(write_points(points, assets_dir / "points.parquet", meta))
+    return written + report_from_points(points, meta, report_path=report, assets=assets_dir,
+                                        formats=formats, sections=sections)
+
+
+def report_from_points(points: pd.DataFrame, meta: Mapping[str, Any], *,
+                       report_path: str | Path, assets: str | Path,
+                       formats: Sequence[str] = ("png",), command: str | None = None,
+                       sections: Sequence[str | Path] = ()) -> list[Path]:
+    """The report from a points file's rows and metadata (:mod:`._points`), no simulation.
+
+    Tables, figures and verdicts are all computed from ``points``; the plan, the wall
+    time, the compute totals, the belief diagnostic and the city table come from ``meta``.
+    ``command`` (default: the one in ``meta``) is quoted in the header.
+    """
+    formats = check_formats(formats)
+    report, assets_dir = Path(report_path), Path(assets)
+    assets_dir.mkdir(parents=True, exist_ok=True)
+    plan = plan_from_metadata(meta["plan"])
+    sp = as_sweep_points(points)
+    alpha0 = sp[np.isclose(sp["alpha"].astype(float), 0.0)]
+    fig = alpha0[alpha0["strategy"].isin(plan.figure_strategies)
+                 & alpha0["belief"].isin(plan.beliefs)]
+    main = fig[(fig["requests_done"] % plan.eval_every == 0)
+               | (fig["requests_done"] == plan.figure_requests)]
     note = figure_note(plan)
-    written += _write_figure(fig_points, folder, note=note, formats=formats).values()
-    curves = figure_curves(fig_points)
+    curves = figure_curves(main)
+    written: list[Path] = []
     figures: list[tuple[str, str]] = []
     rel = _relative(assets_dir, report.parent)
     for name, subset, alt in _figure_sets(plan, curves, note):
@@ -127,39 +177,30 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path | No
                  for fmt in formats]
         written += paths
         figures.append((alt, f"{rel}/{paths[0].name}"))
-    family = _family_figure(plan, store, fig_points, assets_dir, formats, note)
-    if family:
-        written += family
-        figures.append(("recall, precision and edge coverage per map family",
-                        f"{rel}/{family[0].name}"))
-    values = table_values(table_points, plan.table_requests)
-    written += write_table(values, folder, requests=plan.table_requests, note=plan.describe(),
-                           points=table_points).values()
-
-    final = fig_points[fig_points["requests_done"] == plan.figure_requests]
-    at_table = with_rates(table_points[table_points["requests_done"] == plan.table_requests])
-    diagnostics = diagnostics_for(plan)
-    first = diagnostics[plan.beliefs[0]]
-    context = {"known_err": f"{first['known_rel_sd']:.0%}",
-               "unknown_err_paper": "?", "unknown_err_residual": "?",
-               **{f"unknown_err_{b}": f"{d['unknown_rel_sd']:.0%}"
-                  for b, d in diagnostics.items()}}
-    mid = plan.table_requests if plan.table_requests < plan.figure_requests else None
-    earlier = fig_points[fig_points["requests_done"] == mid] if mid else None
-    fig_checks = {b: figure_checks(final, b, plan.figure_requests, earlier, mid)
-                  for b in plan.beliefs}
-    tab_checks = {b: table_checks(values, at_table, b)
-                  for b in (plan.table_beliefs or plan.beliefs)}
-    fig_at_table = with_rates(fig_points[fig_points["requests_done"] == plan.table_requests])
+    for name, alt, draw in _family_figures(plan, fig, note):
+        paths = [draw(assets_dir / f"{name}.{fmt}") for fmt in formats]
+        written += paths
+        figures.append((alt, f"{rel}/{paths[0].name}"))
+    table_rows = sp[sp["strategy"].isin(plan.table_strategies)
+                    & sp["belief"].isin(plan.table_beliefs or plan.beliefs)]
+    values = table_values(table_rows, plan.table_requests)
+    diagnostics = meta.get("diagnostics") or {}
+    claims = {b: all_claims(sp[sp["belief"] == b], b, figure_requests=plan.figure_requests,
+                            table_requests=plan.table_requests)
+              for b in plan.beliefs}
+    final = fig[fig["requests_done"] == plan.figure_requests]
+    fig_at_table = with_rates(fig[fig["requests_done"] == plan.table_requests])
     facts = ReportFacts(
-        plan=plan, folder=str(folder), curves=curves, values=values, fig_checks=fig_checks,
-        tab_checks=tab_checks, context=context,
-        diagnostic_md=_diagnostic_md(plan, diagnostics),
+        plan=plan, folder=str(meta.get("folder", "")), curves=curves, values=values,
+        claims=claims, families=families_of(sp),
+        context=reason_context(diagnostics, values),
+        diagnostic_md=_diagnostic_md(plan, diagnostics) if diagnostics else "",
         residual=residual_changes(final, fig_at_table, plan.table_requests),
-        figures=figures, compute=_compute(fig_points, table_points),
-        history=store.history(), command=command,
+        figures=figures, compute=dict(meta.get("compute") or {}),
+        history=list(meta.get("history") or []),
+        command=str(meta.get("command", "")) if command is None else command,
         extra_md=included_sections(sections, report.parent),
-        cities_md=city_extracts_md(plan.maps))
+        cities_md=str(meta.get("cities_md", "")))
     report.parent.mkdir(parents=True, exist_ok=True)
     report.write_text(render(facts))
     written.append(report)
@@ -227,26 +268,38 @@ def _figure_sets(plan: Plan, curves: pd.DataFrame, note: str
     return sets
 
 
-def _family_figure(plan: Plan, store: ResultStore, fig_points: pd.DataFrame, assets: Path,
-                   formats: Sequence[str], note: str) -> list[Path]:
-    """The readers' figure: one row per map family, early evaluations when the plan has them.
+def _family_figures(plan: Plan, fig: pd.DataFrame, note: str
+                    ) -> list[tuple[str, str, Callable[[Path], Path]]]:
+    """The readers' figures: levels per map family, and the paired differences beside them.
 
-    Nothing when the plan has one family and no early runs.
+    ``fig`` has every evaluation of the figure's runs (early ones included). Nothing when
+    the plan has one family and no early runs.
     """
     families = {map_family_of(m) for m in plan.maps}
     if len(families) < 2 and not plan.early_every:
         return []
-    points = fig_points
+    xscale = "log" if plan.early_every else "linear"
     if plan.early_every:
-        points = with_early(fig_points, store.read(plan.early_jobs()), plan.early_until)
         note += f"; every {plan.early_every} requests up to {plan.early_until}"
-    return [draw_family_figure(points, assets / f"curves.{fmt}", note=note,
-                               xscale="log" if plan.early_every else "linear")
-            for fmt in formats]
+    belief = plan.beliefs[0]
+    chosen = fig[fig["belief"] == belief]
+    diffs = difference_curves(chosen)
+    out: list[tuple[str, str, Callable[[Path], Path]]] = [
+        ("curves", "recall, precision and edge coverage per map family",
+         lambda path: draw_family_figure(chosen, path, note=note, xscale=xscale))]
+    if len(diffs):
+        out.append(("differences", "each strategy's paired difference from ShortestPath "
+                    "per map family, with its 95% cluster-robust interval",
+                    lambda path: draw_differences(
+                        diffs, path, xscale=xscale,
+                        note=f"{note}; {belief} belief; strategy - ShortestPath over the same "
+                             "runs, 95% cluster-robust interval (maps as clusters)")))
+    return out
 
 
-def _compute(fig_points: pd.DataFrame, table_points: pd.DataFrame) -> dict[str, float]:
-    per_job = pd.concat([fig_points, table_points]).drop_duplicates("job")
+def _compute(*frames: pd.DataFrame) -> dict[str, float]:
+    """Jobs, simulated requests and time of every job behind the report (early ones too)."""
+    per_job = pd.concat([f for f in frames if len(f)]).drop_duplicates("job")
     cpu_s = (float(per_job["cpu_time_s"].sum(min_count=len(per_job)))
              if "cpu_time_s" in per_job else float("nan"))
     return {"jobs": len(per_job), "requests": int(per_job["requests"].sum()),

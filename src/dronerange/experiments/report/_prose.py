@@ -20,10 +20,11 @@ from dronerange.experiments.figure import INTERVAL_NOTE, label
 from dronerange.experiments.report._checks import (
     RESIDUAL_LARGE,
     RESIDUAL_SMALL,
-    Check,
-    _checks_md,
-    _summary_md,
+    reasons_md,
+    summary_md,
 )
+from dronerange.experiments.report._claims import Claim, claims_md, paper_trends_md
+from dronerange.experiments.stats import format_level
 from dronerange.experiments.sweep import format_seconds, machine
 from dronerange.experiments.table import PAPER_TABLE, alpha_label, markdown_table
 
@@ -50,12 +51,14 @@ Values after $figure_requests requests (mean and 95% interval over $runs runs; $
 
 $figure_values
 
-$figure_checks
 ## Experiment 2: the virtual budget increase alpha (the paper's Table I)
 
 $table
 $levels
-$table_checks
+$paper_trends
+## The paper's claims, per map family
+
+$claims
 $residual## Belief diagnostic
 
 $diagnostic
@@ -73,8 +76,8 @@ class ReportFacts:
     folder: str
     curves: pd.DataFrame
     values: pd.DataFrame
-    fig_checks: Mapping[str, Sequence[Check]]
-    tab_checks: Mapping[str, Sequence[Check]]
+    claims: Mapping[str, Sequence[Claim]]  # per belief, corrected
+    families: Sequence[str]
     context: Mapping[str, str]
     diagnostic_md: str
     residual: tuple[list[str], int, int, float]
@@ -125,27 +128,39 @@ def _settings_md(f: ReportFacts) -> str:
         f"* Metrics (DESIGN §6): recall, precision and edge coverage are means over a fixed "
         f"panel of {plan.panel_size} configurations drawn from the run's seed, evaluated every "
         f"{plan.eval_every} requests and after the last (the paper evaluates at each request's "
-        f"own configuration; measured: that moves the levels by at most 0.01). Rates count the "
-        f"first {plan.table_requests} requests. "
-        f"Intervals: {INTERVAL_NOTE}; paired differences: 95% Student-t over runs.")
-    c = f.compute
-    cpu_s, n_requests = c["cpu_s"], c["requests"]
-    cpu_text = (f" ({format_seconds(cpu_s)} of CPU time, {1e3 * cpu_s / max(n_requests, 1):.2f}"
-                " ms of CPU per request, evaluation included)" if np.isfinite(cpu_s) else "")
-    out.append(f"* Compute: {c['jobs']} jobs, {n_requests:,} simulated requests; the jobs "
-               f"ran {format_seconds(c['core_s'])} in total{cpu_text}.")
-    for entry in f.history:
-        if entry.get("description") in ("report", "figure", "table") and entry.get("ran"):
-            load = entry.get("load_avg")
-            shared = (f"; load average {load:.1f} at the end"
-                      + (", so the machine was shared with other work" if load > 2.5 else "")
-                      if isinstance(load, float) else "")
-            out.append(f"* Sweep finished {entry['finished_utc']}: {entry['ran']} jobs in "
-                       f"{format_seconds(entry['wall_s'])} wall on {entry['executor']} "
-                       f"({entry.get('machine', '')}{shared}).")
+        f"own configuration; *Sensitivity* compares the two when included). Rates count the "
+        f"first {plan.table_requests} requests. Levels: {INTERVAL_NOTE}. Paired differences "
+        "and verdicts: 95% cluster-robust intervals (maps as clusters, Student-t on maps - 1 "
+        "degrees of freedom), per map family and pooled with the families weighted equally "
+        "(docs/experiments.md, *Statistics for clustered runs*).")
     out.append(f"* Report written on: {machine()}.")
+    out += ["", compute_md(f.compute, f.history)]
     if f.cities_md:
         out += ["", f.cities_md.rstrip()]
+    return "\n".join(out)
+
+
+def compute_md(compute: Mapping[str, Any], history: Sequence[Mapping[str, Any]]) -> str:
+    """The compute behind the report and its sweeps, as tables (every job, early ones too)."""
+    if not compute:
+        return ""
+    cpu_s, n_requests = float(compute.get("cpu_s", np.nan)), int(compute["requests"])
+    per = f"{1e3 * cpu_s / max(n_requests, 1):.2f}" if np.isfinite(cpu_s) else "—"
+    out = ["| jobs | simulated requests | job time (summed) | CPU time | CPU ms per request "
+           "(evaluation included) |", "|---:|---:|---:|---:|---:|",
+           f"| {int(compute['jobs']):,} | {n_requests:,} | "
+           f"{format_seconds(float(compute['core_s']))} | "
+           f"{format_seconds(cpu_s) if np.isfinite(cpu_s) else '—'} | {per} |"]
+    sweeps = [e for e in history if e.get("description") in SWEEP_KINDS and e.get("ran")]
+    if sweeps:
+        out += ["", "| sweep finished (UTC) | jobs run | wall | executor | machine | load "
+                "average at the end |", "|---|---:|---:|---|---|---:|"]
+        for e in sweeps:
+            load = e.get("load_avg")
+            out.append(f"| {e['finished_utc']} | {int(e['ran']):,} | "
+                       f"{format_seconds(float(e['wall_s']))} | {e['executor']} | "
+                       f"{e.get('machine', '')} | "
+                       f"{f'{load:.1f}' if isinstance(load, float) else '—'} |")
     return "\n".join(out)
 
 
@@ -161,20 +176,19 @@ def _figure_values_md(f: ReportFacts) -> str:
 
 def interval_text(row: pd.Series, metric: str) -> str:
     """``0.955 [0.948, 0.961]``: the mean and its (bounded, maybe asymmetric) interval."""
-    mean, low, high = row[metric], row[f"{metric}_low"], row[f"{metric}_high"]
-    if pd.isna(mean):
-        return "—"
-    if pd.isna(low) or pd.isna(high):
-        return f"{mean:.3f}"
-    return f"{mean:.3f} [{low:.3f}, {high:.3f}]"
+    return format_level(float(row[metric]), float(row[f"{metric}_low"]),
+                        float(row[f"{metric}_high"]))
 
 
-def _checks_blocks(checks: Mapping[str, Sequence[Check]], context: Mapping[str, str]) -> str:
+def _claims_blocks(f: ReportFacts) -> str:
     out = []
-    for belief, cs in checks.items():
+    for belief, cs in f.claims.items():
         if cs:
-            out.append(f"Paper's claims, `{belief}` belief:\n")
-            out.append(_checks_md(cs, context) + "\n")
+            out.append(f"`{belief}` belief:\n")
+            out.append(claims_md(cs, f.families))
+            reasons = reasons_md(cs, f.context)
+            if reasons:
+                out.append(reasons)
     return "\n".join(out)
 
 
@@ -185,9 +199,10 @@ def _residual_md(f: ReportFacts) -> str:
     out = ["## What the `residual` belief changes\n",
            "`residual` adds to the regression `W` the distance-weighted mean residual of "
            "nearby measured edges, so a sheltered street teaches its neighbours (DESIGN §5). "
-           "Differences residual - paper, paired over runs (mean ± 95% CI):\n", *lines, "",
-           f"{significant} of {total} differences are significant at 95% (bold); the largest "
-           f"is {largest:.3f} in size. "
+           "Differences residual - paper, paired over runs (mean ± 95% cluster-robust "
+           "half-width, pooled over the families with equal weights; bold: the interval "
+           "excludes 0):\n", *lines, "",
+           f"{significant} of {total} differences are significant at 95% (bold). "
            + (RESIDUAL_SMALL if largest < 0.01 else RESIDUAL_LARGE).format(**f.context) + "\n"]
     return "\n".join(out) + "\n"
 
@@ -211,30 +226,16 @@ def levels_md(values: pd.DataFrame, requests: int) -> str:
             + LEVELS_MEASURED + "\n")
 
 
-# What moves the levels, as measured (issue 14: 9 paired runs per variant on 3 maps; the
-# sensitivity section, when present, measures the same choices on more runs).
+# What the levels do not settle (no numbers: every number of the report is computed from
+# its own points; *Sensitivity* measures the open choices when it is included).
 LEVELS_MEASURED = (
-    "What moves these levels was measured, not assumed (9 paired runs per variant on 3 "
-    "maps; see also *Sensitivity* when present): evaluating at each request's own "
-    "configuration instead of the fixed panel moves the levels by at most 0.01, so the "
-    "panel is not the reason. A regression basis without the head/tail-wind terms lowers "
-    "ShortestPath's recall from 0.935 to 0.900 with success unchanged (on a round trip the "
-    "wind term changes sign, so length, payload and s^2 explain most of the energy). A "
-    "fixed energy per structure on sub-edges at buildings (the paper's \"replacing the edge "
-    "with multiple edges\", near its line 291) together with a literal linear basis in "
-    "(l, s, d, L, theta) gives recall 0.866, the closest to the paper's 0.836, but the "
-    "regression's sigma grows, so success and precision rise away from the paper's. An "
-    "understated sigma for unknown edges is the only lever that moves success and "
-    "precision toward the paper's (ShortestPath success 0.945, precision 0.964), while "
-    "recall rises. Small grids (n = 7..9) give Frontier the paper's pattern (acceptance "
-    "0.647, success 0.867). In none of these does Frontier's precision exceed "
-    "ShortestPath's (paired differences -0.0025 ... +0.0004), recall never falls with "
-    "alpha, and precision rises with alpha only under an understated sigma, about 10x "
-    "less than in the paper. Note a conflict: our regression `W` uses eq. 3's own terms "
-    "(payload, s^2, s cos d, per metre), while the paper says the drone \"does not have "
-    "any knowledge about this equation\" (its line 560) and writes `W(l, s, d, L, theta)` "
-    "(its eq. 5); the literal basis is the sensitivity study's open option for it. "
-    "Compare trends, not levels.")
+    "Which of the paper's open choices move these levels is measured in *Sensitivity* "
+    "(when included: each setting's paired difference from the baseline, with its interval); "
+    "this report quotes no number from outside its own runs. Note a conflict: our "
+    "regression `W` uses eq. 3's own terms (payload, s^2, s cos d, per metre), while the "
+    "paper says the drone \"does not have any knowledge about this equation\" (its line "
+    "560) and writes `W(l, s, d, L, theta)` (its eq. 5); the literal basis is the "
+    "sensitivity study's open option for it. Compare trends, not levels.")
 
 
 def _files_md(f: ReportFacts) -> str:
@@ -250,8 +251,6 @@ def _files_md(f: ReportFacts) -> str:
 def render(f: ReportFacts) -> str:
     """The report's Markdown from the computed facts."""
     plan = f.plan
-    tested = [(f"figure, {b}", c) for b, cs in f.fig_checks.items() for c in cs]
-    tested += [(f"table, {b}", c) for b, cs in f.tab_checks.items() for c in cs]
     runs = len(plan.maps) * len(plan.seeds)
     size_note = (" — a reduced version of the paper's experiments (fewer maps and seeds than "
                  "the paper's 600 runs a point; the paper's request counts)."
@@ -263,14 +262,13 @@ def render(f: ReportFacts) -> str:
         command=f.command or f"dronerange reproduce report --profile {plan.profile}",
         generated=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         profile=plan.profile, size_note=size_note, wall_time=wall_time_md(f.history),
-        summary=_summary_md(tested), extra=f.extra_md,
+        summary=summary_md(f.claims), extra=f.extra_md,
         settings=_settings_md(f),
         figure_images="".join(f"![{alt}]({path})\n\n" for alt, path in f.figures),
         figure_requests=plan.figure_requests, runs=len(plan.maps) * len(plan.seeds),
         interval=INTERVAL_NOTE, figure_values=_figure_values_md(f),
-        figure_checks=_checks_blocks(f.fig_checks, f.context),
         table=markdown_table(f.values, requests=plan.table_requests),
         levels=levels_md(f.values, plan.table_requests),
-        table_checks=_checks_blocks(f.tab_checks, f.context),
+        paper_trends=paper_trends_md(), claims=_claims_blocks(f),
         residual=_residual_md(f), diagnostic=f.diagnostic_md, files=_files_md(f),
     ).rstrip() + "\n"

@@ -1,0 +1,134 @@
+"""The report's data: one tidy points file from which every table, figure and verdict follows.
+
+Schema (``points.parquet``, one row per map, seed, strategy, belief, alpha and requests):
+
+============== ======= ===============================================================
+column         type    meaning
+============== ======= ===============================================================
+family         str     the map's family: ``random``, ``grid``, ``city`` (the spec's kind)
+map            str     the normalised map spec (a cluster of the statistics)
+seed           int     the run seed (a run = map x seed)
+strategy       str     ``shortest-path``, ``frontier``, ``optimal``, ``random``, ...
+belief         str     ``paper``, ``residual``, ...
+alpha          float   the virtual budget increase (0.1 = +10%)
+requests       int     the evaluation was made after this many requests of the run
+recall         float   the panel means of DESIGN §6 at that point
+precision      float
+edge_coverage  float
+accepted       int     requests accepted up to that point (cumulative)
+delivered      int     requests delivered (accepted and truly within budget), cumulative
+============== ======= ===============================================================
+
+A run's first ``m`` requests are an ``m``-request run, so the figure's long runs, the table's
+shorter ones and the early (dense) evaluations are one curve per run; where two jobs
+evaluate the same point they agree, and the file keeps it once. The rates after ``m``
+requests are ``accepted / m``, ``delivered / accepted`` and ``delivered / m``.
+
+The Parquet key-value metadata (``dronerange``, JSON) holds what is not a per-run value:
+the plan (profile, maps, seeds, request counts, cadence, alphas, strategies), the sweep
+history (wall time), the compute totals, the belief diagnostic's numbers and the city table,
+so ``reproduce report --points FILE`` rebuilds the whole report from this one file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from dronerange.errors import ParameterError
+from dronerange.experiments.figure import map_family_of
+from dronerange.experiments.profiles import Plan
+
+POINTS_COLUMNS = ("family", "map", "seed", "strategy", "belief", "alpha", "requests",
+                  "recall", "precision", "edge_coverage", "accepted", "delivered")
+KEYS = ("map", "seed", "strategy", "belief", "alpha", "requests")
+SCHEMA_VERSION = 1
+_TYPES = {"seed": "int64", "alpha": "float64", "requests": "int64", "recall": "float64",
+          "precision": "float64", "edge_coverage": "float64", "accepted": "int64",
+          "delivered": "int64"}
+
+
+def report_points(*frames: pd.DataFrame) -> pd.DataFrame:
+    """The report's points from sweep points (``requests_done`` et al.), duplicates once.
+
+    Each frame is what :meth:`ResultStore.read` returns (the figure's, the table's and
+    the early jobs' points); the result has :data:`POINTS_COLUMNS`, sorted by the keys.
+    """
+    parts = [f.rename(columns={"requests": "run_requests"}).rename(
+        columns={"requests_done": "requests"}) for f in frames if len(f)]
+    if not parts:
+        return pd.DataFrame({c: pd.Series(dtype=_TYPES.get(c, "object"))
+                             for c in POINTS_COLUMNS})
+    points = pd.concat(parts, ignore_index=True)
+    points["alpha"] = points["alpha"].astype(float).round(12)
+    points = points.drop_duplicates(list(KEYS), keep="first")
+    points["family"] = [map_family_of(str(m)) for m in points["map"]]
+    points = points[list(POINTS_COLUMNS)].astype(_TYPES)
+    return points.sort_values(list(KEYS)).reset_index(drop=True)
+
+
+def as_sweep_points(points: pd.DataFrame) -> pd.DataFrame:
+    """The report's points with the sweep's names (``requests_done``) for the checks."""
+    return points.rename(columns={"requests": "requests_done"})
+
+
+def plan_metadata(plan: Plan) -> dict[str, Any]:
+    """The plan as JSON-able values (tuples as lists)."""
+    return {f.name: (list(v) if isinstance(v := getattr(plan, f.name), tuple) else v)
+            for f in dataclasses.fields(plan)}
+
+
+def plan_from_metadata(meta: Mapping[str, Any]) -> Plan:
+    """The :class:`Plan` a points file was made by (lists back to tuples)."""
+    names = {f.name for f in dataclasses.fields(Plan)}
+    values: dict[str, Any] = {key: (tuple(v) if isinstance(v, list) else v)
+                              for key, v in meta.items() if key in names}
+    return Plan(**values)
+
+
+def write_points(points: pd.DataFrame, path: str | Path, meta: Mapping[str, Any]) -> Path:
+    """``points`` as Parquet with ``meta`` (plan, history, compute, diagnostics) attached."""
+    from dronerange.experiments.provenance import write_parquet
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_parquet(points, path, metadata={"schema": SCHEMA_VERSION, **meta})
+
+
+def read_points(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """A points file and its metadata; a file that is not one raises ParameterError."""
+    from dronerange.experiments.provenance import read_metadata
+
+    path = Path(path)
+    if not path.is_file():
+        raise ParameterError(f"--points {path}: no such file (a points.parquet written by "
+                             "`dronerange reproduce report`)")
+    try:
+        frame = pd.read_parquet(path)
+        meta = read_metadata(path)
+    except (OSError, ValueError) as exc:
+        raise ParameterError(f"--points {path}: not a readable Parquet file ({exc})") from None
+    missing = [c for c in POINTS_COLUMNS if c not in frame.columns]
+    if missing or "plan" not in meta:
+        what = (f"lacks the columns {', '.join(missing)}" if missing
+                else "has no plan in its metadata")
+        raise ParameterError(f"--points {path} {what}; write it with `dronerange reproduce "
+                             "report` (docs/experiments.md, the points schema)")
+    frame = frame[list(POINTS_COLUMNS)]
+    if frame[list(KEYS)].duplicated().any():
+        raise ParameterError(f"--points {path} has two rows for one (map, seed, strategy, "
+                             "belief, alpha, requests)")
+    bad = ~np.isfinite(frame[["alpha", "requests"]].to_numpy(dtype=float)).all(axis=1)
+    if bad.any():
+        raise ParameterError(f"--points {path}: {int(bad.sum())} rows without alpha or "
+                             "requests")
+    return frame.astype(_TYPES), meta
+
+
+__all__ = ["KEYS", "POINTS_COLUMNS", "SCHEMA_VERSION", "as_sweep_points", "plan_from_metadata",
+           "plan_metadata", "read_points", "report_points", "write_points"]
