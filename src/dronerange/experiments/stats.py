@@ -290,6 +290,8 @@ CORRECTIONS = {"holm": holm, "fdr": fdr_bh}
 def format_level(mean: float, low: float, high: float) -> str:
     """``0.955 [0.948, 0.961]``; four digits when the interval is narrower than +-0.005.
 
+    An interval with no width at four digits prints as ``mean (± < 0.0005)``.
+
     >>> format_level(0.5, 0.4, 0.6), format_level(0.9971, 0.9968, 0.9975)
     ('0.500 [0.400, 0.600]', '0.9971 [0.9968, 0.9975]')
     >>> format_level(0.99712, 0.99711, 0.99714), format_level(0.5, float("nan"), 0.6)
@@ -300,9 +302,9 @@ def format_level(mean: float, low: float, high: float) -> str:
     if not (np.isfinite(low) and np.isfinite(high)):
         return f"{mean:.3f}"
     half = (high - low) / 2
-    if half < SMALLEST:
-        return f"{mean:.4f} (± < 0.0005)"
     d = 3 if half >= 0.005 else 4
+    if f"{low:.4f}" == f"{high:.4f}":  # no width at four digits
+        return f"{mean:.4f} (± < 0.0005)"
     return f"{mean:.{d}f} [{low:.{d}f}, {high:.{d}f}]"
 
 
