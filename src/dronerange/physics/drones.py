@@ -12,7 +12,6 @@ See docs/physics.md for every number's source.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 
 from dronerange import constants as k
 from dronerange.errors import DroneProfileError
+from dronerange.inputfiles import read_json
 
 J_PER_WH = 3600.0
 
@@ -181,6 +181,8 @@ def profile_from_dict(data: Any, *, source: str) -> DroneProfile:
         raise DroneProfileError(f"{source}: unknown drone profile keys {', '.join(unknown)}; "
                                 f"known: {', '.join(sorted(known))}")
     values = dict(data)
+    if "id" in values and not (isinstance(values["id"], str) and 0 < len(values["id"]) <= 64):
+        raise DroneProfileError(f"{source}: 'id' must be a name of 1-64 characters")
     liu = values.pop("liu", None)
     if liu is not None:
         if not isinstance(liu, dict):
@@ -206,10 +208,5 @@ def resolve_drone(name: str | DroneProfile | None) -> DroneProfile | None:
     if path.suffix.lower() != ".json":
         raise DroneProfileError(f"unknown drone {name!r}; known drones: "
                                 f"{', '.join(sorted(DRONES))}, or a profile FILE.json")
-    try:
-        data = json.loads(path.read_text())
-    except OSError as exc:
-        raise DroneProfileError(f"cannot read drone profile {name}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise DroneProfileError(f"{name}: not JSON ({exc.msg}, line {exc.lineno})") from None
+    data = read_json(path, what="drone profile", error=DroneProfileError)
     return profile_from_dict(data, source=name)

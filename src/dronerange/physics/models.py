@@ -20,11 +20,12 @@ model's own calm-air joules per metre (recorded as ``prior_k_j_per_m``).
 
 from __future__ import annotations
 
-import json
+import math
 from pathlib import Path
 from typing import Any
 
 from dronerange.errors import EnergyModelError
+from dronerange.inputfiles import read_json
 from dronerange.physics.base import EnergyModel
 from dronerange.physics.drones import (
     DroneProfile,
@@ -79,6 +80,11 @@ def model_from_file_dict(data: Any, *, source: str,
     constants = data.get("constants")
     if not isinstance(constants, dict):
         raise EnergyModelError(f"{source}: 'constants' must be an object")
+    for key, value in constants.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                math.isfinite(value) and value >= 0):
+            raise EnergyModelError(f"{source}: constant {key} must be a finite number >= 0, "
+                                   f"got {value!r}")
     kind = data.get("model")
     try:
         if kind == "paper":
@@ -95,13 +101,8 @@ def model_from_file_dict(data: Any, *, source: str,
 
 
 def read_model_file(path: str | Path) -> Any:
-    """A model file's JSON."""
-    try:
-        return json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise EnergyModelError(f"cannot read energy model {path}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise EnergyModelError(f"{path}: not JSON ({exc.msg}, line {exc.lineno})") from None
+    """A model file's JSON (bounded and strict: :func:`dronerange.inputfiles.read_json`)."""
+    return read_json(path, what="energy model file", error=EnergyModelError)
 
 
 def load_model_file(path: str | Path, *, drone: DroneProfile | None = None) -> EnergyModel:
