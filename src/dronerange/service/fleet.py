@@ -36,8 +36,9 @@ from dronerange.errors import ConflictError
 from dronerange.strategies import InFlightTrip
 
 if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
+
     from dronerange.maps import World
-    from dronerange.service.state import ServiceState
     from dronerange.service.store import DeliveryRow
 
 router = APIRouter()
@@ -145,14 +146,18 @@ class FleetBoard:
                 "overdue": sum(d["overdue"] for d in docs), "flights": docs}
 
 
-def board_from_log(state: ServiceState) -> FleetBoard:
-    """The board of a service just started: accepted deliveries the log has no report for."""
-    return FleetBoard(state.graph.base, [Flight.of(row) for row in state.store.in_flight()],
-                      clock=lambda: state.clock())
+def board_from_log(base: int, in_flight: Iterable[DeliveryRow],
+                   clock: Callable[[], float]) -> FleetBoard:
+    """The board of a service just started, from the log's deliveries in flight.
+
+    ``in_flight`` are the accepted deliveries without a report (``store.in_flight()``);
+    ``clock`` is the service's (what "overdue" is measured against).
+    """
+    return FleetBoard(base, [Flight.of(row) for row in in_flight], clock=clock)
 
 
 @router.get("/fleet")
 def fleet(request: Request, _auth: Auth = None) -> dict[str, Any]:
     """Which deliveries are in flight, on which drones, with their trips."""
-    state: ServiceState = request.app.state.service
-    return state.fleet.snapshot()
+    board: FleetBoard = request.app.state.service.fleet
+    return board.snapshot()
