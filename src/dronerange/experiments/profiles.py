@@ -215,22 +215,21 @@ class Plan:
                                 for m in self.maps for s in self.seeds)
         return jobs
 
+    def as_dict(self) -> dict[str, Any]:
+        """Every field as JSON-able values (tuples as lists)."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}
+
     def metadata(self, **extra: Any) -> dict[str, Any]:
         """What a points file made from this plan records (Parquet key-value metadata).
 
-        The profile, maps, seeds, strategies, beliefs, request counts, cadence, panel,
-        ``phi``, ``beta``, alphas, the early cadence and the package version; ``extra``
-        adds to them (``read_metadata`` reads them back).
+        Every field of the plan (:meth:`as_dict`: profile, maps, seeds, strategies,
+        beliefs, request counts, cadence, panel, ``phi``, ``beta``, alphas, the early
+        cadence) and the package version; ``extra`` adds to them.
         """
         from dronerange.experiments.provenance import package_version
 
-        info = {name: getattr(self, name) for name in (
-            "profile", "maps", "seeds", "figure_requests", "table_requests", "eval_every",
-            "panel_size", "phi", "beta", "alphas", "figure_strategies", "table_strategies",
-            "beliefs", "early_every", "early_until")}
-        info["table_beliefs"] = self.table_beliefs or self.beliefs
-        info = {key: list(v) if isinstance(v, tuple) else v for key, v in info.items()}
-        return {**info, "dronerange_version": package_version(), **extra}
+        return {**self.as_dict(), "dronerange_version": package_version(), **extra}
 
     def describe(self) -> str:
         """One line on what the plan runs: maps, seeds, requests and the cadence."""

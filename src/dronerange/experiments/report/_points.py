@@ -78,9 +78,8 @@ def as_sweep_points(points: pd.DataFrame) -> pd.DataFrame:
 
 
 def plan_metadata(plan: Plan) -> dict[str, Any]:
-    """The plan as JSON-able values (tuples as lists)."""
-    return {f.name: (list(v) if isinstance(v := getattr(plan, f.name), tuple) else v)
-            for f in dataclasses.fields(plan)}
+    """The plan as JSON-able values (tuples as lists; :meth:`Plan.as_dict`)."""
+    return plan.as_dict()
 
 
 def plan_from_metadata(meta: Mapping[str, Any]) -> Plan:
