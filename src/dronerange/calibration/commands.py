@@ -107,7 +107,8 @@ def summary_lines(result: Calibration, *, drone: str, folds: int) -> list[str]:
         lines.append(f"negative current: {result.negative_current_rows:,} rows in "
                      f"{with_negative} flights, integrated as signed")
     if result.skipped:
-        lines.append(f"skipped {len(result.skipped)} flights:")
+        count = len(result.skipped)
+        lines.append(f"skipped {count} flight{'s' if count != 1 else ''}:")
         lines += [f"  {s['flight']}: {s['reason']}" for s in result.skipped]
     return lines
 
