@@ -222,7 +222,9 @@ class ServiceState:
         self._counters = _Counters(c.deliveries, c.accepted, c.reported, c.successes,
                                    c.delivered, c.measurements, c.aborted)
         self.replayed_reports = c.reported
-        self.fleet = board_from_log(self)  # deliveries in flight (docs/fleet.md)
+        # deliveries in flight (docs/fleet.md)
+        self.fleet = board_from_log(self.graph.base, self.store.in_flight(),
+                                    clock=lambda: self.clock())
         self._publish()
 
     def close(self) -> None:
