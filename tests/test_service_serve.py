@@ -177,8 +177,19 @@ def test_live_server_hosts_headers_and_slow_clients(
         assert ok.headers[name] == value
     assert "default-src 'self'" in ok.headers["content-security-policy"]
     assert "server" not in ok.headers
-    for host in ("localhost", f"localhost:{port}", f"127.0.0.1:{port}", f"[::1]:{port}"):
+    # Any loopback name or address (a server on --host 127.0.0.2 is asked for that).
+    for host in ("localhost", f"localhost:{port}", f"127.0.0.1:{port}", f"[::1]:{port}",
+                 f"127.0.0.2:{port}", "127.1.2.3", "[::1]"):
         assert httpx.get(f"{url}/health", headers={"Host": host}).status_code == 200, host
+    # uvicorn's own answer to a request it cannot parse carries the headers too.
+    with socket.create_connection(("127.0.0.1", port), timeout=15) as conn:
+        conn.sendall(b"NOT HTTP AT ALL\r\n\r\n")
+        raw = b""
+        while chunk := conn.recv(4096):
+            raw += chunk
+    head = raw.split(b"\r\n\r\n", 1)[0].lower()
+    assert head.startswith(b"http/1.1 400") and b"x-frame-options: deny" in head, raw
+    assert b"content-security-policy: default-src 'self'" in head
     # DNS rebinding: a foreign name resolving to this machine is refused, headers still set.
     bad = httpx.get(f"{url}/map", headers={"Host": "evil.example"})
     assert bad.status_code == 400 and "not served here" in bad.json()["detail"]
@@ -240,3 +251,30 @@ def test_fly_refuses_bad_numbers_before_connecting(
                           (("--physics", "liu"), "give them with --map SPEC")):
         err = refused(capsys, monkeypatch, "fly", "--server", "http://127.0.0.1:9", *args)
         assert message in err and "cannot talk" not in err, err
+
+
+def test_allowed_hosts_with_ports_and_errors_with_headers(tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from dronerange.service.app import create_app
+    from dronerange.service.state import ServiceState
+
+    state = ServiceState(ServiceSettings(map_spec=SPEC, db_path=tmp_path / "log.db"))
+    app = create_app(state, token="t0k3n", allowed_hosts=["base.example:8443",
+                                                          "plain.example", "loopback"])
+
+    @app.get("/boom", include_in_schema=False)
+    def boom() -> None:
+        raise RuntimeError("a bug")
+
+    with TestClient(app, raise_server_exceptions=False) as client:
+        for host, status in (("base.example:8443", 200), ("BASE.example:8443", 200),
+                             ("base.example:9999", 400), ("base.example", 400),
+                             ("plain.example", 200), ("plain.example:81", 200),
+                             ("127.0.0.5:1", 200), ("evil.example", 400)):
+            answer = client.get("/health", headers={"Host": host})
+            assert answer.status_code == status, host
+            assert answer.headers["x-frame-options"] == "DENY"
+        crash = client.get("/boom", headers={"Host": "plain.example"})
+        assert crash.status_code == 500 and crash.headers["x-frame-options"] == "DENY"
+        assert "default-src 'self'" in crash.headers["content-security-policy"]

@@ -270,8 +270,15 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
 
         app.mount("/docs/assets", StaticFiles(directory=assets), name="docs-assets")
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
-    app.add_middleware(Guard, token=token, private_reads=settings.private_reads,  # type: ignore[arg-type]
-                       max_bytes=settings.max_body_bytes, allowed_hosts=allowed_hosts)
+    # The Guard wraps the whole stack, Starlette's error middleware included, so even an
+    # unexpected 500 carries the security headers.
+    build = app.build_middleware_stack
+
+    def guarded() -> Any:
+        return Guard(build(), token=token, private_reads=settings.private_reads,
+                     max_bytes=settings.max_body_bytes, allowed_hosts=allowed_hosts)
+
+    app.build_middleware_stack = guarded  # type: ignore[method-assign]
     _truthful_openapi(app, private_reads=settings.private_reads)
     return app
 

@@ -9,6 +9,7 @@ the security headers (:data:`SECURITY_HEADERS`).
 from __future__ import annotations
 
 import hmac
+import ipaddress
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
@@ -22,6 +23,7 @@ Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 PUBLIC_PATHS = ("/", "/health", "/docs", "/openapi.json", "/favicon.ico")
+LOOPBACK = "loopback"  # an allow-list entry: any loopback name or address
 PUBLIC_PREFIXES = ("/static/", "/docs/")
 # The page and the API docs load only their own files: scripts and styles from this
 # server, data from its API, nothing framed, nothing posted elsewhere.
@@ -45,10 +47,36 @@ def error(status: int, detail: str, headers: dict[str, str] | None = None) -> JS
 
 def host_name(value: bytes) -> str:
     """The host part of a Host header, lower case, without the port."""
-    text = value.decode("latin-1").strip().lower()
+    return host_port(value.decode("latin-1"))[0]
+
+
+def host_port(text: str) -> tuple[str, str | None]:
+    """A Host header or allow-list entry as (name, port), lower case; IPv6 in brackets.
+
+    >>> host_port("LocalHost:8000"), host_port("[::1]:80"), host_port("::1")
+    (('localhost', '8000'), ('[::1]', '80'), ('[::1]', None))
+    """
+    text = text.strip().lower()
     if text.startswith("["):  # [::1]:8000
-        return text[:text.find("]") + 1] if "]" in text else text
-    return text.rsplit(":", 1)[0] if text.count(":") == 1 else text
+        end = text.find("]")
+        if end < 0:
+            return text, None
+        rest = text[end + 1:]
+        return text[:end + 1], rest[1:] if rest.startswith(":") and rest[1:] else None
+    if text.count(":") > 1:  # a bare IPv6 address
+        return f"[{text}]", None
+    name, _, port = text.partition(":")
+    return name, port or None
+
+
+def is_loopback_name(name: str) -> bool:
+    """``localhost`` or any loopback address (127.0.0.0/8, ``[::1]``)."""
+    if name == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name.strip("[]")).is_loopback
+    except ValueError:
+        return False
 
 
 class Guard:
@@ -63,9 +91,11 @@ class Guard:
         self.token = token.encode()
         self.private_reads = private_reads
         self.max_bytes = max_bytes
-        hosts = [h.lower() for h in (allowed_hosts or ["*"])]
+        hosts = [h.strip().lower() for h in (allowed_hosts or ["*"])]
         self.any_host = "*" in hosts
-        self.allowed_hosts = frozenset(hosts)
+        self.loopback = LOOPBACK in hosts
+        self.allowed_hosts = frozenset(h for h in hosts if h not in ("*", LOOPBACK))
+        self._allowed = frozenset(host_port(h) for h in self.allowed_hosts)
 
     def _needs_token(self, method: str, path: str) -> bool:
         if method not in ("GET", "HEAD", "OPTIONS"):
@@ -78,12 +108,15 @@ class Guard:
         if self.any_host:
             return None
         raw = headers.get(b"host")
-        name = host_name(raw) if raw is not None else ""
-        if name in self.allowed_hosts:
+        name, port = host_port(raw.decode("latin-1")) if raw is not None else ("", None)
+        if ((self.loopback and is_loopback_name(name)) or (name, None) in self._allowed
+                or (port is not None and (name, port) in self._allowed)):
             return None
-        allowed = ", ".join(sorted(self.allowed_hosts))
+        allowed = ", ".join(sorted(self.allowed_hosts | ({"any loopback address"}
+                                                         if self.loopback else set())))
         return error(400, f"Host header {name or '(none)'!r} is not served here (allowed: "
-                          f"{allowed}); start the server with --allowed-host NAME to add one")
+                          f"{allowed}); start the server with --allowed-host NAME (or "
+                          "NAME:PORT) to add one")
 
     def _auth_error(self, headers: dict[bytes, bytes]) -> JSONResponse | None:
         challenge = {"WWW-Authenticate": "Bearer"}

@@ -18,9 +18,9 @@ from collections.abc import Callable
 from typing import Any
 
 from dronerange.errors import ServiceError
+from dronerange.service.http import LOOPBACK, SECURITY_HEADERS
 from dronerange.service.settings import (
     DEFAULT_REQUEST_TIMEOUT_S,
-    LOOPBACK_NAMES,
     ServiceSettings,
     check_db_location,
     check_listen,
@@ -34,7 +34,7 @@ from dronerange.service.settings import (
 def deadline_protocol(timeout_s: float) -> type:
     """Uvicorn's h11 protocol, closing connections whose request is not complete in time."""
     import h11
-    from uvicorn.protocols.http.h11_impl import H11Protocol
+    from uvicorn.protocols.http.h11_impl import STATUS_PHRASES, H11Protocol
 
     class DeadlineH11Protocol(H11Protocol):  # type: ignore[misc]
         request_timeout_s = timeout_s
@@ -61,6 +61,16 @@ def deadline_protocol(timeout_s: float) -> type:
             elif not pending and self._deadline is not None:
                 self._deadline.cancel()
                 self._deadline = None
+
+        def send_400_response(self, msg: str) -> None:
+            """Uvicorn's own 400 (a request h11 cannot parse), with the security headers."""
+            reason = STATUS_PHRASES[400]
+            headers = [(b"content-type", b"text/plain; charset=utf-8"),
+                       (b"connection", b"close"), *SECURITY_HEADERS]
+            for event in (h11.Response(status_code=400, headers=headers, reason=reason),
+                          h11.Data(data=msg.encode("ascii")), h11.EndOfMessage()):
+                self.transport.write(self.conn.send(event))
+            self.transport.close()
 
         def connection_lost(self, exc: Exception | None) -> None:
             if self._deadline is not None:
@@ -121,7 +131,7 @@ def serve(settings: ServiceSettings, *, host: str, port: int, token: str | None,
     check_listen(host, port, log_level, request_timeout_s)
     hosts = list(allowed_hosts or [])
     if not hosts:
-        hosts = list(LOOPBACK_NAMES) if is_loopback(host) else ["*"]
+        hosts = [LOOPBACK] if is_loopback(host) else ["*"]
     db_path = settings.resolved_db()
     check_db_location(db_path, settings.map_spec)
     check_log_path(db_path)

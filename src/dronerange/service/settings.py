@@ -27,7 +27,6 @@ STATE_DIR_ENV = "DRONERANGE_STATE_DIR"
 # paper's physics stays below 1.6 x that bound at any payload and wind, so 4 leaves room
 # for noise and for a drone that is worse than the model without admitting nonsense.
 DEFAULT_MAX_ENERGY_FACTOR = 4.0
-LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1", "[::1]")
 LOG_LEVELS = ("critical", "error", "warning", "info", "debug", "trace")
 DEFAULT_REQUEST_TIMEOUT_S = 10.0
 DEFAULT_WRITE_TIMEOUT_S = 5.0
