@@ -41,11 +41,13 @@ run: $(STAMP) $(NATIVE)
 	$(BIN)/dronerange simulate --map random:seed=1 --strategy frontier --requests 2000 \
 		--plot out/frontier.png --out out/frontier.csv
 
-## Ruff, mypy, the native crate's tests and clippy (with cargo), then the whole pytest suite
-## (doctests, the API fuzz test, browser tests).
+## Ruff, mypy, the import contracts (pyproject: DESIGN §7 layers), the native crate's tests
+## and clippy (with cargo), then the whole pytest suite (doctests, the API fuzz test, browser
+## tests).
 test: $(STAMP) $(NATIVE)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
+	$(BIN)/lint-imports --no-cache
 ifdef CARGO
 	cd native && cargo test --locked --quiet
 	cd native && cargo clippy --locked --all-targets -- -D warnings

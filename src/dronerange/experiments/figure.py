@@ -1,17 +1,18 @@
 """The paper's Experiment 1 (its figure): recall, precision and edge coverage vs requests.
 
-Each curve is the mean over runs (map x seed) of the metric on the run's fixed
-evaluation panel, with a 95% bootstrap percentile band (bounded to [0, 1]; see
-:mod:`dronerange.experiments.aggregate`). Figures for papers: one panel per metric
-(columns) and per belief (rows, small multiples), the full 0–1 y-range, one legend
-shared by every panel, the Okabe–Ito colour-blind-safe palette of the map pictures
-plus a line style per strategy (readable in grey), and ``.png``, ``.svg`` or ``.pdf``.
+Each curve is the mean over the map families (weighted equally) of the runs' (map x seed)
+metric on the run's fixed evaluation panel, with a 95% two-stage bootstrap band (maps,
+then seeds within a map; bounded to [0, 1]; see :mod:`dronerange.experiments.stats`).
+Figures for papers: one panel per metric (columns) and per belief (rows, small
+multiples), the full 0–1 y-range, one legend shared by every panel, the Okabe–Ito
+colour-blind-safe palette of the map pictures plus a line style per strategy (readable
+in grey), and ``.png``, ``.svg`` or ``.pdf``.
 """
 
 from __future__ import annotations
 
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -35,8 +36,8 @@ TITLES = {"recall": "recall", "precision": "precision", "edge_coverage": "edge c
           "delivery_rate": "delivery"}
 FIGURE_FORMATS = ("png", "svg", "pdf")
 FAMILY_ORDER = ("random", "grid", "city", "osm")
-INTERVAL_NOTE = ("95% bootstrap percentile interval of the mean over runs (2,000 resamples; "
-                 "bounded to [0, 1])")
+INTERVAL_NOTE = ("95% two-stage bootstrap interval (maps, then seeds within a map; 2,000 "
+                 "resamples; map families weighted equally; bounded to [0, 1])")
 
 
 def label(strategy: str) -> str:
@@ -54,7 +55,7 @@ def figure_curves(points: pd.DataFrame, by: Sequence[str] = ("belief", "strategy
                   ) -> pd.DataFrame:
     """Mean and bounded 95% interval of each metric per (``by``, requests done), over runs."""
     return summarise(points, by=[*by, "requests_done"], values=list(METRIC_COLUMNS),
-                     interval="bootstrap")
+                     interval="cluster")
 
 
 def figure_format(path: str | Path) -> str:
@@ -148,15 +149,22 @@ def draw_figure(curves: pd.DataFrame, path: str | Path, *, note: str,
 
 
 def write_figure(points: pd.DataFrame, out_dir: str | Path, *, note: str,
-                 name: str = "figure", formats: Sequence[str] = ("png",)) -> dict[str, Path]:
-    """The figure (one file per format), the tidy per-run points and the curves, side by side."""
+                 name: str = "figure", formats: Sequence[str] = ("png",),
+                 metadata: Mapping[str, Any] | None = None) -> dict[str, Path]:
+    """The figure (one file per format), the tidy per-run points and the curves, side by side.
+
+    The points file carries ``metadata`` (e.g. :meth:`Plan.metadata`), the note and the
+    package version as Parquet key-value metadata (``provenance.read_metadata``).
+    """
+    from dronerange.experiments.provenance import write_points
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     curves = figure_curves(points)
     paths = {fmt: draw_figure(curves, out / f"{name}.{fmt}", note=note) for fmt in formats}
     paths["points"] = out / f"{name}_points.parquet"
     paths["curves"] = out / f"{name}_curves.csv"
-    points.to_parquet(paths["points"], index=False)
+    write_points(points, paths["points"], note=note, metadata=metadata)
     curves.to_csv(paths["curves"], index=False, float_format="%.6g")
     return paths
 
@@ -167,7 +175,8 @@ def figure_note(plan: Plan) -> str:
     return (f"{runs} runs ({len(plan.maps)} maps x {len(plan.seeds)} seeds, profile "
             f"{plan.profile}); alpha 0, phi {plan.phi}, beta {plan.beta}; evaluated every "
             f"{plan.eval_every} requests on a panel of {plan.panel_size} configurations; "
-            "mean and 95% bootstrap percentile band")
+            "mean over map families (weighted equally), 95% two-stage bootstrap band "
+            "(maps, then seeds)")
 
 
 # --- the figure readers expect (issue 14 item 4) ----------------------------------------------
@@ -187,8 +196,8 @@ def with_early(points: pd.DataFrame, early: pd.DataFrame, until: int) -> pd.Data
     """
     keys = ["map", "seed", "strategy", "belief", "alpha", "beta", "phi", "panel_size"]
     early = early[early["requests_done"] <= until]
-    main = points[points["requests_done"] > until]
-    runs = main[keys].drop_duplicates()
+    main = points[points["requests_done"] > until]  # none when the early runs are whole
+    runs = points[keys].drop_duplicates()
     early = early.merge(runs, on=keys, how="inner")
     return pd.concat([early, main], ignore_index=True).sort_values(
         [*keys, "requests_done"]).reset_index(drop=True)

@@ -17,7 +17,8 @@ import numpy as np
 from dronerange.configuration import Configuration
 from dronerange.engines import native_module, resolve_engine
 from dronerange.graph import FloatArray, Graph, IntArray
-from dronerange.planning import _kernel, _native
+from dronerange.planning._kernel import CsrBuffers, distances_from, reachable_from, solve_trees
+from dronerange.planning._native import NativeTrees
 from dronerange.planning._region import RegionSolver
 from dronerange.planning.cache import CachedTree, TreeCache
 from dronerange.planning.jumping import parent_edges, path_sums
@@ -143,12 +144,12 @@ class TreeKernel:
         self.graph = graph
         self.engine = resolve_engine(engine)
         # The compiled kernel on the native engine (None on the Python engine).
-        self.native = (_native.NativeTrees(native_module(), graph)
+        self.native = (NativeTrees(native_module(), graph)
                        if self.engine == "native" else None)
         # False: every limit is ignored (trees span the whole map); None: by map size.
         self.bounded = graph.n_nodes >= self.BOUNDED_MIN_NODES if bounded is None else bounded
         self._n = graph.n_nodes
-        self._buffers = _kernel.CsrBuffers(graph)
+        self._buffers = CsrBuffers(graph)
         self._keys = graph.tail * self._n + graph.head
         # Bounded trees on a region around the base (identical to the whole map's).
         self.regions = (RegionSolver(graph, self._buffers.reverse_order)
@@ -214,7 +215,7 @@ class TreeKernel:
                     entries.append(CachedTree(solution, bound, edge, local=local))
             else:
                 entries = [CachedTree(solution, limit) for solution in
-                           _kernel.solve_trees(self._buffers, todo, self.graph.base, limit)]
+                           solve_trees(self._buffers, todo, self.graph.base, limit)]
             for entry, where in zip(entries, slots, strict=True):
                 for i in where:
                     out[i] = entry
@@ -300,7 +301,7 @@ class TreeKernel:
         if self.native is not None:
             s = self.native.solve([(weights, outbound)], source, [np.inf])[0].solution
             return s.dist, s.pred
-        return _kernel.distances_from(self._buffers, weights, outbound, source)
+        return distances_from(self._buffers, weights, outbound, source)
 
     def reach_within(self, mask: np.ndarray, sources: IntArray, *, forward: bool
                      ) -> np.ndarray:
@@ -310,4 +311,4 @@ class TreeKernel:
         """
         if self.native is not None:
             return self.native.reachable(mask, sources, forward)
-        return _kernel.reachable_from(self._buffers, mask, sources, forward)
+        return reachable_from(self._buffers, mask, sources, forward)
