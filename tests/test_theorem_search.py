@@ -14,52 +14,115 @@ A, B, C = (np.array(m, dtype=bool) for m in ([1, 0, 0], [1, 1, 0], [1, 1, 1]))
 
 
 def test_stalled_from_by_hand() -> None:
-    assert th.stalled_from([A, B, B, B, B], 10, 0.5) == 20  # the same set from the 2nd mark
-    assert th.stalled_from([A, B, C, C], 10, 0.5) is None  # 1 unchanged step of 4 < 50%
-    assert th.stalled_from([A, A, A, A], 10, 0.5) == 10
-    assert th.stalled_from([A, B, A, A], 25, 0.25) == 75  # a set seen before counts anew
+    marks = [0, 10, 20, 30, 40]
+    assert th.stalled_from([A, A, B, B, B], marks, 0.5) == 20  # the same set from request 20
+    assert th.stalled_from([A, A, B, C, C], marks, 0.5) is None  # 10 of 40 requests < 50%
+    assert th.stalled_from([A, A, A, A, A], marks, 0.5) == 0
+    assert th.stalled_from([A, B, A, A], [0, 25, 50, 75], 0.25) == 50  # seen before: anew
+    assert th.checkpoints(40, 10) == marks and th.checkpoints(45, 20) == [0, 20, 40, 45]
 
 
-def _outcome(sp_missing: int, stalled: int | None, fr_missing: int) -> th.Outcome:
+def test_equality_needs_both_inclusions() -> None:
+    d = B  # D = {0, 1}
+    superset = th.summarise_run([A, C, C], [0, 10, 20], d, 0.5)  # D^t contains D: 3 for 2
+    assert not superset.equal and superset.missing == () and superset.extra == (2,)
+    subset = th.summarise_run([A, A, A], [0, 10, 20], d, 0.5)
+    assert not subset.equal and subset.missing == (1,) and subset.never_changed
+    left = th.summarise_run([A, B, C, B, B], [0, 10, 20, 30, 40], d, 0.5)
+    assert left.equal_from == 30 and left.first_equal == 10 and not left.never_changed
+    gone = th.summarise_run([A, B, C], [0, 10, 20], d, 0.5)
+    assert not gone.equal and gone.first_equal == 10 and gone.extra == (2,)
+
+
+def _learned(missing: tuple[int, ...] = (), equal: bool = True, stalled: int | None = None,
+             never_changed: bool = False) -> th.Learned:
+    return th.Learned(learned=5 - len(missing), missing=missing, extra=(),
+                      equal_from=0 if equal else None, first_equal=0 if equal else None,
+                      never_changed=never_changed, stalled_from=stalled)
+
+
+def _outcome(sp: th.Learned, fr: th.Learned, ratio: float = 1.0) -> th.Outcome:
     return th.Outcome(map_spec="grid:n=4", belief="paper", config=Configuration(0, 0, 0),
-                      seed=1, truly_reachable=5, sp_learned=5 - sp_missing,
-                      sp_missing=sp_missing, sp_stalled_from=stalled, fr_learned=5,
-                      fr_missing=fr_missing)
+                      seed=1, truly_reachable=5, sp=sp, fr=fr, long_edge_ratio=ratio)
 
 
-def test_found_needs_a_stall_short_of_d_and_frontier_covering_d() -> None:
-    assert _outcome(2, 300, 0).found
-    assert not _outcome(0, 300, 0).found  # ShortestPath already has D
-    assert not _outcome(2, None, 0).found  # ShortestPath still growing
-    assert not _outcome(2, 300, 1).found  # Frontier misses some of D too
+def test_the_remark_needs_a_stall_short_of_d_and_frontier_equal_to_d() -> None:
+    stalled = _learned((3, 4), equal=False, stalled=300)
+    assert _outcome(stalled, _learned()).found
+    assert not _outcome(_learned(stalled=300), _learned()).found  # ShortestPath has D
+    assert not _outcome(_learned((3,), equal=False), _learned()).found  # still growing
+    assert not _outcome(stalled, _learned((4,), equal=False)).found  # Frontier misses some
+
+
+def test_degenerate_cases_are_flagged() -> None:
+    assert _outcome(_learned(), _learned()).degenerate == []
+    flat = _outcome(_learned((2,), equal=False, never_changed=True), _learned())
+    assert flat.degenerate == ["ShortestPath's D^t never changes from request 0"]
+    far = _outcome(_learned((2,), equal=False), _learned(), ratio=27.0)
+    assert far.degenerate == ["a missed destination's shortest edge is 27x the map's median "
+                              "edge"]
+
+
+def test_long_edge_ratio_matches_a_loop_over_edges() -> None:
+    world = load_world("random:n=30,k=4,seed=3")
+    g = world.graph
+    missed = [3, 7, 11]
+    median = float(np.median(g.length_m))
+    slow = max(min(g.length_m[e] for e in range(g.n_edges) if v in (g.tail[e], g.head[e]))
+               / median for v in missed)
+    assert th.long_edge_ratio(world, missed) == pytest.approx(slow)
+    assert th.long_edge_ratio(world, []) == 0.0
 
 
 def test_search_counts_d_like_the_reference_and_skips_missing_maps() -> None:
-    search = th.Search(maps=("grid:n=5,seed=2", "osm:path=/nonexistent/none.osm"),
+    search = th.Search(maps=("grid:n=5,seed=2", "random:n=30,k=4,seed=1",
+                             "osm:path=/nonexistent/none.osm"),
                        beliefs=("paper-c1-0",), configurations=1, seeds=(1,), requests=40,
                        every=10)
     outcomes, skipped = th.run_search(search, progress=False)
-    assert len(outcomes) == 1 and len(skipped) == 1 and "skipped" in skipped[0]
-    o = outcomes[0]
-    world = load_world("grid:n=5,seed=2")
-    assert o.truly_reachable == len(ref_truly_reachable(world, o.config))
-    assert 0 <= o.sp_missing <= o.truly_reachable and 0 <= o.fr_missing <= o.truly_reachable
+    assert len(outcomes) == 2 and len(skipped) == 1 and "skipped" in skipped[0]
+    for o in outcomes:
+        world = load_world(o.map_spec)
+        truth = ref_truly_reachable(world, o.config)
+        assert o.truly_reachable == len(truth)
+        for r in (o.sp, o.fr):
+            assert set(r.missing) <= set(truth) and not set(r.extra) & set(truth)
+            assert r.learned == len(truth) - len(r.missing) + len(r.extra)
+            assert r.equal == (not r.missing and not r.extra)
     text = th.theorem_md(search, outcomes, skipped, wall_s=1.0)
-    assert text.startswith(th.THEOREM_TITLE)
-    assert ("**Found 1 of 1" in text) == o.found and ("**None found**" in text) != o.found
+    assert text.startswith(th.THEOREM_TITLE) and "**Theorem 1 as stated**" in text
+    assert f"| Frontier | {sum(o.fr.equal for o in outcomes)} of 2" in text
+    assert f"shown by {sum(o.found for o in outcomes)} of 2 run pairs" in text
     assert "osm:path=/nonexistent/none.osm` skipped" in text
 
 
 def test_learn_at_c1_zero_only_learns_flown_edges() -> None:
     """With c1 = 0 the belief away from flown edges stays the prior: D^t of a run with no
-    accepted trip (a budget far too small) never changes."""
+    accepted trip (a budget far too small) never changes, from request 0 on."""
     world = load_world("grid:n=5,seed=2,budget_j=10")
     history = th.learn(world, "shortest-path", "paper-c1-0", Configuration(0.5, 5.0, 90.0),
                        seed=1, requests=30, every=10)
-    assert len(history) == 3 and not any(h.any() for h in history)
+    assert len(history) == 4 and not any(h.any() for h in history)
 
 
-@pytest.mark.parametrize("bad", ["--requests=0", "--seeds=a", "--out=x.txt",
+def test_the_command_runs_any_request_count_on_the_three_families(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The >= 20,000-request study is this command with --requests 20000 (run small here)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "theorem.md"
+    proc = subprocess.run(
+        [sys.executable, "-m", "dronerange.cli", "reproduce", "theorem", "--maps",
+         "grid:n=5,seed=2;random:n=30,k=4,seed=1", "--configurations", "1", "--seeds", "1",
+         "--requests", "60", "--every", "20", "--out", str(out), "--no-progress"],
+        capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "Frontier's D^t equals D in" in proc.stdout
+    text = out.read_text()
+    assert "60 requests per run" in text and "every 20 requests" in text
+
+
+@pytest.mark.parametrize("bad", ["--requests=0", "--seeds=a", "--out=x.txt", "--every=0",
                                  "--maps=nosuch:1", "--maps=grid:n=4,bogus=1"])
 def test_command_refuses_bad_options(bad: str, capsys: pytest.CaptureFixture[str],
                                      monkeypatch: pytest.MonkeyPatch) -> None:

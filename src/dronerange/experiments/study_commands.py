@@ -23,7 +23,7 @@ from dronerange.errors import ParameterError
 from dronerange.experiments.explorers import MAPS
 from dronerange.experiments.fleet import PROFILES
 from dronerange.experiments.sensitivity import SETTINGS
-from dronerange.experiments.theorem import CITY, GRID
+from dronerange.experiments.theorem import CITY, GRID, RANDOM
 
 
 def _command_line() -> str:
@@ -150,18 +150,21 @@ def sensitivity_command(
 
 def theorem_command(
     maps: Annotated[str | None, typer.Option(
-        "--maps", help=f"Map specs separated by ';' (default: {GRID};{CITY}; a city "
-                       "needs its data file and is skipped with a reason otherwise).")
+        "--maps", help=f"Map specs separated by ';' (default: {GRID};{RANDOM};{CITY}; a "
+                       "city needs its data file and is skipped with a reason otherwise).")
                     ] = None,
     configurations: Annotated[int, typer.Option(help="Fixed configurations to try.")] = 4,
     seeds: Annotated[str, typer.Option(help="Request seeds, comma-separated.")] = "1,2",
-    requests: Annotated[int, typer.Option(help="Requests per run.")] = 1000,
+    requests: Annotated[int, typer.Option(
+        help="Requests per run (the theorem is a limit: e.g. 20000).")] = 1000,
+    every: Annotated[int | None, typer.Option(
+        help="Record D^t every this many requests (default: requests / 20).")] = None,
     out: Annotated[Path, typer.Option(help="The Markdown result.")
                    ] = Path("out/experiments/theorem.md"),
     progress: Annotated[bool, typer.Option("--progress/--no-progress",
                                            help="Show a progress bar with an ETA.")] = True,
 ) -> None:
-    """Search a grid and a city for Theorem 1: ShortestPath stalls, Frontier reaches D."""
+    """Test Theorem 1 on a grid, a random map and a city: does D^t reach D, both inclusions."""
     from dronerange.experiments.theorem import Search, write_theorem
     from dronerange.maps import parse_spec
 
@@ -170,16 +173,20 @@ def theorem_command(
         seed_list = tuple(int(s) for s in seeds.split(",") if s.strip())
     except ValueError:
         raise ParameterError(f"--seeds {seeds!r}: give integers separated by commas") from None
-    if configurations < 1 or requests < 1 or not seed_list:
-        raise ParameterError("--configurations, --requests and --seeds must be positive")
+    if configurations < 1 or requests < 1 or not seed_list or (every is not None
+                                                               and every < 1):
+        raise ParameterError("--configurations, --requests, --every and --seeds must be "
+                             "positive")
     search = Search(maps=tuple(m.strip() for m in maps.split(";") if m.strip())
-                    if maps else (GRID, CITY), configurations=configurations,
-                    seeds=seed_list, requests=requests, every=max(1, requests // 20))
+                    if maps else (GRID, RANDOM, CITY), configurations=configurations,
+                    seeds=seed_list, requests=requests,
+                    every=every if every is not None else max(1, requests // 20))
     for spec in search.maps:  # a typo is an error; only a missing data file is skipped
         parse_spec(spec)
     outcomes = write_theorem(target, search, progress=progress, command=_command_line())
-    typer.echo(f"{sum(o.found for o in outcomes)} of {len(outcomes)} run pairs found; "
-               f"wrote {target}")
+    typer.echo(f"Frontier's D^t equals D in {sum(o.fr.equal for o in outcomes)} of "
+               f"{len(outcomes)} runs (ShortestPath's in {sum(o.sp.equal for o in outcomes)}); "
+               f"the remark shown by {sum(o.found for o in outcomes)}; wrote {target}")
 
 
 def add_commands(reproduce: typer.Typer) -> None:

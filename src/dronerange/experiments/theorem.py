@@ -1,14 +1,21 @@
-"""``reproduce theorem``: Theorem 1 searched for beyond the constructed line.
+"""``reproduce theorem``: Theorem 1 as stated, and the remark after it, on real maps.
 
-Theorem 1 of the paper: at one fixed configuration, ShortestPath's learned set ``D^t``
-can stop growing short of the truly reachable set ``D``, while Frontier's reaches ``D``.
-``tests/test_theorem.py`` shows it on a constructed line with a pessimistic prior. This
-module searches for it on real maps (a grid and a city): for every (map, belief,
-configuration, seed) of a stated search, it sends every request at that one
-configuration and follows ``D^t`` of both strategies; an instance is **found** when
-ShortestPath's ``D^t`` is the same set over the last ``plateau`` share of the requests
-while it misses truly reachable destinations, and Frontier's final ``D^t`` contains all
-of ``D``.
+Theorem 1 of the paper: at one fixed configuration, Frontier's learned set ``D^t``
+eventually **equals** the truly reachable set ``D``. For every (map, belief,
+configuration, seed) of a stated search, every request is sent at that one configuration
+and ``D^t`` of Frontier and of ShortestPath is followed from request 0; a run **reaches
+D** when ``D^t == D`` (both inclusions), from the first checkpoint after which it stays
+equal to the end. A run that never does is reported with what it misses (``D - D^t``) and
+what it has too many (``D^t - D``).
+
+The remark after the theorem (ShortestPath can stall short of ``D``; the constructed line
+of ``tests/test_theorem.py``) is kept as such: a **stall** is ShortestPath's ``D^t`` the
+same set over the last ``plateau`` share of the requests while it misses part of ``D``,
+and the remark is **shown** by a run pair where ShortestPath stalls and Frontier reaches D.
+
+Degenerate cases are flagged, not counted as evidence: a learned set that never changes
+from request 0 (the prior's set decides the run), and destinations missed whose every edge
+is far longer than the map's median edge (:data:`LONG_EDGE` times or more).
 """
 
 from __future__ import annotations
@@ -26,7 +33,9 @@ from dronerange.configuration import Configuration, random_configurations
 from dronerange.errors import DroneRangeError
 
 GRID = "grid:n=15,seed=1"
+RANDOM = "random:seed=1"
 CITY = "city:sydney"
+LONG_EDGE = 10.0  # a missed destination's shortest edge this many map medians long: degenerate
 BELIEFS = {"paper": {}, "paper-c1-0": {"c1": 0.0}}  # c1 = 0: no generalisation (the proof's)
 
 
@@ -34,7 +43,7 @@ BELIEFS = {"paper": {}, "paper-c1-0": {"c1": 0.0}}  # c1 = 0: no generalisation 
 class Search:
     """What is searched: maps x beliefs x configurations x seeds, requests per run."""
 
-    maps: tuple[str, ...] = (GRID, CITY)
+    maps: tuple[str, ...] = (GRID, RANDOM, CITY)
     beliefs: tuple[str, ...] = tuple(BELIEFS)
     configurations: int = 4
     seeds: tuple[int, ...] = (1, 2)
@@ -48,9 +57,28 @@ class Search:
                 f"flight teaches only the edges flown); {self.configurations} configurations "
                 f"drawn with seed 14 (payload, wind speed, direction uniform in the box); "
                 f"request seeds {', '.join(map(str, self.seeds))}; {self.requests} requests "
-                f"per run, all at the run's configuration; D^t every {self.every} requests; "
+                f"per run, all at the run's configuration; D^t at request 0 and every "
+                f"{self.every} requests; "
                 f"a stall = ShortestPath's D^t unchanged over the last {self.plateau:.0%} of "
                 f"the requests while missing part of D; phi {k.PHI}, beta {k.BETA}")
+
+
+@dataclass(frozen=True)
+class Learned:
+    """What one strategy's run learned at the configuration, against ``D``."""
+
+    learned: int  # |D^t| at the end
+    missing: tuple[int, ...]  # D - D^t at the end (node ids)
+    extra: tuple[int, ...]  # D^t - D at the end
+    equal_from: int | None  # the request count from which D^t == D to the end
+    first_equal: int | None  # the first checkpoint with D^t == D (it may have left again)
+    never_changed: bool  # D^t the same set at every checkpoint, request 0 included
+    stalled_from: int | None  # the request count from which D^t did not change (a plateau)
+
+    @property
+    def equal(self) -> bool:
+        """``D^t == D`` at the end (and from ``equal_from`` on)."""
+        return self.equal_from is not None
 
 
 @dataclass(frozen=True)
@@ -62,22 +90,29 @@ class Outcome:
     config: Configuration
     seed: int
     truly_reachable: int
-    sp_learned: int
-    sp_missing: int
-    sp_stalled_from: int | None  # the request count from which D^t did not change
-    fr_learned: int
-    fr_missing: int
+    sp: Learned
+    fr: Learned
+    long_edge_ratio: float  # the longest shortest-edge of a missed destination / median edge
 
     @property
     def found(self) -> bool:
-        """ShortestPath stalled short of D while Frontier's D^t covers D."""
-        return self.sp_stalled_from is not None and self.sp_missing > 0 \
-            and self.fr_missing == 0
+        """The remark: ShortestPath stalled short of D while Frontier's D^t equals D."""
+        return self.sp.stalled_from is not None and bool(self.sp.missing) and self.fr.equal
+
+    @property
+    def degenerate(self) -> list[str]:
+        """Why this run pair is no evidence either way (empty when it is)."""
+        out = [f"{name}'s D^t never changes from request 0" for name, r in
+               (("ShortestPath", self.sp), ("Frontier", self.fr)) if r.never_changed]
+        if self.long_edge_ratio >= LONG_EDGE:
+            out.append(f"a missed destination's shortest edge is {self.long_edge_ratio:.0f}x "
+                       "the map's median edge")
+        return out
 
 
 def learn(world: object, strategy_id: str, belief_id: str, config: Configuration, seed: int,
           requests: int, every: int) -> list[np.ndarray]:
-    """``D^t`` (node masks) every ``every`` requests of one run at ``config``."""
+    """``D^t`` (node masks) at request 0, every ``every`` requests and after the last."""
     from dronerange.belief import make_belief
     from dronerange.evaluation import learned_reachable
     from dronerange.maps import World
@@ -90,7 +125,7 @@ def learn(world: object, strategy_id: str, belief_id: str, config: Configuration
     ctx = PlanningContext(g, world.kernel, belief, world.budget_for(config), StrategyParams())
     rng = np.random.default_rng([seed, 0x7E1])
     loaded, empty = world.true_energies(config)
-    history = []
+    history = [learned_reachable(world, belief, config, k.PHI)]
     for i, dest in enumerate(rng.choice(g.destinations, size=requests), start=1):
         decision = strategy.decide(Request(int(dest), config), ctx, rng)
         if decision.accepted and decision.trip is not None:
@@ -103,20 +138,85 @@ def learn(world: object, strategy_id: str, belief_id: str, config: Configuration
     return history
 
 
-def stalled_from(history: Sequence[np.ndarray], every: int, plateau: float) -> int | None:
+def checkpoints(requests: int, every: int) -> list[int]:
+    """The request counts :func:`learn` records ``D^t`` at: 0, ``every``, ..., ``requests``.
+
+    >>> checkpoints(25, 10)
+    [0, 10, 20, 25]
+    """
+    marks = list(range(0, requests + 1, every))
+    return marks if marks[-1] == requests else [*marks, requests]
+
+
+def stalled_from(history: Sequence[np.ndarray], marks: Sequence[int], plateau: float
+                 ) -> int | None:
     """The request count from which ``D^t`` stayed the same set, if that spans ``plateau``.
 
+    ``history[i]`` is ``D^t`` after ``marks[i]`` requests; the plateau is the share of the
+    run's requests (``marks[-1]``) over which the set did not change.
+
     >>> a, b = np.array([1, 0], bool), np.array([1, 1], bool)
-    >>> stalled_from([a, b, b, b, b], 10, 0.5), stalled_from([a, a, a, b], 10, 0.5)
-    (20, None)
+    >>> stalled_from([a, a, b, b, b], [0, 10, 20, 30, 40], 0.5)
+    20
+    >>> stalled_from([a, a, a, b], [0, 10, 20, 30], 0.5) is None
+    True
     """
     last = len(history) - 1
     first = last
     while first > 0 and np.array_equal(history[first - 1], history[last]):
         first -= 1
-    if (last - first) < plateau * len(history):
+    if marks[last] - marks[first] < plateau * marks[last]:
         return None
-    return (first + 1) * every
+    return int(marks[first])
+
+
+def summarise_run(history: Sequence[np.ndarray], marks: Sequence[int], truth: np.ndarray,
+                  plateau: float) -> Learned:
+    """One run's ``D^t`` history against ``D``: equality (both inclusions), misses, stalls.
+
+    >>> d = np.array([1, 1, 0], bool)
+    >>> h = [np.array(m, bool) for m in ([1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 1, 0])]
+    >>> r = summarise_run(h, [0, 10, 20, 30], d, 0.5)
+    >>> r.equal_from, r.first_equal, r.missing, r.extra
+    (30, 10, (), ())
+    >>> summarise_run(h[:3], [0, 10, 20], d, 0.5).extra  # D^t contains D: not equal
+    (2,)
+    """
+    truth = np.asarray(truth, dtype=bool)
+    same = [bool(np.array_equal(h, truth)) for h in history]
+    first_equal = next((int(m) for m, e in zip(marks, same, strict=True) if e), None)
+    equal_from = None
+    if same[-1]:
+        i = len(same) - 1
+        while i > 0 and same[i - 1]:
+            i -= 1
+        equal_from = int(marks[i])
+    end = history[-1]
+    return Learned(learned=int(end.sum()),
+                   missing=tuple(int(v) for v in np.flatnonzero(truth & ~end)),
+                   extra=tuple(int(v) for v in np.flatnonzero(end & ~truth)),
+                   equal_from=equal_from, first_equal=first_equal,
+                   never_changed=all(np.array_equal(h, history[0]) for h in history),
+                   stalled_from=stalled_from(history, marks, plateau))
+
+
+def long_edge_ratio(world: object, missed: Sequence[int]) -> float:
+    """The largest, over ``missed`` destinations, of (its shortest edge / the median edge).
+
+    A destination's edges are those into and out of it; 0 when nothing is missed.
+    """
+    from dronerange.maps import World
+
+    assert isinstance(world, World)
+    g = world.graph
+    if not missed:
+        return 0.0
+    median = float(np.median(g.length_m))
+    worst = 0.0
+    for v in missed:
+        lengths = g.length_m[(g.head == v) | (g.tail == v)]
+        worst = max(worst, float(lengths.min()) / median)
+    return worst
 
 
 def _no_bar(_n: int) -> None:
@@ -132,6 +232,7 @@ def run_search(search: Search, *, progress: bool = True) -> tuple[list[Outcome],
     outcomes: list[Outcome] = []
     skipped: list[str] = []
     configs = random_configurations(np.random.default_rng(14), search.configurations)
+    marks = checkpoints(search.requests, search.every)
     worlds = []
     for spec in search.maps:
         try:
@@ -146,55 +247,94 @@ def run_search(search: Search, *, progress: bool = True) -> tuple[list[Outcome],
                 truth = truth_at(world, config).reachable
                 for belief in search.beliefs:
                     for seed in search.seeds:
-                        sp = learn(world, "shortest-path", belief, config, seed,
-                                   search.requests, search.every)
-                        fr = learn(world, "frontier", belief, config, seed, search.requests,
-                                   search.every)
+                        sp, fr = (summarise_run(
+                            learn(world, strategy, belief, config, seed, search.requests,
+                                  search.every), marks, truth, search.plateau)
+                            for strategy in ("shortest-path", "frontier"))
                         outcomes.append(Outcome(
                             map_spec=spec, belief=belief, config=config, seed=seed,
-                            truly_reachable=int(truth.sum()), sp_learned=int(sp[-1].sum()),
-                            sp_missing=int((truth & ~sp[-1]).sum()),
-                            sp_stalled_from=stalled_from(sp, search.every, search.plateau),
-                            fr_learned=int(fr[-1].sum()),
-                            fr_missing=int((truth & ~fr[-1]).sum())))
+                            truly_reachable=int(truth.sum()), sp=sp, fr=fr,
+                            long_edge_ratio=long_edge_ratio(
+                                world, sorted({*sp.missing, *fr.missing}))))
                         advance(1)
     return outcomes, skipped
 
 
-THEOREM_TITLE = "## Theorem 1 beyond the constructed line"
+THEOREM_TITLE = "## Theorem 1 on real maps: does D^t reach D?"
+
+
+def _reach(r: Learned) -> str:
+    if r.equal:
+        return f"from {r.equal_from}"
+    left = f"; was equal at {r.first_equal}" if r.first_equal is not None else ""
+    return f"never ({len(r.missing)} missing, {len(r.extra)} extra{left})"
+
+
+def _ids(nodes: Sequence[int], most: int = 8) -> str:
+    shown = ", ".join(map(str, nodes[:most]))
+    return shown + (f", ... ({len(nodes)})" if len(nodes) > most else "")
+
+
+def _counts(outcomes: Sequence[Outcome], pick: str) -> str:
+    runs = [getattr(o, pick) for o in outcomes]
+    equal = [r for r in runs if r.equal]
+    text = f"{len(equal)} of {len(runs)}"
+    if equal:
+        took = sorted(int(r.equal_from) for r in equal)
+        text += f" (requests to equality: median {int(np.median(took))}, at most {took[-1]})"
+    return text
 
 
 def theorem_md(search: Search, outcomes: Sequence[Outcome], skipped: Sequence[str], *,
                wall_s: float, command: str = "") -> str:
-    """The result as a Markdown section: the search, every run pair, what was found."""
+    """The result as a Markdown section: the theorem as stated, its remark, every run."""
+    sound = [o for o in outcomes if not o.degenerate]
+    degenerate = [o for o in outcomes if o.degenerate]
     found = [o for o in outcomes if o.found]
     out = [THEOREM_TITLE, "",
            f"Generated by `{command or 'dronerange reproduce theorem'}` on "
            f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} ({wall_s:.0f} s wall).",
            "", f"Search: {search.describe()}.", ""]
     out += [f"* {s}" for s in skipped] + ([""] if skipped else [])
-    if found:
-        out.append(f"**Found {len(found)} of {len(outcomes)} run pairs** where ShortestPath's "
-                   "learned set stops growing short of the truly reachable set while "
-                   "Frontier's covers it:")
-    else:
-        out.append(f"**None found** in this search ({len(outcomes)} run pairs): in no run "
-                   "did ShortestPath's learned set stall short of the truly reachable set "
-                   "while Frontier's covered it.")
-    out += ["", "| map | belief | configuration (kg, m/s, deg) | seed | size of D | ShortestPath "
-            "D^t (missing) | stalled from request | Frontier D^t (missing) | found |",
-            "|---|---|---|---:|---:|---:|---:|---:|---|"]
+    out += ["**Theorem 1 as stated** (Frontier's learned set eventually *equals* D, both "
+            f"inclusions): over {len(outcomes)} run pairs, {len(degenerate)} flagged "
+            "degenerate (below), the learned set equals D at the end in", "",
+            "| strategy | all runs | runs not degenerate |", "|---|---|---|",
+            f"| Frontier | {_counts(outcomes, 'fr')} | {_counts(sound, 'fr')} |",
+            f"| ShortestPath | {_counts(outcomes, 'sp')} | {_counts(sound, 'sp')} |", ""]
+    never = [o for o in sound if not o.fr.equal]
+    if never:
+        out += [f"Frontier runs (not degenerate) that never reach D within {search.requests} "
+                "requests, with what they miss (D - D^t) and have too many (D^t - D), "
+                "node ids:", ""]
+        out += [f"* `{o.map_spec}`, {o.belief}, seed {o.seed}, configuration "
+                f"{_config(o.config)}: missing {_ids(o.fr.missing) or 'none'}; extra "
+                f"{_ids(o.fr.extra) or 'none'}" for o in never]
+        out.append("")
+    out += [f"**The remark after it** (ShortestPath stalls short of D while Frontier's set "
+            f"equals D): shown by {len(found)} of {len(outcomes)} run pairs"
+            + (f", {sum(bool(o.degenerate) for o in found)} of them degenerate"
+               if found else "") + ".", "",
+            "| map | belief | configuration (kg, m/s, deg) | seed | size of D | Frontier D^t = D "
+            "| ShortestPath D^t = D | ShortestPath stalled from | remark | degenerate |",
+            "|---|---|---|---:|---:|---|---|---:|---|---|"]
     for o in outcomes:
-        c = o.config
-        out.append(f"| `{o.map_spec}` | {o.belief} | {c.payload_kg:.2f}, {c.wind_speed:.1f}, "
-                   f"{c.wind_direction_deg:.0f} | {o.seed} | {o.truly_reachable} | "
-                   f"{o.sp_learned} ({o.sp_missing}) | "
-                   f"{o.sp_stalled_from if o.sp_stalled_from is not None else '—'} | "
-                   f"{o.fr_learned} ({o.fr_missing}) | {'**yes**' if o.found else 'no'} |")
-    out += ["", "D^t counts learned destinations (alpha 0, phi 0.95); missing = truly "
-            "reachable destinations not in D^t. A stall is judged over the search's requests "
-            "only; the theorem is about the limit."]
+        out.append(f"| `{o.map_spec}` | {o.belief} | {_config(o.config)} | {o.seed} | "
+                   f"{o.truly_reachable} | {_reach(o.fr)} | {_reach(o.sp)} | "
+                   f"{o.sp.stalled_from if o.sp.stalled_from is not None else '—'} | "
+                   f"{'**shown**' if o.found else 'no'} | {'; '.join(o.degenerate) or 'no'} |")
+    out += ["", "D^t is the learned set at alpha 0, phi 0.95, recorded at request 0 and "
+            f"every {search.every} requests; \"from N\": equal to D from "
+            "that checkpoint to the end; missing = D - D^t, extra = D^t - D at the end. "
+            "Degenerate: the learned set never changes from request 0 (the prior decides), or "
+            f"a missed destination's every edge is at least {LONG_EDGE:.0f}x the map's median "
+            "edge. The theorem is a limit: a run that has not reached D within the search's "
+            "requests does not refute it."]
     return "\n".join(out) + "\n"
+
+
+def _config(c: Configuration) -> str:
+    return f"{c.payload_kg:.2f}, {c.wind_speed:.1f}, {c.wind_direction_deg:.0f}"
 
 
 def write_theorem(target: Path, search: Search, *, progress: bool = True,
@@ -208,5 +348,6 @@ def write_theorem(target: Path, search: Search, *, progress: bool = True,
     return outcomes
 
 
-__all__ = ["THEOREM_TITLE", "Outcome", "Search", "learn", "run_search", "stalled_from",
-           "theorem_md", "write_theorem"]
+__all__ = ["LONG_EDGE", "RANDOM", "THEOREM_TITLE", "Learned", "Outcome", "Search",
+           "checkpoints", "learn", "long_edge_ratio", "run_search", "stalled_from",
+           "summarise_run", "theorem_md", "write_theorem"]
