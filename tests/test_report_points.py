@@ -226,3 +226,27 @@ def test_reproduce_report_from_points_cli(tmp_path: Path) -> None:
                          text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.strip().startswith("error: --points")
     assert "Traceback" not in bad.stderr
+
+
+def test_delivery_that_does_not_move_is_not_a_rise() -> None:
+    """All runs at 1.000 (liu-m100 in the sensitivity grid): no rise, so no "a little"."""
+    rows = _table_rows({0.0: (0.4, 1e-4), 0.1: (0.5, 1e-4)})
+    rows["delivery_rate"] = 1.0
+    c = {c.key: c for c in table_claims(rows, "paper")}["alpha-delivery-shortest-path"]
+    assert not c.holds("pooled") and not c.holds("random")
+    rows["delivery_rate"] = 0.5 + rows["alpha"] * 0.2 + 1e-4 * np.random.default_rng(0).normal(
+        size=len(rows))  # +0.02 from 0% to 10%
+    c = {c.key: c for c in table_claims(rows, "paper")}["alpha-delivery-shortest-path"]
+    assert c.holds("pooled")
+
+
+def test_compute_counts_every_job_early_ones_too() -> None:
+    from dronerange.experiments.report import _compute
+
+    def jobs(names: list[str], requests: int) -> pd.DataFrame:
+        return pd.DataFrame({"job": names, "requests": requests, "run_time_s": 1.0,
+                             "cpu_time_s": 0.5})
+
+    figure, table, early = jobs(["a", "b"], 5000), jobs(["b", "c"], 2000), jobs(["d"], 500)
+    c = _compute(figure, table, early)
+    assert c["jobs"] == 4 and c["requests"] == 5000 * 2 + 2000 + 500  # "b" once
