@@ -59,19 +59,44 @@ def test_degenerate_cases_are_flagged() -> None:
     flat = _outcome(_learned((2,), equal=False, never_changed=True), _learned())
     assert flat.degenerate == ["ShortestPath's D^t never changes from request 0"]
     far = _outcome(_learned((2,), equal=False), _learned(), ratio=27.0)
-    assert far.degenerate == ["a missed destination's shortest edge is 27x the map's median "
-                              "edge"]
+    assert far.degenerate == ["a missed destination's optimal trip has an edge 27x the map's "
+                              "median"]
 
 
-def test_long_edge_ratio_matches_a_loop_over_edges() -> None:
+def test_long_edge_ratio_is_the_longest_edge_of_the_optimal_trip() -> None:
+    """Against a hand-written Dijkstra on the true energies (both legs)."""
+    import heapq
+
     world = load_world("random:n=30,k=4,seed=3")
     g = world.graph
+    config = Configuration(0.5, 6.0, 120.0)
+    loaded, empty = world.true_energies(config)
+
+    def path_edges(weights: np.ndarray, outbound: bool, target: int) -> list[int]:
+        dist, via = {g.base: 0.0}, {g.base: -1}
+        heap = [(0.0, g.base)]
+        while heap:
+            d, u = heapq.heappop(heap)
+            if d > dist[u]:
+                continue
+            for e in range(g.n_edges):
+                a, b = (g.tail[e], g.head[e]) if outbound else (g.head[e], g.tail[e])
+                if a == u and d + weights[e] < dist.get(b, np.inf):
+                    dist[b], via[b] = d + weights[e], e
+                    heapq.heappush(heap, (dist[b], b))
+        edges, v = [], target
+        while via[v] >= 0:
+            e = via[v]
+            edges.append(e)
+            v = g.tail[e] if outbound else g.head[e]
+        return edges
+
     missed = [3, 7, 11]
     median = float(np.median(g.length_m))
-    slow = max(min(g.length_m[e] for e in range(g.n_edges) if v in (g.tail[e], g.head[e]))
-               / median for v in missed)
-    assert th.long_edge_ratio(world, missed) == pytest.approx(slow)
-    assert th.long_edge_ratio(world, []) == 0.0
+    slow = max(max(g.length_m[path_edges(loaded, True, v) + path_edges(empty, False, v)])
+               for v in missed) / median
+    assert th.long_edge_ratio(world, config, missed) == pytest.approx(slow)
+    assert th.long_edge_ratio(world, config, []) == 0.0
 
 
 def test_search_counts_d_like_the_reference_and_skips_missing_maps() -> None:

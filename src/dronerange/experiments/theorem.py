@@ -14,8 +14,8 @@ same set over the last ``plateau`` share of the requests while it misses part of
 and the remark is **shown** by a run pair where ShortestPath stalls and Frontier reaches D.
 
 Degenerate cases are flagged, not counted as evidence: a learned set that never changes
-from request 0 (the prior's set decides the run), and destinations missed whose every edge
-is far longer than the map's median edge (:data:`LONG_EDGE` times or more).
+from request 0 (the prior's set decides the run), and missed destinations whose optimal
+trip has an edge far longer than the map's median edge (:data:`LONG_EDGE` times or more).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from dronerange.errors import DroneRangeError
 GRID = "grid:n=15,seed=1"
 RANDOM = "random:seed=1"
 CITY = "city:sydney"
-LONG_EDGE = 10.0  # a missed destination's shortest edge this many map medians long: degenerate
+LONG_EDGE = 10.0  # an edge this many map medians long on a missed trip: degenerate
 BELIEFS = {"paper": {}, "paper-c1-0": {"c1": 0.0}}  # c1 = 0: no generalisation (the proof's)
 
 
@@ -92,7 +92,7 @@ class Outcome:
     truly_reachable: int
     sp: Learned
     fr: Learned
-    long_edge_ratio: float  # the longest shortest-edge of a missed destination / median edge
+    long_edge_ratio: float  # the longest edge on a missed destination's optimal trip / median
 
     @property
     def found(self) -> bool:
@@ -105,8 +105,8 @@ class Outcome:
         out = [f"{name}'s D^t never changes from request 0" for name, r in
                (("ShortestPath", self.sp), ("Frontier", self.fr)) if r.never_changed]
         if self.long_edge_ratio >= LONG_EDGE:
-            out.append(f"a missed destination's shortest edge is {self.long_edge_ratio:.0f}x "
-                       "the map's median edge")
+            out.append(f"a missed destination's optimal trip has an edge "
+                       f"{self.long_edge_ratio:.0f}x the map's median")
         return out
 
 
@@ -200,22 +200,27 @@ def summarise_run(history: Sequence[np.ndarray], marks: Sequence[int], truth: np
                    stalled_from=stalled_from(history, marks, plateau))
 
 
-def long_edge_ratio(world: object, missed: Sequence[int]) -> float:
-    """The largest, over ``missed`` destinations, of (its shortest edge / the median edge).
+def long_edge_ratio(world: object, config: Configuration, missed: Sequence[int]) -> float:
+    """The longest edge on a missed destination's optimal trip, in map medians (the worst).
 
-    A destination's edges are those into and out of it; 0 when nothing is missed.
+    The optimal trip is the true cheapest outbound walk (with the payload) and return walk
+    (empty) at ``config``; 0 when nothing is missed.
     """
     from dronerange.maps import World
+    from dronerange.planning import TreeJob
 
     assert isinstance(world, World)
     g = world.graph
     if not missed:
         return 0.0
+    loaded, empty = world.true_energies(config)
+    out, back = world.kernel.trees([TreeJob(loaded, None, True), TreeJob(empty, None, False)])
     median = float(np.median(g.length_m))
     worst = 0.0
     for v in missed:
-        lengths = g.length_m[(g.head == v) | (g.tail == v)]
-        worst = max(worst, float(lengths.min()) / median)
+        edges = out.edges_to(int(v)) + back.edges_to(int(v))
+        if edges:
+            worst = max(worst, float(g.length_m[edges].max()) / median)
     return worst
 
 
@@ -255,7 +260,7 @@ def run_search(search: Search, *, progress: bool = True) -> tuple[list[Outcome],
                             map_spec=spec, belief=belief, config=config, seed=seed,
                             truly_reachable=int(truth.sum()), sp=sp, fr=fr,
                             long_edge_ratio=long_edge_ratio(
-                                world, sorted({*sp.missing, *fr.missing}))))
+                                world, config, sorted({*sp.missing, *fr.missing}))))
                         advance(1)
     return outcomes, skipped
 
@@ -327,9 +332,9 @@ def theorem_md(search: Search, outcomes: Sequence[Outcome], skipped: Sequence[st
             f"every {search.every} requests; \"from N\": equal to D from "
             "that checkpoint to the end; missing = D - D^t, extra = D^t - D at the end. "
             "Degenerate: the learned set never changes from request 0 (the prior decides), or "
-            f"a missed destination's every edge is at least {LONG_EDGE:.0f}x the map's median "
-            "edge. The theorem is a limit: a run that has not reached D within the search's "
-            "requests does not refute it."]
+            "a missed destination's optimal trip has an edge at least "
+            f"{LONG_EDGE:.0f}x the map's median edge. The theorem is a limit: a run that has "
+            "not reached D within the search's requests does not refute it."]
     return "\n".join(out) + "\n"
 
 
