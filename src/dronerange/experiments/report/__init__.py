@@ -133,11 +133,12 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path | No
     table_points = store.read(plan.table_jobs(reuse_figure=True))
     early_points = store.read(plan.early_jobs())
     written: list[Path] = []
-    written += _write_figure(fig_points, folder, note=figure_note(plan),
-                             formats=formats).values()
+    written += _write_figure(fig_points, folder, note=figure_note(plan), formats=formats,
+                             metadata=plan.metadata(command="report")).values()
     written += write_table(table_values(table_points, plan.table_requests), folder,
                            requests=plan.table_requests, note=plan.describe(),
-                           points=table_points).values()
+                           points=table_points,
+                           metadata=plan.metadata(command="report")).values()
     meta = {"plan": plan_metadata(plan), "history": store.history(), "command": command,
             "folder": str(folder), "compute": _compute(fig_points, table_points, early_points),
             "diagnostics": diagnostics_for(plan), "cities_md": city_extracts_md(plan.maps)}
