@@ -35,6 +35,7 @@ from _helpers import ref_probability
 from dronerange import constants as k
 from dronerange.belief import Belief, bucket_of, load_belief, make_belief, save_belief
 from dronerange.configuration import Configuration, random_configurations
+from dronerange.engines import native_available
 from dronerange.graph import FloatArray, Graph, IntArray
 from dronerange.maps import World, load_world, map_streams, world_from_graph
 from dronerange.planning import (
@@ -390,7 +391,7 @@ def coverage_three_ways(w: World, config: Configuration, target_seed: int | None
     results = {}
     for name, (lw, ew) in {"dijkstra": (np.array(loaded), np.array(empty)),
                            "trees": (np.array(loaded), np.array(empty))}.items():
-        kernel = TreeKernel(g)
+        kernel = TreeKernel(g, engine="python")  # the reference's two paths
         counter = CountCalls(kernel.reach_within)
         kernel.reach_within = counter  # type: ignore[method-assign]
         mask, out, back = truly_reachable(kernel, lw, ew, w.budget_j)
@@ -410,6 +411,12 @@ def coverage_three_ways(w: World, config: Configuration, target_seed: int | None
     np.testing.assert_array_equal(edges_t, edges_d)
     np.testing.assert_array_equal(edges_d, edges_bf)
     assert edges_bf.any()
+    if native_available():  # the native engine's one call gives the same set
+        kernel = TreeKernel(g, engine="native")
+        mask, out, back = truly_reachable(kernel, loaded, empty, w.budget_j)
+        np.testing.assert_array_equal(optimal_edges(
+            kernel, loaded, empty, mask if chosen is None else chosen, out, back,
+            k.TIE_RTOL), edges_bf)
     return calls_t
 
 
