@@ -70,6 +70,13 @@ LoadBeliefOption = Annotated[Path | None, typer.Option(
 GeoJsonOption = Annotated[Path | None, typer.Option(
     "--geojson", help="Write nodes and streets with their reachability as GeoJSON (lon/lat "
                       "for OSM maps) for QGIS or kepler.gl.")]
+PhysicsOption = Annotated[str | None, typer.Option(
+    "--physics", help="Energy model (ground truth): paper (eq. 3, default), liu "
+                      "(Liu et al. 2017), or a calibrated model FILE.json.")]
+DroneOption = Annotated[str | None, typer.Option(
+    "--drone", help="Drone profile: m100, iris or a profile FILE.json; the budget then comes "
+                    "from its battery and the payload box from its maximum payload "
+                    "(default: none, the paper's drone and calibrated budget).")]
 GpkgOption = Annotated[Path | None, typer.Option(
     "--gpkg", help="Write the same as a GeoPackage with 'nodes' and 'streets' layers "
                    "(column types kept) for QGIS, ArcGIS or geopandas.")]
@@ -78,6 +85,9 @@ STRATEGY_HELP = "Strategy. " + _registry_help("strategy")
 BELIEF_HELP = "Belief (energy model). " + _registry_help("belief")
 StrategyOption = Annotated[str, typer.Option("--strategy", help=STRATEGY_HELP)]
 BeliefOption = Annotated[str, typer.Option("--belief", help=BELIEF_HELP)]
+ENGINE_HELP = ("Request engine: native (compiled) or python (the reference); both give the "
+               "same rows. Default: native where it is installed.")
+EngineOption = Annotated[str | None, typer.Option("--engine", help=ENGINE_HELP)]
 DEFAULT_PANEL_SIZE = k.EVAL_PANEL_SIZE
 GEOJSON_SUFFIXES = (".geojson", ".json")
 GPKG_SUFFIXES = (".gpkg",)
@@ -89,6 +99,26 @@ def apply_data_dir(data_dir: Path | None) -> None:
         import os
 
         os.environ["DRONERANGE_DATA_DIR"] = str(data_dir)
+
+
+def apply_engine(engine: str | None, *, workers: bool = False) -> str:
+    """Check ``--engine`` and return the engine it names (None: the default).
+
+    Says in one line on stderr when no engine was asked for and the native one is not
+    installed (the Python engine runs then). With ``workers`` the engine also becomes the
+    default of this process and of the worker processes it starts (``DRONERANGE_ENGINE``).
+    """
+    import os
+    import sys
+
+    from dronerange.engines import ENV_VAR, fallback_note, native_available, resolve_engine
+
+    chosen = resolve_engine(engine)
+    if engine is None and not os.environ.get(ENV_VAR) and not native_available():
+        print(f"note: {fallback_note()}", file=sys.stderr)
+    if workers:
+        os.environ[ENV_VAR] = chosen
+    return chosen
 
 
 def format_summary_value(key: str, value: object, *, label: str | None = None) -> str:
@@ -104,22 +134,6 @@ def format_summary_value(key: str, value: object, *, label: str | None = None) -
     if isinstance(value, float):
         return f"{value:,.0f}" if key.endswith("_j") else f"{value:.4f}"
     return str(value)
-
-
-def profile_defaults(field: str) -> str:
-    """What each experiment profile sets ``field`` to, for a ``--help`` text.
-
-    >>> profile_defaults("panel_size")  # doctest: +SKIP
-    'smoke 4, quick 8, paper 8'
-    """
-    from dronerange.experiments.profiles import PROFILES
-
-    def show(value: object) -> str:
-        if isinstance(value, tuple):
-            return f"{value[0]}..{value[-1]}" if len(value) > 1 else str(value[0])
-        return str(value)
-
-    return ", ".join(f"{name} {show(getattr(p, field))}" for name, p in PROFILES.items())
 
 
 def one_line_warnings() -> None:

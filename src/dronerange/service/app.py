@@ -29,9 +29,9 @@ from fastapi.staticfiles import StaticFiles
 from starlette.requests import Request
 
 from dronerange import constants as k
-from dronerange.cli import layout
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError, NotFoundError, ServiceError
+from dronerange.layout import layout
 from dronerange.service.fleet import router as fleet_router
 from dronerange.service.http import PUBLIC_PATHS, Guard
 from dronerange.service.http import error as _error
@@ -188,7 +188,7 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
                        fingerprint=state.world.fingerprint,
                        budget_j=state.budget_j, budget_source=state.budget_source,
                        strategy=settings.strategy, belief=settings.belief,
-                       replayed_reports=state.replayed_reports)
+                       engine=state.world.engine, replayed_reports=state.replayed_reports)
         return doc
 
     map_bytes = json.dumps(map_doc).encode()  # immutable: serialise once
@@ -275,8 +275,15 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
 
         app.mount("/docs/assets", StaticFiles(directory=assets), name="docs-assets")
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
-    app.add_middleware(Guard, token=token, private_reads=settings.private_reads,  # type: ignore[arg-type]
-                       max_bytes=settings.max_body_bytes, allowed_hosts=allowed_hosts)
+    # The Guard wraps the whole stack, Starlette's error middleware included, so even an
+    # unexpected 500 carries the security headers.
+    build = app.build_middleware_stack
+
+    def guarded() -> Any:
+        return Guard(build(), token=token, private_reads=settings.private_reads,
+                     max_bytes=settings.max_body_bytes, allowed_hosts=allowed_hosts)
+
+    app.build_middleware_stack = guarded  # type: ignore[method-assign]
     _truthful_openapi(app, private_reads=settings.private_reads)
     return app
 

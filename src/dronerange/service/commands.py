@@ -11,7 +11,7 @@ import typer
 
 from dronerange import cli_options as opt
 from dronerange import constants as k
-from dronerange.physics.options import DroneOption, PhysicsOption, spec_with_physics
+from dronerange.physics.options import spec_with_physics
 from dronerange.service.settings import (
     DEFAULT_FLIGHT_GRACE_S,
     DEFAULT_FLIGHT_MARGIN,
@@ -23,8 +23,8 @@ from dronerange.service.settings import (
 
 def serve(
     map_spec: Annotated[str, typer.Option("--map", help="Map spec, e.g. random:n=200,seed=3.")],
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     db: Annotated[str | None, typer.Option(
         help="Log database, sqlite:///PATH (relative) or sqlite:////PATH (absolute), or "
              "postgresql://USER@HOST:PORT/DB for a city's bases (docs/service.md). "
@@ -77,6 +77,7 @@ def serve(
     flight_grace: Annotated[float, typer.Option(
         help="... plus this many seconds (take-off, landing, queues).")
                             ] = DEFAULT_FLIGHT_GRACE_S,
+    engine: opt.EngineOption = None,
 ) -> None:
     """Run the base-station service: HTTP API, durable log, live coverage map at /."""
     from dronerange.service.serving import serve as run_service
@@ -92,7 +93,8 @@ def serve(
         strategy=strategy, belief=belief, phi=phi, alpha=alpha, beta=beta, seed=seed,
         budget_j=budget_j, private_reads=private_reads, max_body_bytes=max_body_bytes,
         max_energy_factor=max_energy_factor, write_timeout_s=write_timeout,
-        flight_margin=flight_margin, flight_grace_s=flight_grace)
+        flight_margin=flight_margin, flight_grace_s=flight_grace,
+        engine=opt.apply_engine(engine))
     # Options, paths and the port are checked before the log or the token is written.
     run_service(settings, host=host, port=port, token=token, log_level=log_level,
                 allowed_hosts=allowed_host, request_timeout_s=request_timeout,
@@ -104,8 +106,8 @@ def fly(
     map_spec: Annotated[str | None, typer.Option(
         "--map", help="The map the server serves (default: the server's own); if given, "
                       "checked against the server's.")] = None,
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     requests: Annotated[int, typer.Option(help="Number of delivery requests.")] = 100,
     token: Annotated[str | None, typer.Option(help="Bearer token (else $DRONERANGE_TOKEN).")
                      ] = None,

@@ -36,7 +36,7 @@ import math
 from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Annotated, Any, NamedTuple
+from typing import Annotated, Any, NamedTuple, Protocol
 
 import numpy as np
 from fastapi import APIRouter, Security
@@ -51,8 +51,15 @@ from dronerange.maps import World
 from dronerange.service.schemas import INVALID, NOT_HELD, UNAVAILABLE, responses
 from dronerange.service.store import Action, LoggedReport, Measurement
 
-if TYPE_CHECKING:
-    from dronerange.service.state import ServiceState
+
+class QuarantineHost(Protocol):
+    """What the endpoints ask of the service state (``ServiceState`` is one)."""
+
+    def quarantined(self) -> dict[str, Any]:
+        """The rule and the drones quarantined or holding reports."""
+
+    def settle_quarantine(self, drone_id: int | None, action: str) -> dict[str, Any]:
+        """Release (learn) or discard a drone's held reports and end its quarantine."""
 
 Z_MAX = 4.0
 RELATIVE_SLACK = 0.25
@@ -241,19 +248,19 @@ class DroneRef(BaseModel):
 @router.get("/quarantine")
 def quarantine(request: Request, _auth: Auth = None) -> dict[str, Any]:
     """The rule, and the drones quarantined or holding reports out of the belief."""
-    state: ServiceState = request.app.state.service
+    state: QuarantineHost = request.app.state.service
     return state.quarantined()
 
 
 @router.post("/quarantine/release", responses=responses(NOT_HELD, INVALID, UNAVAILABLE))
 def release(request: Request, body: DroneRef, _auth: Auth = None) -> dict[str, Any]:
     """Learn a drone's held reports, in log order, and end its quarantine."""
-    state: ServiceState = request.app.state.service
+    state: QuarantineHost = request.app.state.service
     return state.settle_quarantine(body.drone_id, "release")
 
 
 @router.post("/quarantine/discard", responses=responses(NOT_HELD, INVALID, UNAVAILABLE))
 def discard(request: Request, body: DroneRef, _auth: Auth = None) -> dict[str, Any]:
     """Drop a drone's held reports for good and end its quarantine."""
-    state: ServiceState = request.app.state.service
+    state: QuarantineHost = request.app.state.service
     return state.settle_quarantine(body.drone_id, "discard")

@@ -28,7 +28,6 @@ STATE_DIR_ENV = "DRONERANGE_STATE_DIR"
 # paper's physics stays below 1.6 x that bound at any payload and wind, so 4 leaves room
 # for noise and for a drone that is worse than the model without admitting nonsense.
 DEFAULT_MAX_ENERGY_FACTOR = 4.0
-LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1", "[::1]")
 LOG_LEVELS = ("critical", "error", "warning", "info", "debug", "trace")
 DEFAULT_REQUEST_TIMEOUT_S = 10.0
 PG_SCHEMES = ("postgresql", "postgres")
@@ -62,12 +61,15 @@ class ServiceSettings:
     write_timeout_s: float = DEFAULT_WRITE_TIMEOUT_S
     flight_margin: float = DEFAULT_FLIGHT_MARGIN
     flight_grace_s: float = DEFAULT_FLIGHT_GRACE_S
+    engine: str | None = None  # the request engine (dronerange.engines); None: the default
 
     def __post_init__(self) -> None:
         from dronerange.belief import belief_class
+        from dronerange.engines import resolve_engine
 
         check_base(self)
 
+        resolve_engine(self.engine)  # an unknown or uninstalled engine: one line, no log
         StrategyParams(phi=self.phi, alpha=self.alpha, beta=self.beta)
         belief_class(self.belief)  # an unknown name is one line before the log is opened
         if self.budget_j is not None and not (math.isfinite(self.budget_j)

@@ -197,7 +197,7 @@ class ServiceState:
                 f"strategy {s.strategy!r} needs the true energies, which a real base does not "
                 "have; choose shortest-path, frontier or random")
         self.strategy = strategy
-        self.map_world = load_world(s.map_spec)  # rooted at the map's base (DESIGN §3)
+        self.map_world = load_world(s.map_spec, engine=s.engine)  # rooted at the map's base
         node = self.map_world.graph.base if s.base_node is None else s.base_node
         if not 0 <= node < self.map_world.graph.n_nodes:
             raise ParameterError(f"--base-node {node} is not a node of {self.map_world.spec} "
@@ -257,7 +257,9 @@ class ServiceState:
                                    c.delivered, c.measurements, c.aborted)
         self.replayed_reports = c.reported
         self._readers: dict[int, CoverageReader] = {self.graph.base: self._coverage}
-        self.fleet = board_from_log(self)  # deliveries in flight (docs/fleet.md)
+        # deliveries in flight (docs/fleet.md)
+        self.fleet = board_from_log(self.graph.base, self.store.in_flight(),
+                                    clock=lambda: self.clock())
         self._publish()
         self.store.heartbeat(self.applied_seq)
         if self.store.shared:  # other bases commit too: follow them (replication.py)
