@@ -25,16 +25,14 @@ import os
 import threading
 import time
 from datetime import UTC, datetime
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import Annotated, Any, Protocol
 
 from fastapi import APIRouter, Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.requests import Request
 
 from dronerange.errors import ServiceError
-
-if TYPE_CHECKING:
-    from dronerange.service.state import ServiceState
+from dronerange.service.store import LogStore
 
 POLL_S = 0.5
 HEARTBEAT_S = 1.0
@@ -45,10 +43,22 @@ Auth = Annotated[HTTPAuthorizationCredentials | None,
                  Security(HTTPBearer(auto_error=False, description="the service token"))]
 
 
+class Base(Protocol):
+    """What following the log needs of a base (the service's state)."""
+
+    store: LogStore
+    base_name: str
+    applied_seq: int
+
+    def catch_up(self) -> int:
+        """Apply every report committed so far; return the last ``seq`` applied."""
+        ...
+
+
 class Follower(threading.Thread):
     """The thread that applies other bases' reports as they are committed."""
 
-    def __init__(self, state: ServiceState, *, poll_s: float | None = None,
+    def __init__(self, state: Base, *, poll_s: float | None = None,
                  heartbeat_s: float | None = None) -> None:
         super().__init__(name=f"follower-{state.base_name}", daemon=True)
         self.state = state
@@ -117,7 +127,7 @@ class Follower(threading.Thread):
                 self._conn.close()
 
 
-def bases_doc(state: ServiceState) -> dict[str, Any]:
+def bases_doc(state: Base) -> dict[str, Any]:
     """``GET /bases``: every base of the log, its node, when it was last seen, how far it is.
 
     ``applied_seq`` is the last report the base had applied at its last heartbeat (this
@@ -140,5 +150,5 @@ def bases_doc(state: ServiceState) -> dict[str, Any]:
 @router.get("/bases")
 def bases(request: Request, _auth: Auth = None) -> dict[str, Any]:
     """The bases sharing this log: names, nodes, last-seen times, reports applied."""
-    state: ServiceState = request.app.state.service
+    state: Base = request.app.state.service
     return bases_doc(state)
