@@ -229,11 +229,15 @@ def test_the_page_stars_every_base_and_shows_each_bases_coverage(
             stars = page.eval_on_selector_all("path.base-star", """els => els.map(e => ({
                 name: e.dataset.baseName, node: Number(e.dataset.nodeId),
                 mine: e.classList.contains('this'),
-                title: e.querySelector('title').textContent}))""")
+                title: e.dataset.tip}))""")
             assert sorted((s["name"], s["node"], s["mine"]) for s in stars) == [
                 ("a", 3, False), ("b", 11, True), ("c", 20, False)]
             assert all(s["title"].startswith(f"base {s['name']} at node {s['node']}")
                        for s in stars)
+            tips = page.eval_on_selector_all("circle.node", """els => Object.fromEntries(
+                els.map(e => [e.dataset.nodeId, e.dataset.tip]))""")
+            assert tips["20"].endswith("· base c") and tips["11"].endswith("· base b (this server)")
+            assert page.locator("#map title").count() == 0  # tooltips are HTML
             page.select_option("#base", "c")
             page.wait_for_selector("#map[data-shown-base='c']", timeout=20_000)
             drawn = page.eval_on_selector_all("circle.node", """els => els.filter(

@@ -89,6 +89,15 @@ class ConflictError(ServiceError):
     status_code = 409
 
 
+class DuplicateReportError(ConflictError):
+    """Another process committed a report for the same delivery first (a shared log)."""
+
+    def __init__(self, delivery_id: int) -> None:
+        super().__init__(f"delivery {delivery_id} already has a different telemetry report; "
+                         "a report is final")
+        self.delivery_id = delivery_id
+
+
 class StorageError(ServiceError):
     """The log cannot be written now (disk full, read-only, locked); retry later."""
 

@@ -269,14 +269,12 @@ function drawBases() {
   group.replaceChildren();
   for (const b of bases) {
     const [x, y] = position.get(b.node);
-    const star = element("path", { class: b.this ? "base-star this" : "base-star", d: STAR,
-      fill: colours.base, "data-base-name": b.name, "data-node-id": b.node,
-      "data-alive": b.alive, "data-x": x, "data-y": y });
-    const title = element("title", {});
-    title.textContent = `base ${b.name} at node ${b.node}` + (b.this ? " (this server)" : "") +
+    const tip = `base ${b.name} at node ${b.node}` + (b.this ? " (this server)" : "") +
       (b.alive ? "" : ` · not seen for ${Math.round(b.last_seen_s)} s`);
-    star.appendChild(title);
-    group.appendChild(star);
+    // The star lets the pointer through to its node, whose tooltip names the base.
+    group.appendChild(element("path", { class: b.this ? "base-star this" : "base-star",
+      d: STAR, fill: colours.base, "data-base-name": b.name, "data-node-id": b.node,
+      "data-alive": b.alive, "data-x": x, "data-y": y, "data-tip": tip, "aria-label": tip }));
   }
   const select = $("base");
   const chosen = shownBase || (bases.find((b) => b.this) || {}).name;
@@ -315,9 +313,11 @@ function paint(cov, energies) {
     circle.dataset.frontier = String(frontier.has(id));
     circle.classList.toggle("frontier", frontier.has(id) && !isBase);
     const energy = energies ? ` · predicted trip ${Math.round(energies[id])} J` : "";
+    const star = bases.find((b) => b.node === id);
     const tip = `node ${id}: P = ${p.toFixed(3)}${energy} · ` +
       (isBase ? "base" : inside ? `reachable (P ≥ ${cov.phi})` : "not reachable") +
-      (frontier.has(id) && !isBase ? " · frontier" : "");
+      (frontier.has(id) && !isBase ? " · frontier" : "") +
+      (star ? ` · base ${star.name}${star.this ? " (this server)" : ""}` : "");
     circle.dataset.tip = tip;
     circle.setAttribute("aria-label", tip);
   }

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from dronerange.errors import DuplicateReportError
 from dronerange.registry import Registry
 from dronerange.service.settings import PG_SCHEMES
 from dronerange.service.store.base import (
@@ -33,7 +34,6 @@ from dronerange.service.store.base import (
     BaseRow,
     Counts,
     DeliveryRow,
-    DuplicateReportError,
     LoggedReport,
     LogStore,
     Measurement,

@@ -21,7 +21,6 @@ from datetime import datetime
 from typing import Any, NamedTuple, Protocol
 
 from dronerange.configuration import Configuration
-from dronerange.errors import ConflictError
 
 STORE_FORMAT = "dronerange-service/1"
 ABORTED = "aborted"  # the body digest of an aborted flight's (empty) report
@@ -111,15 +110,6 @@ class BaseRow:
     started_at: datetime
     last_seen: datetime
     applied_seq: int
-
-
-class DuplicateReportError(ConflictError):
-    """Another process committed a report for the same delivery first (a shared log)."""
-
-    def __init__(self, delivery_id: int) -> None:
-        super().__init__(f"delivery {delivery_id} already has a different telemetry report; "
-                         "a report is final")
-        self.delivery_id = delivery_id
 
 
 REPORT_QUERY = (

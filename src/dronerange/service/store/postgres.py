@@ -36,7 +36,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from dronerange.errors import ServiceError, StorageError
+from dronerange.errors import DuplicateReportError, ServiceError, StorageError
 from dronerange.service.store.base import (
     ABORTED,
     REPORT_QUERY,
@@ -45,7 +45,6 @@ from dronerange.service.store.base import (
     BaseRow,
     Counts,
     DeliveryRow,
-    DuplicateReportError,
     LoggedReport,
     Measurement,
     TelemetryRow,
@@ -371,7 +370,7 @@ class PostgresStore:
                          answer: dict[str, Any], measurements: list[Measurement]) -> int:
         """Commit one report: take the next ``seq``, insert, notify; return the ``seq``.
 
-        Raises :class:`~dronerange.service.store.base.DuplicateReportError` when another
+        Raises :class:`~dronerange.errors.DuplicateReportError` when another
         process committed a report for the same delivery first.
         """
         try:
