@@ -9,13 +9,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from dronerange.errors import MapDataError
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
 
 MIN_NODES = 10
 FloatArray = NDArray[np.float64]
@@ -138,6 +140,7 @@ class Graph:
 
     def csr(self, weights: FloatArray | None = None) -> csr_matrix:
         """A CSR matrix of this graph with ``weights`` (edge lengths by default)."""
+        from scipy.sparse import csr_matrix
         data = self.length_m if weights is None else weights
         return csr_matrix(
             (np.array(data, dtype=np.float64), self.head.copy(), self.indptr.copy()),
@@ -172,6 +175,8 @@ class Graph:
         (a ``(k, 2)`` array, tail to head, or None for a straight edge); a merged
         parallel edge keeps the shape of the one kept.
         """
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import connected_components
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         tail = np.asarray(tail, dtype=np.int64)

@@ -14,10 +14,9 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, TypedDict, Unpack
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from dronerange import constants as k
 from dronerange.configuration import Configuration, random_configurations
@@ -31,6 +30,9 @@ from dronerange.physics.paper import DEFAULT as PAPER_MODEL
 from dronerange.physics.structures import with_structures
 from dronerange.planning import TreeKernel
 from dronerange.registry import Registry
+
+if TYPE_CHECKING:
+    pass
 
 
 @dataclass(frozen=True)
@@ -266,6 +268,7 @@ def _positive(kind: str, params: dict[str, Any], *keys: str) -> None:
 
 def build_random(params: dict[str, Any], rng: np.random.Generator) -> Graph:
     """``n`` uniform points in a ``size`` square, each joined both ways to its ``k`` nearest."""
+    from scipy.spatial import cKDTree
     _positive("random", params, "n", "k", "size")
     n, nearest, size = params["n"], params["k"], params["size"]
     _not_too_large("random", n)

@@ -18,11 +18,9 @@ from __future__ import annotations
 import itertools
 from abc import ABC, abstractmethod
 from collections.abc import Hashable, Sequence
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
-from scipy.linalg.lapack import dgesv
-from scipy.spatial import cKDTree
 
 from dronerange import constants as k
 from dronerange.belief.buckets import (
@@ -38,6 +36,9 @@ from dronerange.belief.stats import KnownStats, PriorRatios
 from dronerange.configuration import Configuration
 from dronerange.errors import MeasurementError, ParameterError
 from dronerange.graph import FloatArray, Graph, IntArray
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 _EYE = np.eye(N_FEATURES)
 _UIDS = itertools.count()  # a fresh number for every belief object (copies included)
@@ -256,6 +257,7 @@ class Belief(ABC):
         50 new edges on a metro map: ~15 ms instead of ~60-90 ms for the 1.2 M pairs;
         the same distances bit for bit, tested).
         """
+        from scipy.spatial import cKDTree
         g = self.graph
         x, y = g.mid_x[new], g.mid_y[new]
         box = ((g.mid_x >= x.min() - radius) & (g.mid_x <= x.max() + radius)
@@ -294,6 +296,7 @@ class Belief(ABC):
 
     def fit(self) -> tuple[FloatArray, float]:
         """Ridge coefficients and RMS residual per metre; O(features^3), cached per version."""
+        from scipy.linalg.lapack import dgesv
         if self._fit_version != self.version:
             a = self.xtx + self.ridge * _EYE
             _, _, solved, info = dgesv(a, self.xty)  # LAPACK gesv, as np.linalg.solve

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.spatial import cKDTree
 
 from dronerange import constants as k
 from dronerange.belief.base import Belief, Moments
 from dronerange.belief.buckets import N_FEATURES
 from dronerange.graph import FloatArray, Graph, IntArray
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
 
 
 class ResidualBelief(Belief):
@@ -44,6 +47,8 @@ class ResidualBelief(Belief):
         np.add.at(self.res_n, edges, 1.0)
 
     def _kernel_matrix(self) -> tuple[csr_matrix, IntArray]:
+        from scipy.sparse import csr_matrix
+        from scipy.spatial import cKDTree
         flown = np.flatnonzero(self.flown)
         if self._kernel_key != len(flown) or self._kernel is None:
             g = self.graph

@@ -17,12 +17,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
-from scipy import stats
 
 from dronerange.errors import ParameterError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 2000
@@ -61,6 +63,7 @@ def mean_ci(values: Sequence[float] | np.ndarray | pd.Series,
     >>> round(ci.mean, 6), round(ci.half_width, 4), ci.n
     (2.0, 2.4841, 3)
     """
+    from scipy import stats
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
     n = len(x)
@@ -125,6 +128,7 @@ def summarise(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
     ``interval`` is ``"t"`` (Student-t, :func:`mean_ci`) or ``"bootstrap"``
     (:func:`bootstrap_ci`, bounded: for rates and metrics in [0, 1]).
     """
+    import pandas as pd
     if interval not in INTERVALS:
         raise ParameterError(f"interval must be one of {INTERVALS}, got {interval!r}")
     ci_of = mean_ci if interval == "t" else bootstrap_ci

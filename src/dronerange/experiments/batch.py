@@ -18,15 +18,16 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from dronerange import constants as k
 from dronerange.errors import ParameterError, SweepError
 from dronerange.experiments.aggregate import with_rates
 from dronerange.experiments.sweep import Executor, Job, JobOutput, Progress, unique_jobs
 from dronerange.maps import normalise_spec
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 # Parameter names (Mesa's ``parameters``) and the Job field each sets.
 PARAMETERS = {"map": "map_spec", "strategy": "strategy", "belief": "belief", "alpha": "alpha",
@@ -97,6 +98,7 @@ def batch_run(parameters: Mapping[str, Any], *, seeds: Iterable[int] = (1,),
         Every row with its run's settings (``map``, ``strategy``, ``belief``, ``seed``,
         ``alpha``, ``phi``, ``beta``, ``budget_j``, ``dronerange_version``, ...).
     """
+    import pandas as pd
     if data not in DATA:
         raise ParameterError(f"batch_run: data must be one of {', '.join(DATA)}, got {data!r}")
     jobs = batch_jobs(parameters, seeds=seeds, requests=requests, eval_every=eval_every,

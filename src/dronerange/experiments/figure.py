@@ -15,12 +15,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import pandas as pd
-
 from dronerange.errors import ParameterError
 from dronerange.experiments.aggregate import METRIC_COLUMNS, summarise
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from dronerange.experiments.profiles import Plan
 
 LABELS = {"shortest-path": "ShortestPath", "frontier": "Frontier", "optimal": "Optimal",
@@ -185,6 +185,7 @@ def with_early(points: pd.DataFrame, early: pd.DataFrame, until: int) -> pd.Data
     are an m-request run), evaluated more often, so its points continue the main run's
     curve exactly; the main run's own points up to ``until`` are dropped for them.
     """
+    import pandas as pd
     keys = ["map", "seed", "strategy", "belief", "alpha", "beta", "phi", "panel_size"]
     early = early[early["requests_done"] <= until]
     main = points[points["requests_done"] > until]

@@ -19,11 +19,13 @@ import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypedDict, Unpack
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 from dronerange import constants as k
 from dronerange.errors import ParameterError
-from dronerange.experiments.sweep import Job
+
+if TYPE_CHECKING:
+    from dronerange.experiments.sweep import Job
 
 PAPER_ALPHAS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
 FIGURE_STRATEGIES = ("shortest-path", "frontier", "optimal", "random")
@@ -156,6 +158,7 @@ class Plan:
 
     def _job(self, spec: str, seed: int, strategy: str, belief: str, requests: int,
              alpha: float) -> Job:
+        from dronerange.experiments.sweep import Job
         return Job(map_spec=spec, seed=seed, strategy=strategy, belief=belief,
                    requests=requests, alpha=alpha, beta=self.beta, phi=self.phi,
                    eval_every=self.eval_every, panel_size=self.panel_size)
@@ -174,6 +177,7 @@ class Plan:
         A run's first m requests are an m-request run: the learning curve's start at a
         finer cadence, for the cost of ``early_until`` requests a run.
         """
+        from dronerange.experiments.sweep import Job
         if not self.early_every:
             return []
         from dronerange.maps import normalise_spec

@@ -15,12 +15,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import pandas as pd
-
 from dronerange.about import package_version
 from dronerange.errors import ParameterError
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from dronerange.maps import World
     from dronerange.sim import SimulationSettings
 
@@ -40,6 +40,7 @@ def run_provenance(world: World, settings: SimulationSettings) -> dict[str, Any]
 
 def with_provenance(rows: pd.DataFrame, info: Mapping[str, Any]) -> pd.DataFrame:
     """``rows`` with the provenance columns in front (a column ``rows`` has already is kept)."""
+    import pandas as pd
     front = {name: [info[name]] * len(rows) for name in PROVENANCE_COLUMNS
              if name in info and name not in rows.columns}
     frame = pd.DataFrame(front, index=rows.index)

@@ -18,9 +18,9 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from dronerange import constants as k
 from dronerange.belief import BELIEF_REGISTRY, register_belief
@@ -31,6 +31,9 @@ from dronerange.experiments.profiles import SYNTHETIC_MAPS, first_of_each_kind
 from dronerange.experiments.sweep import Job, format_seconds, machine
 from dronerange.experiments.table import PAPER_TABLE, alpha_label
 from dronerange.maps import normalise_spec, parse_spec
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 ALPHAS = (0.0, 0.3)
 STRATEGIES = ("shortest-path", "frontier")
@@ -380,6 +383,8 @@ def run_study(profile: StudyProfile, settings: Sequence[Setting], out: Path, *,
     The wall time is the study's: every sensitivity sweep in ``out`` that ran jobs,
     resumed runs summed (a rerun that reuses every job adds nothing).
     """
+    import pandas as pd
+
     from dronerange.experiments.sweep import Executor, ResultStore, run_sweep
 
     jobs = study_jobs(profile, settings)

@@ -11,12 +11,14 @@ means after them.
 from __future__ import annotations
 
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from dronerange.errors import ParameterError
 from dronerange.experiments.aggregate import RATE_COLUMNS, summarise, with_rates
 from dronerange.experiments.figure import label
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TABLE_COLUMNS = (*RATE_COLUMNS, "recall", "precision")
 HEADERS = {"acceptance_rate": "Accept", "success_rate": "Success", "delivery_rate": "Delivery",
@@ -68,6 +70,7 @@ def table_values(points: pd.DataFrame, requests: int) -> pd.DataFrame:
 
 
 def _cell(row: pd.Series, name: str) -> str:
+    import pandas as pd
     mean, low, high = row[name], row[f"{name}_low"], row[f"{name}_high"]
     if pd.isna(mean):
         return "—"

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy.spatial import cKDTree
 
 from dronerange import constants as k
 from dronerange.graph import FloatArray, Graph
+
+if TYPE_CHECKING:
+    pass
 
 
 def place_shelter(graph: Graph, rng: np.random.Generator) -> FloatArray:
@@ -18,6 +22,7 @@ def place_shelter(graph: Graph, rng: np.random.Generator) -> FloatArray:
     of several sites combine as ``1 - prod(1 - h)``, so shelter is spatially
     correlated and a global regression cannot explain it.
     """
+    from scipy.spatial import cKDTree
     width = float(graph.x.max() - graph.x.min())
     height = float(graph.y.max() - graph.y.min())
     area_km2 = max(width * height, 1.0) / 1e6

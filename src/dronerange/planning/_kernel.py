@@ -15,12 +15,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from dronerange.graph import FloatArray, Graph, IntArray
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
 
 # solve_trees() puts trees into one scipy call while blocks x nodes stays below this:
 # it saves scipy's fixed cost per call (~25 us) on small graphs, and stops paying once
@@ -43,6 +45,7 @@ class CsrBuffers:
     """The CSR matrices of one graph in both directions, reused for every call."""
 
     def __init__(self, graph: Graph) -> None:
+        from scipy.sparse import csr_matrix
         n = graph.n_nodes
         self.n_nodes, self.n_edges = n, graph.n_edges
         self.forward = graph.csr()
@@ -67,6 +70,7 @@ class CsrBuffers:
 
     def batch(self, jobs: Sequence[tuple[FloatArray, bool]]) -> csr_matrix:
         """Block-diagonal matrix, block i the graph (outbound) or its reverse, loaded."""
+        from scipy.sparse import csr_matrix
         pattern = tuple(outbound for _, outbound in jobs)
         n, e = self.n_nodes, self.n_edges
         matrix = self._batches.get(pattern)
@@ -99,6 +103,7 @@ def solve_trees(buffers: CsrBuffers, jobs: Sequence[tuple[FloatArray, bool]], so
     and no predecessor, and every node within it gets the distance and predecessor of
     the unbounded run (the settling order up to ``limit`` is the same).
     """
+    from scipy.sparse.csgraph import dijkstra
     per_call = min(MAX_BLOCKS, max(1, BATCH_NODES // buffers.n_nodes))
     out: list[Solution] = []
     for start in range(0, len(jobs), per_call):
@@ -118,6 +123,7 @@ def solve_trees(buffers: CsrBuffers, jobs: Sequence[tuple[FloatArray, bool]], so
 
 def _solve_batch(buffers: CsrBuffers, chunk: Sequence[tuple[FloatArray, bool]], source: int,
                  limit: float) -> list[Solution]:
+    from scipy.sparse.csgraph import dijkstra
     n = buffers.n_nodes
     k = len(chunk)
     blocks = np.arange(k)
@@ -137,6 +143,7 @@ def _solve_batch(buffers: CsrBuffers, chunk: Sequence[tuple[FloatArray, bool]], 
 def distances_from(buffers: CsrBuffers, weights: FloatArray, outbound: bool, source: int
                    ) -> tuple[FloatArray, IntArray]:
     """Distances and predecessors from any ``source`` (one uncached scipy call)."""
+    from scipy.sparse.csgraph import dijkstra
     dist, pred = dijkstra(buffers.load(weights, outbound), directed=True, indices=source,
                           return_predecessors=True)
     return dist, pred.astype(np.int64)
@@ -145,6 +152,7 @@ def distances_from(buffers: CsrBuffers, weights: FloatArray, outbound: bool, sou
 def reachable_from(buffers: CsrBuffers, mask: np.ndarray, sources: IntArray, forward: bool
                    ) -> np.ndarray:
     """Nodes reachable from any of ``sources`` over edges in ``mask`` (multi-source)."""
+    from scipy.sparse.csgraph import dijkstra
     if not len(sources):
         return np.zeros(buffers.n_nodes, dtype=bool)
     weights = np.where(mask, 1.0, np.inf)

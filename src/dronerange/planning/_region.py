@@ -24,14 +24,16 @@ it for finite limits on maps of ``BOUNDED_MIN_NODES`` or more.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from dronerange.graph import FloatArray, Graph, IntArray
 from dronerange.planning._kernel import Solution
 from dronerange.planning.jumping import path_sums
+
+if TYPE_CHECKING:
+    pass
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,6 +61,7 @@ class _Region:
     """The subgraph induced by ``nodes`` in one direction, as a CSR matrix to load and solve."""
 
     def __init__(self, graph: Graph, order: IntArray, nodes: IntArray, outbound: bool) -> None:
+        from scipy.sparse import csr_matrix
         n, m = graph.n_nodes, len(nodes)
         self.nodes = nodes
         local = np.full(n, -1, dtype=np.int64)
@@ -81,6 +84,7 @@ class _Region:
     def solve(self, weights: FloatArray, limit: float, n_nodes: int
               ) -> tuple[Solution, IntArray, LocalTree] | None:
         """The bounded tree and its parent edges, or None when it may leave the region."""
+        from scipy.sparse.csgraph import dijkstra
         np.take(weights, self.edges, out=self.matrix.data)
         dist, pred = dijkstra(self.matrix, directed=True, indices=self.base,
                               return_predecessors=True, limit=limit)
@@ -129,6 +133,7 @@ class RegionSolver:
         Energy trees follow the streets, so a ball in street metres holds a bounded tree
         with less slack than a disc in straight-line metres.
         """
+        from scipy.sparse.csgraph import dijkstra
         order = self._by_distance.get(outbound)
         if order is None:
             g = self.graph

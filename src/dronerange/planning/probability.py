@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.special import ndtr, ndtri
 
 from dronerange.graph import FloatArray
 from dronerange.planning.trees import Tree
+
+if TYPE_CHECKING:
+    pass
 
 
 def trip_probability(mean: float, variance: float, budget_j: float, alpha: float = 0.0
@@ -24,6 +27,7 @@ def trip_probability(mean: float, variance: float, budget_j: float, alpha: float
     >>> round(trip_probability(900.0, 100.0 ** 2, 1000.0, alpha=0.1), 4)  # Phi(2)
     0.9772
     """
+    from scipy.special import ndtr
     bound = (1.0 + alpha) * budget_j
     if variance > 0:
         # scipy's ndtr on a scalar (~1 us) rather than math.erf: bitwise the same
@@ -35,6 +39,7 @@ def trip_probability(mean: float, variance: float, budget_j: float, alpha: float
 def success_probability(mean: FloatArray | float, variance: FloatArray | float,
                         budget_j: float, alpha: float = 0.0) -> FloatArray:
     """``Phi(((1+alpha) B - mean) / sqrt(variance))``, with the zero-variance rule."""
+    from scipy.special import ndtr
     if isinstance(mean, float) and isinstance(variance, float):  # one trip: skip numpy
         return np.asarray(trip_probability(mean, variance, budget_j, alpha))
     mean = np.asarray(mean, dtype=np.float64)
@@ -71,6 +76,7 @@ def probability_at_least(mean: FloatArray, variance: FloatArray, budget_j: float
     Within about 1e-10 of 1 (or for subnormal ``phi``) one double ``phi`` is ``Phi`` of
     a band of ``z`` wider than the margin, so there every node gets ``Phi``.
     """
+    from scipy.special import ndtr, ndtri
     if not 1e-300 < phi < 1.0 - 1e-10:
         return success_probability(mean, variance, budget_j) >= phi
     positive = variance > 0

@@ -19,10 +19,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.cluster.vq import kmeans2
-from scipy.spatial import cKDTree
 
 from dronerange import constants as k
 from dronerange.belief import Belief
@@ -33,12 +32,17 @@ from dronerange.graph import FloatArray, IntArray
 from dronerange.maps import World
 from dronerange.planning import TreeKernel, truly_reachable
 
+if TYPE_CHECKING:
+    pass
+
 KMEANS_STARTS = 10
 
 
 def place_bases(world: World, *, count: int = 1, at: Sequence[int] | None = None
                 ) -> tuple[int, ...]:
     """The base node ids: ``at`` (checked), or ``count`` by the k-means rule above."""
+    from scipy.cluster.vq import kmeans2
+    from scipy.spatial import cKDTree
     g = world.graph
     n = g.n_nodes
     if at is not None:

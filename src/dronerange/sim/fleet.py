@@ -28,10 +28,9 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from dronerange import constants as k
 from dronerange.configuration import Configuration
@@ -50,6 +49,9 @@ from dronerange.strategies import (
     Strategy,
     make_strategy,
 )
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 FLEET_COLUMNS = ("time_s", "drone", "base", "wait_s", "depart_s", "land_s", "dropped")
 DEFAULT_TURNAROUND_S = k.FLEET_TURNAROUND_S
@@ -370,6 +372,7 @@ class _FleetRun:
 
 
 def _frame(table: list[tuple[Any, ...]]) -> pd.DataFrame:
+    import pandas as pd
     names = (*ROW_COLUMNS, *FLEET_COLUMNS)
     cols = {name: list(column) for name, column in zip(names, zip(*table, strict=True),
                                                        strict=True)}

@@ -10,9 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from dronerange import constants as k
 from dronerange.belief import Belief, belief_class
@@ -28,6 +26,9 @@ from dronerange.sim.step import (
     run_streams,
 )
 from dronerange.strategies import Strategy, StrategyParams, make_strategy
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "ROW_COLUMNS", "RequestTruth", "RunStreams", "SimulationResult", "SimulationSettings",
@@ -128,6 +129,7 @@ def simulate(world: World, settings: SimulationSettings, *,
     >>> len(result.rows), result.summary["requests"], result.summary["strategy"]
     (10, 10, 'shortest-path')
     """
+    import pandas as pd
     strategy = strategy or make_strategy(settings.strategy)
     run = RunState(world, belief=settings.belief, seed=settings.seed, strategy=strategy,
                    panel_size=settings.panel_size)

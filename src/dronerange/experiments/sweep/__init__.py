@@ -38,8 +38,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from dronerange.errors import SweepError
 from dronerange.experiments.sweep._estimate import Estimate, estimate, map_family
@@ -58,6 +57,9 @@ from dronerange.experiments.sweep._jobs import (
 from dronerange.experiments.sweep._progress import Progress
 from dronerange.experiments.sweep._store import ResultStore
 from dronerange.progress import format_seconds
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 Store = ResultStore  # the name before the split (it clashed with service.store.Store)
 

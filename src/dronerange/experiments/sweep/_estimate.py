@@ -6,14 +6,15 @@ import time
 from collections.abc import Callable, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from dronerange.experiments.sweep._jobs import Job, unique_jobs
 from dronerange.maps import load_world, parse_spec
 from dronerange.progress import format_seconds, progress_bar
 from dronerange.sim import simulate
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def map_family(spec: str) -> str:
@@ -52,6 +53,7 @@ def estimate(jobs: Sequence[Job], *, workers: int, sample_requests: int = 400,
     ``done(job)`` is true cost nothing. ``progress`` shows a bar over the samples'
     requests (on a terminal).
     """
+    import pandas as pd
     jobs = [j for j in unique_jobs(jobs) if done is None or not done(j)]
     groups: dict[tuple[Any, ...], list[Job]] = {}
     for job in jobs:

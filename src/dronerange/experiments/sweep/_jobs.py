@@ -12,10 +12,9 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, TypedDict, Unpack
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
-import pandas as pd
 
 from dronerange import constants as k
 from dronerange.errors import DroneRangeError, ParameterError
@@ -24,6 +23,9 @@ from dronerange.maps import load_world, normalise_spec, parse_spec
 from dronerange.registry import Registry
 from dronerange.sim import SimulationSettings, simulate
 from dronerange.strategies import make_strategy
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 JOB_COLUMNS = ("job", "map", "map_seed", "seed", "strategy", "belief", "alpha", "beta", "phi",
                "requests", "eval_every", "panel_size", "dronerange_version")
@@ -223,6 +225,7 @@ class JobOutput:
 def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float,
               cpu_time_s: float = float("nan")) -> pd.DataFrame:
     """The evaluated requests of one run with cumulative counts, plus the job's columns."""
+    import pandas as pd
     accepted = rows["accepted"].astype("int64").cumsum()
     delivered = rows["success"].fillna(False).astype(bool).astype("int64").cumsum()
     ev = rows["recall"].notna().to_numpy()
@@ -243,6 +246,7 @@ def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float,
 
 def _with_job_columns(job: Job, frame: pd.DataFrame, budget_j: float | None = None
                       ) -> pd.DataFrame:
+    import pandas as pd
     _, params = parse_spec(job.map_spec)
     values: dict[str, Any] = {
         "job": job.key, "map": job.map_spec, "map_seed": int(params["seed"]), "seed": job.seed,

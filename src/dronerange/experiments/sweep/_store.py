@@ -7,12 +7,13 @@ import os
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from dronerange.errors import SweepError
 from dronerange.experiments.sweep._jobs import JOB_COLUMNS, POINT_COLUMNS, Job, JobOutput
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -106,6 +107,7 @@ class ResultStore:
 
     def read(self, jobs: Sequence[Job]) -> pd.DataFrame:
         """The points of ``jobs`` (all must be finished), in the order given."""
+        import pandas as pd
         missing = [job for job in jobs if not self.done(job)]
         if missing:
             raise SweepError(f"{len(missing)} of {len(jobs)} jobs have no results in "
