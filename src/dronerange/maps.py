@@ -73,7 +73,7 @@ def register_map_kind(name: str, kind: MapKind, *, version: str = "1",
     replace
         Replace an existing kind instead of raising ``DuplicateNameError``.
     """
-    MAP_KINDS.register(name, kind, version=version, summary=kind.help, replace=replace)
+    MAP_KINDS.plugin(kind, id=name, version=version, summary=kind.help, replace=replace)
 
 
 def map_kinds() -> dict[str, MapKind]:

@@ -27,6 +27,7 @@ dronerange.errors.UnknownNameError: unknown widget 'fancy'; known widgets: plain
 from __future__ import annotations
 
 import importlib
+import inspect
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
@@ -77,6 +78,16 @@ class PluginSpec(Generic[T]):
         return obj  # type: ignore[no-any-return]
 
 
+def _declared(target: Any, *names: str) -> Any:
+    """The first of ``names`` that ``target`` (a class, or its class) declares as a string."""
+    for name in names:
+        for cls in (target.__mro__ if isinstance(target, type) else type(target).__mro__):
+            value = vars(cls).get(name)
+            if isinstance(value, str):
+                return value
+    return None
+
+
 class Registry(Generic[T]):
     """Ids to :class:`PluginSpec`; ``kind`` names the registry in error messages.
 
@@ -103,6 +114,41 @@ class Registry(Generic[T]):
                           version=str(version), summary=summary)
         self._specs[id] = spec
         return spec
+
+    def plugin(self, obj: Any = None, /, *, id: str | None = None,
+               kwargs: Mapping[str, Any] | None = None, version: str | None = None,
+               summary: str | None = None, replace: bool = False) -> Any:
+        """The one registration decorator of every plug-in family.
+
+        ``@registry.plugin`` or ``@registry.plugin(id=..., kwargs=...)`` on a class (or a
+        factory, or any object given ``id=``); returns the object unchanged. What the class
+        declares is the default: the id its ``name`` (or ``id``), the version its
+        ``plugin_version`` (or its ``version`` when that is a string), the summary the
+        first line of its docstring.
+
+        >>> reg = Registry("gadget")
+        >>> @reg.plugin
+        ... class Spinner:
+        ...     "Spins."
+        ...     name = "spinner"
+        ...     plugin_version = "3"
+        >>> reg.spec("spinner").version, reg.spec("spinner").summary
+        ('3', 'Spins.')
+        """
+        def add(target: Any) -> Any:
+            ident = id or _declared(target, "name", "id")
+            if not isinstance(ident, str):
+                raise DuplicateNameError(f"a {self.kind} needs an id: give id= or a `name`")
+            found = version if version is not None else _declared(target, "plugin_version",
+                                                                  "version")
+            doc = (inspect.getdoc(target) or "").strip() if callable(target) else ""
+            self.register(ident, target, kwargs=kwargs,
+                          version=found if isinstance(found, str) else "1",
+                          summary=summary if summary is not None
+                          else (doc.splitlines()[0] if doc else ""), replace=replace)
+            return target
+
+        return add if obj is None else add(obj)
 
     def unregister(self, id: str) -> PluginSpec[T] | None:
         """Remove ``id`` (a test's or a session's plug-in); returns its spec, if it was there."""

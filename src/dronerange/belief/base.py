@@ -70,6 +70,8 @@ class Belief(ABC):
     """
 
     name: ClassVar[str]
+    plugin_version: ClassVar[str] = "1"  # the registry's version (bump when moments change)
+    joint_moments: ClassVar[bool] = False  # covariances between edges (belief/protocol.py)
 
     def __init__(self, graph: Graph, rng: np.random.Generator, *,  # noqa: PLR0913  (options)
                  c1: float = k.C1, c2: float = k.C2_PER_M, ridge: float = k.RIDGE,

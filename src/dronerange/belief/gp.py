@@ -65,6 +65,7 @@ class GPBelief(Belief):
     """
 
     name = "gp"
+    joint_moments = True  # trip_mean_variance: 1^T Sigma 1 over a trip (belief/protocol.py)
 
     def __init__(self, graph: Graph, rng: np.random.Generator, *, n_features: int = N_RFF,
                  **params: object) -> None:

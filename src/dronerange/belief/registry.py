@@ -8,7 +8,6 @@ class, kept for code written before the registry.
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
@@ -18,29 +17,26 @@ from dronerange.belief.base import Belief
 from dronerange.belief.paper import PaperBelief
 from dronerange.belief.residual import ResidualBelief
 from dronerange.graph import Graph
-from dronerange.registry import PluginSpec, Registry
+from dronerange.registry import Registry
 
 BELIEF_REGISTRY: Registry[Belief] = Registry("belief")
 
 
 def register_belief(cls: type[Belief] | str, *, id: str | None = None,
-                    kwargs: Mapping[str, Any] | None = None, version: str = "1",
-                    summary: str | None = None, replace: bool = False) -> PluginSpec[Belief]:
-    """Add a belief: a :class:`Belief` subclass or a ``"module:Class"`` string.
+                    kwargs: Mapping[str, Any] | None = None, version: str | None = None,
+                    summary: str | None = None, replace: bool = False) -> Any:
+    """Add a belief: a :class:`Belief` subclass (returned, so it decorates) or ``"module:Class"``.
 
-    The id defaults to the class's ``name`` (a string needs ``id``). Bump ``version`` when
-    its moments change: sweeps key stored rows on it.
+    The id defaults to the class's ``name`` (a string needs ``id``), the version to its
+    ``plugin_version``: bump it when its moments change, sweeps key stored rows on it.
     """
     if isinstance(cls, str):
         if id is None:
             raise TypeError("register_belief('module:Class') needs id=")
-        return BELIEF_REGISTRY.register(id, cls, kwargs=kwargs, version=version,
+        return BELIEF_REGISTRY.register(id, cls, kwargs=kwargs, version=version or "1",
                                         summary=summary or "", replace=replace)
-    doc = (inspect.getdoc(cls) or "").strip()
-    return BELIEF_REGISTRY.register(
-        id or cls.name, cls, kwargs=kwargs, version=version,
-        summary=summary if summary is not None else (doc.splitlines()[0] if doc else ""),
-        replace=replace)
+    return BELIEF_REGISTRY.plugin(cls, id=id, kwargs=kwargs, version=version,
+                                  summary=summary, replace=replace)
 
 
 register_belief(PaperBelief, summary="the paper's global ridge regression, blended in "

@@ -52,10 +52,10 @@ def liu_model(drone: DroneProfile | None = None) -> EnergyModel:
 
 
 energy_models: Registry[EnergyModel] = Registry("energy model")
-energy_models.register("paper", paper_model, version=PaperModel.version,
-                       summary="the paper's eq. 3 with building shelter (default)")
-energy_models.register("liu", liu_model, version=LiuModel.version,
-                       summary="Liu et al. 2017 multirotor power x time at cruise airspeed")
+energy_models.plugin(paper_model, id=PaperModel.id, version=PaperModel.version,
+                     summary="the paper's eq. 3 with building shelter (default)")
+energy_models.plugin(liu_model, id=LiuModel.id, version=LiuModel.version,
+                     summary="Liu et al. 2017 multirotor power x time at cruise airspeed")
 
 
 def model_to_file_dict(model: EnergyModel, **extra: Any) -> dict[str, Any]:

@@ -87,21 +87,23 @@ class MomentSource(Protocol):
         """Loaded mean and variance, then empty mean and variance, per edge."""
         ...
 
+    def tree_key(self, config: Configuration) -> Hashable:
+        """The key trees of ``trip_moments(config)`` may be cached under; ``None``: never."""
+        ...
+
 
 def trip_jobs(belief: MomentSource, config: Configuration, *, variance: bool = True,
               limit: float = float("inf")) -> list[TreeJob]:
     """The two tree jobs of a trip under a belief: loaded outbound, empty return.
 
-    Keyed by the belief's ``tree_key(config)`` when it has one (``None`` means: do not
-    cache), so the trees of an unchanged belief are solved once.
+    Keyed by the belief's ``tree_key(config)`` (``None`` means: do not cache), so the
+    trees of an unchanged belief are solved once; each leg under its own configuration's
+    key (the return is flown empty).
     """
     lm, lv, em, ev = belief.trip_moments(config)
-    tree_key = getattr(belief, "tree_key", None)
-    out_key = back_key = None
-    if tree_key is not None:  # each leg under its own configuration's key (empty return)
-        loaded, empty = tree_key(config), tree_key(config.empty())
-        out_key = None if loaded is None else (loaded, 0)
-        back_key = None if empty is None else (empty, 1)
+    loaded, empty = belief.tree_key(config), belief.tree_key(config.empty())
+    out_key = None if loaded is None else (loaded, 0)
+    back_key = None if empty is None else (empty, 1)
     return [TreeJob(lm, lv if variance else None, True, out_key, limit),
             TreeJob(em, ev if variance else None, False, back_key, limit)]
 

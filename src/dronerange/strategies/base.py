@@ -10,14 +10,16 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 from typing import ClassVar
 
 import numpy as np
 
 from dronerange import constants as k
 from dronerange.belief import Belief
+from dronerange.belief.protocol import joint_moments
 from dronerange.configuration import Configuration
 from dronerange.errors import ParameterError
 from dronerange.graph import FloatArray, Graph
@@ -212,12 +214,12 @@ class PlanningContext:
                 ) -> tuple[float, float]:
         """Belief mean and variance of a trip's energy.
 
-        A belief with covariances (``trip_mean_variance``, the ``gp`` belief) gives the
+        A belief that declares covariances (``joint_moments``, the ``gp`` belief) gives the
         variance of the sum, ``1^T Sigma 1``; the others sum independent variances.
         """
-        joint = getattr(self.belief, "trip_mean_variance", None)
-        if joint is not None:
-            mean, var = joint(config, outbound, back)
+        belief = self.belief
+        if joint_moments(belief):
+            mean, var = belief.trip_mean_variance(config, outbound, back)
             return float(mean), float(var)
         lm, lv, em, ev = self.belief.trip_moments(config)
         out = np.asarray(outbound, dtype=np.intp)
@@ -289,6 +291,9 @@ class Strategy(ABC):
     version: ClassVar[str] = "1"
     needs_truth: ClassVar[bool] = False
     plans_on_mean_trees: ClassVar[bool] = False
+    # Declared defaults, so a subclass that skips __init__ still reads them (no probing).
+    overrides: Mapping[str, float] = MappingProxyType({})
+    _params_cache: tuple[StrategyParams, StrategyParams] | None = None
 
     def __init__(self, *, phi: float | None = None, alpha: float | None = None,
                  beta: float | None = None) -> None:
@@ -300,7 +305,7 @@ class Strategy(ABC):
 
     def params(self, ctx: PlanningContext) -> StrategyParams:
         """The parameters this strategy decides with: the run's, with its overrides."""
-        if not getattr(self, "overrides", None):
+        if not self.overrides:
             return ctx.params
         cached = self._params_cache
         if cached is None or cached[0] is not ctx.params:

@@ -1,11 +1,10 @@
-"""Trip moments that use a belief's covariances when it has them (the ``gp`` belief does).
+"""Trip moments that use a belief's covariances when it declares them (the ``gp`` belief).
 
 The beliefs of the paper treat edges as independent, so a trip's variance is the sum of its
-edges' variances (:meth:`PlanningContext.moments`). A belief that also defines
-``trip_mean_variance(config, out_edges, back_edges)`` gives the trip's mean and
-``1^T Sigma 1`` over its edges (both legs, every covariance) without building every edge's
-variance; :func:`trip_moments` uses it, so strategies built on it are exact under either
-kind of belief.
+edges' variances. A belief that declares ``joint_moments`` (belief/protocol.py) gives the
+trip's mean and ``1^T Sigma 1`` over its edges (both legs, every covariance);
+:meth:`PlanningContext.moments` reads the declaration, so strategies built on
+:func:`trip_moments` are exact under either kind of belief.
 """
 
 from __future__ import annotations
@@ -17,10 +16,6 @@ from dronerange.strategies.base import Decision, PlanningContext, Request, Trip,
 def trip_moments(ctx: PlanningContext, config: Configuration, out_edges: list[int],
                  back_edges: list[int]) -> tuple[float, float]:
     """A trip's belief mean and variance; ``1^T Sigma 1`` when the belief has covariances."""
-    joint = getattr(ctx.belief, "trip_mean_variance", None)
-    if joint is not None:
-        mean, var = joint(config, out_edges, back_edges)
-        return float(mean), float(var)
     return ctx.moments(config, out_edges, back_edges)
 
 

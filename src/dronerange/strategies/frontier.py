@@ -36,6 +36,7 @@ class Frontier(Strategy):
 
     name = "frontier"
     plans_on_mean_trees = True
+    avoid_in_flight: bool | None = None  # declared: a subclass skipping __init__ has the rule
 
     def __init__(self, *, avoid_in_flight: bool | None = None, **params: float | None) -> None:
         super().__init__(**params)
@@ -51,8 +52,7 @@ class Frontier(Strategy):
     def _duplicates_flight(self, request: Request, ctx: PlanningContext, into: int,
                            out_of: int) -> bool:
         """The expansion's edge ``into`` (loaded) or ``out_of`` (empty) is unknown and in flight."""
-        # getattr: a subclass that skips Frontier.__init__ gets the default rule.
-        if getattr(self, "avoid_in_flight", None) is False or not ctx.in_flight:
+        if self.avoid_in_flight is False or not ctx.in_flight:
             return False
         busy = {e for trip in ctx.in_flight for e in trip.edges}
         if into not in busy and out_of not in busy:

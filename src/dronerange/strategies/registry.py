@@ -23,11 +23,6 @@ from dronerange.strategies.shortest_path import ShortestPath
 STRATEGY_REGISTRY: Registry[Strategy] = Registry("strategy")
 
 
-def _summary(cls: type) -> str:
-    doc = inspect.getdoc(cls) or ""
-    return doc.strip().splitlines()[0] if doc.strip() else ""
-
-
 @overload
 def register_strategy(cls: type[Strategy], /) -> type[Strategy]: ...
 @overload
@@ -62,13 +57,8 @@ def register_strategy(cls: type[Strategy] | None = None, /, *, id: str | None = 
     type[Strategy] or callable
         ``cls`` itself, or a decorator when called with options only.
     """
-    def add(strategy: type[Strategy]) -> type[Strategy]:
-        STRATEGY_REGISTRY.register(
-            id or strategy.name, strategy, kwargs=kwargs,
-            version=version if version is not None else getattr(strategy, "version", "1"),
-            summary=summary if summary is not None else _summary(strategy), replace=replace)
-        return strategy
-
+    add = STRATEGY_REGISTRY.plugin(id=id, kwargs=kwargs, version=version, summary=summary,
+                                   replace=replace)
     return add if cls is None else add(cls)
 
 
