@@ -8,9 +8,12 @@ them.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
+import threading
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -509,8 +512,38 @@ def _load(normal: str) -> World:
                             budget_j=params.get("budget_j") or None)
 
 
+_PER_THREAD = threading.local()
+_CLAIMED: set[int] = set()  # ids of built worlds whose own kernel a thread has taken
+_CLAIM = threading.Lock()
+PER_THREAD_WORLDS = 16
+
+
+def _thread_world(normal: str) -> World:
+    """The calling thread's world for ``normal``: the built one, or a copy with a kernel of its own.
+
+    A :class:`~dronerange.planning.TreeKernel` overwrites its buffers on every solve and is
+    not thread-safe, so no two threads share one: the first thread to ask takes the built
+    world, every other thread a copy sharing its graph, shelter and budget (all read-only)
+    with a fresh kernel. Each thread keeps its last ``PER_THREAD_WORLDS`` worlds.
+    """
+    cache: OrderedDict[str, World] = _PER_THREAD.__dict__.setdefault("worlds", OrderedDict())
+    world = cache.get(normal)
+    if world is None:
+        built = _load(normal)
+        with _CLAIM:
+            first = id(built) not in _CLAIMED
+            _CLAIMED.add(id(built))
+        world = built if first else dataclasses.replace(built, kernel=TreeKernel(built.graph))
+        cache[normal] = world
+        if len(cache) > PER_THREAD_WORLDS:
+            cache.popitem(last=False)
+    else:
+        cache.move_to_end(normal)
+    return world
+
+
 def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
-    """Build (or reuse, within a process) the world a spec names.
+    """Build (or reuse, within a thread) the world a spec names.
 
     Parameters
     ----------
@@ -524,7 +557,8 @@ def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
     Returns
     -------
     World
-        The same object for the same normalised spec within a process.
+        The same object for the same normalised spec within a thread; another thread gets
+        a world with the same graph, shelter and budget and a tree kernel of its own.
 
     Examples
     --------
@@ -532,4 +566,4 @@ def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
     >>> world.graph.n_nodes, world.budget_j > 0
     (16, True)
     """
-    return _load(normalise_spec(spec_with_budget(spec, budget_j)))
+    return _thread_world(normalise_spec(spec_with_budget(spec, budget_j)))
