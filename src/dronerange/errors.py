@@ -115,3 +115,30 @@ class UnreachableBudgetWarning(UserWarning):
 
 class MapDataWarning(UserWarning):
     """Map data that was read, but not as it declares itself (a CRS that lat/lon disprove)."""
+
+
+_NO_VALUE = object()
+
+
+def describe_option(option: str | None, value: object) -> str:
+    """How a message names a value: ``--strategy 'thompson:x=1'``, or the value alone.
+
+    >>> describe_option("--strategy", "thompson:x=1"), describe_option(None, "paper:y")
+    ("--strategy 'thompson:x=1'", "'paper:y'")
+    """
+    return f"{option} {value!r}" if option else repr(value)
+
+
+def option_message(option: str, rule: str, value: object = _NO_VALUE) -> str:
+    """The one wording of a bad option: the option as the user typed it, the rule, the value.
+
+    ``option`` is the CLI spelling (``--seed``) in a command and the parameter's name
+    (``seed``) in Python; ``rule`` says what would be right.
+
+    >>> option_message("--seed", "must be >= 0", -1)
+    '--seed must be >= 0, got -1'
+    >>> option_message("max_wait_s", "must be >= 0")
+    'max_wait_s must be >= 0'
+    """
+    text = f"{option} {rule}"
+    return text if value is _NO_VALUE else f"{text}, got {value!r}"

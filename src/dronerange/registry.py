@@ -78,6 +78,60 @@ class PluginSpec(Generic[T]):
         return obj  # type: ignore[no-any-return]
 
 
+def option_defaults(factory: Any) -> dict[str, Any] | None:
+    """The keyword options ``factory`` takes, with their defaults (None: it takes any)."""
+    import inspect as _inspect
+
+    found: dict[str, Any] = {}
+    classes = factory.__mro__ if isinstance(factory, type) else (None,)
+    for cls in classes:
+        target = factory if cls is None else vars(cls).get("__init__")
+        if target is None or target is object.__init__:
+            continue
+        try:
+            params = _inspect.signature(target).parameters.values()
+        except (TypeError, ValueError):
+            return None
+        more = False
+        for p in params:
+            if p.kind is p.VAR_KEYWORD:
+                more = True
+            elif p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and p.name != "self" \
+                    and p.default is not p.empty:
+                found.setdefault(p.name, p.default)
+        if not more:
+            return found
+    return found
+
+
+def _typed(raw: str, default: Any, where: str) -> Any:
+    """``raw`` as the type of ``default`` (a number when it reads as one, else the text)."""
+    from dronerange.errors import ParameterError
+
+    if isinstance(default, bool) or raw.lower() in ("true", "false"):
+        if raw.lower() in ("true", "1", "yes"):
+            return True
+        if raw.lower() in ("false", "0", "no"):
+            return False
+        raise ParameterError(f"{where} must be true or false, got {raw!r}")
+    for kind in ((int,) if isinstance(default, int) else ()) + (
+            (float,) if isinstance(default, (int, float)) or default is None else ()):
+        try:
+            return kind(raw)
+        except ValueError:
+            continue
+    if isinstance(default, (int, float)):
+        raise ParameterError(f"{where} must be a number, got {raw!r}")
+    return raw
+
+
+def _format(value: Any) -> str:
+    """A typed option as the canonical spec writes it."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
 def _declared(target: Any, *names: str) -> Any:
     """The first of ``names`` that ``target`` (a class, or its class) declares as a string."""
     for name in names:
@@ -149,6 +203,52 @@ class Registry(Generic[T]):
             return target
 
         return add if obj is None else add(obj)
+
+    def parse(self, text: str, *, option: str | None = None) -> tuple[str, dict[str, Any]]:
+        """Split a plug-in spec ``id`` or ``id:key=value,...`` into its id and typed options.
+
+        The syntax is the map specs' (``random:n=200,seed=3``). A value is typed like the
+        entry point's keyword default (an int, a float, a bool, a string); without a
+        default it is a number when it reads as one. An unknown id or option raises,
+        naming ``option`` (the command line's ``--strategy``) when given.
+
+        >>> reg = Registry("widget")
+        >>> _ = reg.register("box", lambda *, size=1, label="": None)
+        >>> reg.parse("box:size=3,label=red")
+        ('box', {'size': 3, 'label': 'red'})
+        """
+        from dronerange.errors import ParameterError, describe_option
+
+        id, _, rest = text.strip().partition(":")
+        id = id.strip()
+        spec = self.spec(id)
+        accepted = option_defaults(spec.load())
+        options: dict[str, Any] = {}
+        for item in filter(None, (p.strip() for p in rest.split(","))):
+            key, eq, raw = (part.strip() for part in item.partition("="))
+            where = describe_option(option, text)
+            if not eq or not key:
+                raise ParameterError(f"{where}: expected key=value after '{id}:', got {item!r}")
+            if accepted is not None and key not in accepted:
+                known = ", ".join(sorted(accepted)) or "none"
+                raise ParameterError(f"{where}: unknown option {key!r} for {self.kind} "
+                                     f"{id!r}; its options: {known}")
+            default = None if accepted is None else accepted[key]
+            options[key] = _typed(raw, default, f"{where}: option {key!r}")
+        return id, options
+
+    def normalise(self, text: str) -> str:
+        """The canonical spec: the id, then the options sorted by key (``id`` alone if none).
+
+        >>> reg = Registry("widget")
+        >>> _ = reg.register("box", lambda *, size=1.0, label="": None)
+        >>> reg.normalise(" box:label=red,size=3 ")
+        'box:label=red,size=3.0'
+        """
+        id, options = self.parse(text)
+        if not options:
+            return id
+        return id + ":" + ",".join(f"{k}={_format(v)}" for k, v in sorted(options.items()))
 
     def unregister(self, id: str) -> PluginSpec[T] | None:
         """Remove ``id`` (a test's or a session's plug-in); returns its spec, if it was there."""

@@ -18,7 +18,7 @@ from __future__ import annotations
 import itertools
 from abc import ABC, abstractmethod
 from collections.abc import Hashable, Sequence
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -99,6 +99,7 @@ class Belief(ABC):
         self._coef_list = [0.0] * N_FEATURES
         self._sigma_per_m = 0.0
         # Per-graph and per-flight caches of the bucket vectors' ingredients.
+        self.prior_k_j_per_m = float(prior_k_j_per_m)
         scale = prior_k_j_per_m * graph.length_m  # the world's model sets k (physics/)
         self.prior_scale = scale
         self.prior_sigma = np.full(e, k.PRIOR_SIGMA_FACTOR) * scale
@@ -147,6 +148,25 @@ class Belief(ABC):
         """Copies and unpickled beliefs get a uid of their own: they learn apart."""
         self.__dict__.update(state)
         self.uid = next(_UIDS)
+
+    def get_params(self) -> dict[str, Any]:
+        """The belief's keyword options and their values (not the prior's ratios).
+
+        ``make_belief(name, graph, rng, **belief.get_params())`` builds the same belief.
+
+        >>> import numpy as np
+        >>> from dronerange.belief import make_belief
+        >>> from dronerange.maps import load_world
+        >>> b = make_belief("paper:sigma_scale=0.5", load_world("grid:n=4").graph,
+        ...                 np.random.default_rng(0))
+        >>> b.get_params()["sigma_scale"], b.get_params()["c1"] == k.C1
+        (0.5, True)
+        """
+        from dronerange.registry import option_defaults
+
+        return {name: vars(self).get(name, default)
+                for name, default in (option_defaults(type(self)) or {}).items()
+                if name != "prior_ratio"}
 
     def tree_key(self, config: Configuration) -> Hashable:
         """The key under which a tree kernel may cache trees of ``trip_moments(config)``.

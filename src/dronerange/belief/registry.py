@@ -53,20 +53,22 @@ register_belief("dronerange.belief.continuous:ContinuousBelief", id="continuous"
 def belief_class(name: str) -> Callable[..., Belief]:
     """The class (or factory) registered as ``name``.
 
-    Unknown names raise :class:`~dronerange.errors.UnknownNameError` listing the known ones.
+    ``name`` may carry options (``paper:sigma_scale=0.5``); they are checked here. Unknown
+    names raise :class:`~dronerange.errors.UnknownNameError` listing the known ones.
     """
-    return BELIEF_REGISTRY.spec(name).load()
+    return BELIEF_REGISTRY.spec(BELIEF_REGISTRY.parse(name)[0]).load()
 
 
 def make_belief(name: str, graph: Graph, rng: np.random.Generator, **params: object
                 ) -> Belief:
-    """A fresh belief of the registered ``name`` with its prior drawn from ``rng``.
+    """A fresh belief of the registered ``name`` (options allowed) with its prior from ``rng``.
 
     >>> from dronerange.maps import load_world
     >>> make_belief("paper", load_world("grid:n=4").graph, np.random.default_rng(0)).name
     'paper'
     """
-    return BELIEF_REGISTRY.make(name, graph, rng, **params)
+    id, options = BELIEF_REGISTRY.parse(name)  # "paper:sigma_scale=0.5": its options
+    return BELIEF_REGISTRY.make(id, graph, rng, **{**options, **params})
 
 
 class _BeliefTable(Mapping[str, Callable[..., Belief]]):

@@ -339,7 +339,7 @@ def sweep(
     """
     from dronerange.cli_paths import check_output_dir
     from dronerange.experiments.aggregate import METRIC_COLUMNS, RATE_COLUMNS, summarise, with_rates
-    from dronerange.experiments.profiles import map_set, parse_floats, parse_list, parse_seeds
+    from dronerange.experiments.profiles import map_set, parse_floats, parse_seeds, parse_specs
     from dronerange.experiments.sweep import Executor, estimate, job_grid, run_sweep
     from dronerange.maps import spec_with_budget
 
@@ -350,8 +350,8 @@ def sweep(
              for spec in specs]
     _check_physics(specs)
     jobs = job_grid(maps=specs, seeds=parse_seeds(seeds),
-                    strategies=parse_list(strategies, "--strategy"),
-                    beliefs=parse_list(belief or "paper", "--belief"),
+                    strategies=parse_specs(strategies, "--strategy"),
+                    beliefs=parse_specs(belief or "paper", "--belief"),
                     alphas=parse_floats(alphas, "--alpha"),
                     betas=parse_floats(betas, "--beta"), phis=parse_floats(phis, "--phi"),
                     requests=requests, eval_every=eval_every, panel_size=panel_size)

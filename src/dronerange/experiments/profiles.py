@@ -287,6 +287,27 @@ def parse_list(text: str, option: str) -> tuple[str, ...]:
     return items
 
 
+def parse_specs(text: str, option: str) -> tuple[str, ...]:
+    """Comma-separated plug-in specs, each with its options: ``frontier,safe-gp:beta=2,phi=0.9``.
+
+    A part with ``=`` but no ``:`` is one more option of the spec before it, so a list of
+    strategies (or beliefs) and their options reads as one value.
+
+    >>> parse_specs("frontier,safe-gp:beta=2,phi=0.9,thompson", "--strategy")
+    ('frontier', 'safe-gp:beta=2,phi=0.9', 'thompson')
+    """
+    specs: list[str] = []
+    for part in parse_list(text, option):
+        if "=" in part and ":" not in part:
+            if not specs:
+                raise ParameterError(f"{option} {text!r}: an option {part!r} needs a name "
+                                     "before it (name:key=value)")
+            specs[-1] += "," + part
+        else:
+            specs.append(part)
+    return tuple(specs)
+
+
 def parse_floats(text: str, option: str) -> tuple[float, ...]:
     """The comma-separated numbers of ``option``; a non-number raises :class:`ParameterError`."""
     try:
@@ -322,10 +343,10 @@ class PlanOverrides(TypedDict, total=False):
 # Overrides parsed from their command-line text: plan field(s) and parser.
 _PARSED: dict[str, tuple[str, Any]] = {
     "alphas": ("alphas", lambda v: parse_floats(v, "--alpha")),
-    "figure_strategies": ("figure_strategies", lambda v: parse_list(v, "--strategy")),
-    "table_strategies": ("table_strategies", lambda v: parse_list(v, "--strategy")),
-    "beliefs": ("beliefs", lambda v: parse_list(v, "--belief")),
-    "table_beliefs": ("table_beliefs", lambda v: parse_list(v, "--table-belief")),
+    "figure_strategies": ("figure_strategies", lambda v: parse_specs(v, "--strategy")),
+    "table_strategies": ("table_strategies", lambda v: parse_specs(v, "--strategy")),
+    "beliefs": ("beliefs", lambda v: parse_specs(v, "--belief")),
+    "table_beliefs": ("table_beliefs", lambda v: parse_specs(v, "--table-belief")),
 }
 
 

@@ -13,7 +13,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -302,6 +302,33 @@ class Strategy(ABC):
         StrategyParams(**overrides)  # validates them
         self.overrides = overrides
         self._params_cache: tuple[StrategyParams, StrategyParams] | None = None
+
+    # Options stored under another attribute than their name (safe-gp keeps beta as
+    # ``confidence``: the base's beta is Frontier's expansion probability).
+    _option_attrs: ClassVar[Mapping[str, str]] = MappingProxyType({})
+
+    def get_params(self) -> dict[str, Any]:
+        """The strategy's keyword options and their values, as scikit-learn's estimators.
+
+        Every keyword of the constructors (through ``**params`` to the base's ``phi``,
+        ``alpha`` and ``beta``); an option left unset is its default (``None``: the run's
+        value). ``make_strategy(name, **strategy.get_params())`` builds the same strategy.
+
+        >>> from dronerange.strategies import make_strategy
+        >>> make_strategy("random", low=0.2).get_params()
+        {'low': 0.2, 'high': 1.0, 'phi': None, 'alpha': None, 'beta': None}
+        """
+        from dronerange.registry import option_defaults
+
+        found: dict[str, Any] = {}
+        for name, default in (option_defaults(type(self)) or {}).items():
+            if name in self._option_attrs:
+                found[name] = getattr(self, self._option_attrs[name])
+            elif name in ("phi", "alpha", "beta"):
+                found[name] = self.overrides.get(name, default)
+            else:
+                found[name] = vars(self).get(name, default)
+        return found
 
     def params(self, ctx: PlanningContext) -> StrategyParams:
         """The parameters this strategy decides with: the run's, with its overrides."""

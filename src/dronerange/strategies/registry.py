@@ -12,7 +12,7 @@ import inspect
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any, overload
 
-from dronerange.errors import ParameterError
+from dronerange.errors import DroneRangeError, ParameterError
 from dronerange.registry import PluginSpec, Registry
 from dronerange.strategies.base import Strategy
 from dronerange.strategies.frontier import Frontier
@@ -68,7 +68,8 @@ def make_strategy(id: str, /, **kwargs: Any) -> Strategy:
     Parameters
     ----------
     id
-        A registered id (``shortest-path``, ``frontier``, ``optimal``, ``random``, ...).
+        A registered id (``shortest-path``, ``frontier``, ``optimal``, ``random``, ...), or
+        a spec with options in the map specs' syntax (``safe-gp:beta=2``).
     **kwargs
         Constructor options: ``phi``, ``alpha``, ``beta`` (override the run's
         :class:`~dronerange.strategies.base.StrategyParams`) and the strategy's own.
@@ -91,18 +92,25 @@ def make_strategy(id: str, /, **kwargs: Any) -> Strategy:
     {'beta': 0.5}
     >>> make_strategy("random", low=0.1).low
     0.1
+    >>> make_strategy("safe-gp:beta=3").get_params()["beta"]
+    3.0
     """
+    id, options = STRATEGY_REGISTRY.parse(id)  # "safe-gp:beta=2": the spec's options
     spec = STRATEGY_REGISTRY.spec(id)
     factory = spec.load()
-    merged = {**spec.kwargs, **kwargs}
+    merged = {**spec.kwargs, **options, **kwargs}
     try:
         inspect.signature(factory).bind(**merged)
         return factory(**merged)
+    except DroneRangeError:
+        raise
     except TypeError as exc:
         # An option the strategy does not take, found by the signature or (for a strategy
         # that passes **params on) by the base constructor: a bad input, not a bug.
         if "argument" not in str(exc):
             raise
+        raise ParameterError(f"strategy {id!r}: {exc}") from None
+    except ValueError as exc:  # an option's value the constructor cannot read ("beta=x")
         raise ParameterError(f"strategy {id!r}: {exc}") from None
 
 

@@ -24,6 +24,7 @@ sum of the edges' variances. ``decision_probability`` is ``Phi`` of the tested p
 from __future__ import annotations
 
 import math
+from types import MappingProxyType
 
 import numpy as np
 
@@ -57,6 +58,8 @@ class SafeGP(Strategy):
 
     name = "safe-gp"
     plans_on_mean_trees = False
+
+    _option_attrs = MappingProxyType({"beta": "confidence"})
 
     def __init__(self, *, beta: float = 2.0, phi: float | None = None,
                  alpha: float | None = None) -> None:

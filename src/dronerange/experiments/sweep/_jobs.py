@@ -17,12 +17,13 @@ from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 import numpy as np
 
 from dronerange import constants as k
+from dronerange.belief import BELIEF_REGISTRY
 from dronerange.errors import DroneRangeError, ParameterError
 from dronerange.experiments.provenance import package_version
 from dronerange.maps import load_world, normalise_spec, parse_spec
 from dronerange.registry import Registry
 from dronerange.sim import SimulationSettings, simulate
-from dronerange.strategies import make_strategy
+from dronerange.strategies import STRATEGY_REGISTRY, make_strategy
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -57,8 +58,11 @@ class Job:
         if self.eval_every < 1:
             raise ParameterError(f"a sweep evaluates on a panel: eval_every must be >= 1, "
                                  f"got {self.eval_every}")
+        # Options in the map specs' syntax ("safe-gp:beta=2"), canonical: part of the key.
+        object.__setattr__(self, "strategy", STRATEGY_REGISTRY.normalise(self.strategy))
+        object.__setattr__(self, "belief", BELIEF_REGISTRY.normalise(self.belief))
         self.settings()  # validates the belief name and the ranges
-        make_strategy(self.strategy)  # validates the strategy name
+        make_strategy(self.strategy)  # validates the strategy and its options
 
     def settings(self) -> SimulationSettings:
         return SimulationSettings(strategy=self.strategy, belief=self.belief,
@@ -91,7 +95,8 @@ class Job:
         kind, params = parse_spec(self.map_spec)
         registries = plugin_registries()
         found = {"dronerange": package_version()}
-        wanted = {"strategy": self.strategy, "belief": self.belief, "map kind": kind,
+        wanted = {"strategy": self.strategy.partition(":")[0],
+                  "belief": self.belief.partition(":")[0], "map kind": kind,
                   "energy model": params.get("physics") or "paper"}
         for name, id in wanted.items():
             registry = registries.get(name)
