@@ -64,5 +64,9 @@ class JointMoments(BeliefProtocol, Protocol):
 
 
 def joint_moments(belief: BeliefProtocol) -> TypeGuard[JointMoments]:
-    """Whether ``belief`` declares covariances (``joint_moments = True`` on its class)."""
-    return bool(type(belief).joint_moments)
+    """Whether ``belief`` declares covariances (``joint_moments = True`` on its class).
+
+    Read through the instance, so a view (the service's locked belief) answers for the
+    belief it wraps.
+    """
+    return bool(belief.joint_moments)
