@@ -165,7 +165,8 @@ def figure(
     result = _run(jobs, folder, executor,
                   profile=profile, estimate_only=estimate_only, progress=progress,
                   description="figure")
-    paths = write_figure(result.points, folder, note=figure_note(plan), formats=formats)
+    paths = write_figure(result.points, folder, note=figure_note(plan), formats=formats,
+                         metadata=plan.metadata(command="figure"))
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in paths.values():
         typer.echo(f"wrote {path}")
@@ -213,7 +214,8 @@ def table(
     values = table_values(result.points, plan.table_requests)
     print_table(values)
     paths = write_table(values, folder, requests=plan.table_requests,
-                        note=plan.describe(), points=result.points)
+                        note=plan.describe(), points=result.points,
+                        metadata=plan.metadata(command="table"))
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in paths.values():
         typer.echo(f"wrote {path}")
@@ -261,6 +263,11 @@ def report(
                           "(out/experiments/sensitivity-PROFILE/sensitivity.md or "
                           "docs/sensitivity.md; out/experiments/theorem.md or "
                           "docs/theorem.md).")] = None,
+    points: Annotated[Path | None, typer.Option(
+        "--points", help="Make the report from this points file alone (a points.parquet "
+                         "that an earlier report wrote beside its figures): no simulation, "
+                         "the plan read from the file; the sweep options are ignored.")
+                      ] = None,
 ) -> None:
     """Run the figure and the table (one sweep), then write OUT/REPORT.md with the comparison."""
     opt.apply_data_dir(data_dir)
@@ -271,6 +278,12 @@ def report(
     from dronerange.experiments.report import check_formats, default_sections, write_report
 
     formats = check_formats(figure_format.split(","))
+    command = "dronerange " + shlex.join(["reproduce", "report", *sys.argv[3:]]) \
+        if sys.argv[1:3] == ["reproduce", "report"] else ""
+    if points is not None:
+        _report_from_points(points, out=out, report_path=report_path, assets=assets,
+                            formats=formats, include=include, command=command)
+        return
     sections = include if include else default_sections(profile)
 
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
@@ -292,11 +305,43 @@ def report(
     result = _run(figure_jobs + table_jobs, folder, executor,
                   profile=profile, estimate_only=estimate_only, progress=progress,
                   description="report")
-    command = "dronerange " + shlex.join(["reproduce", "report", *sys.argv[3:]]) \
-        if sys.argv[1:3] == ["reproduce", "report"] else ""
     written = write_report(plan, folder, report_path=report_path, assets=assets,
                            formats=formats, command=command, sections=sections)
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
+    for path in written:
+        typer.echo(f"wrote {path}")
+
+
+def _report_from_points(points: Path, *, out: Path | None, report_path: Path | None,
+                        assets: Path | None, formats: tuple[str, ...],
+                        include: list[Path] | None, command: str) -> None:
+    """``reproduce report --points FILE``: the report from one points file, in seconds."""
+    import time
+
+    from dronerange.cli_paths import check_output, check_output_dir
+    from dronerange.experiments.report import (
+        default_assets,
+        default_sections,
+        read_points,
+        report_from_points,
+    )
+    from dronerange.experiments.report._points import plan_from_metadata
+
+    started = time.perf_counter()
+    frame, meta = read_points(points)
+    plan = plan_from_metadata(meta["plan"])
+    folder = _out(out, plan.profile)
+    report = report_path if report_path is not None else folder / "REPORT.md"
+    check_output(report, "--report-path", suffixes=(".md",))
+    if assets is not None:
+        check_output_dir(assets, "--assets")
+    written = report_from_points(
+        frame, meta, report_path=report, formats=formats,
+        assets=assets if assets is not None else default_assets(report, folder),
+        sections=include if include else default_sections(plan.profile),
+        command=command or None)
+    typer.echo(f"report from {points} ({len(frame):,} points) in "
+               f"{time.perf_counter() - started:.1f} s")
     for path in written:
         typer.echo(f"wrote {path}")
 
@@ -386,10 +431,11 @@ def curves(
     requests: Annotated[int | None, typer.Option(
         help="Requests per run (default: the profile's; "
              + profile_defaults("figure_requests") + ").")] = None,
-    early: Annotated[str, typer.Option(
+    early: Annotated[str | None, typer.Option(
         help="EVERY:UNTIL: also evaluate every EVERY requests for the first UNTIL "
              "(extra runs of UNTIL requests; a run's first m requests are an m-request "
-             "run). '0:0' for none.")] = "10:500",
+             "run). Default 10:500, capped at the figure's requests. '0:0' for none.")
+    ] = None,
     eval_every: EvalOpt = None, panel_size: PanelOpt = None, phi: PhiOpt = None,
     beta: BetaOpt = None, belief: BeliefOpt = None, strategies: StrategiesOpt = None,
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
@@ -416,7 +462,7 @@ def curves(
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
                      phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
-                     early=None if early in ("0:0", "") else early, budget_j=budget_j)
+                     early="default" if early is None else early, budget_j=budget_j)
     folder = _out(out, profile)
     main_jobs, early_jobs = plan.figure_jobs(), plan.early_jobs()
     executor = _executor(workers, scheduler, dask_local)
@@ -433,7 +479,10 @@ def curves(
                                 f"{plan.early_until}" if early_jobs else "")
     written = [draw_family_figure(points, folder / f"curves.{fmt}", note=note,
                                   xscale="log" if log_x else "linear") for fmt in formats]
-    points.to_parquet(folder / "curves_points.parquet", index=False)
+    from dronerange.experiments.provenance import write_points
+
+    write_points(points, folder / "curves_points.parquet", note=note,
+                 metadata=plan.metadata(command="curves"))
     written.append(folder / "curves_points.parquet")
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in written:
