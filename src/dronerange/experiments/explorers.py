@@ -66,13 +66,14 @@ def run_explorers(maps: Sequence[str] = MAPS, *, seeds: Sequence[int] = (1, 2),
 
 
 def _interval(values: pd.Series) -> tuple[float, float]:
-    """Mean and the half-width of the Student-t 95% interval (0 with one run)."""
-    from scipy.stats import t
+    """Mean and the half-width of the Student-t 95% interval (the one helper: ``mean_ci``).
 
-    x = values.to_numpy(dtype=float)
-    if len(x) < 2:
-        return float(x.mean()), 0.0
-    return float(x.mean()), float(t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x)))
+    One run has no interval: the half-width is NaN, as everywhere else.
+    """
+    from dronerange.experiments.aggregate import mean_ci
+
+    ci = mean_ci(values)
+    return ci.mean, ci.half_width
 
 
 def summarise(final: pd.DataFrame) -> pd.DataFrame:

@@ -194,17 +194,13 @@ def run_sweep(profile: FleetProfile, *, workers: int = 1,
 
 
 def _ci(values: Iterable[float]) -> tuple[float, float, int]:
-    """Mean, 95% Student-t half-width and count of the finite values."""
+    """Mean, 95% Student-t half-width and count of the finite values (``mean_ci``)."""
     import numpy as np
-    from scipy import stats
 
-    v = np.array([x for x in values if math.isfinite(x)], dtype=float)
-    if not len(v):
-        return math.nan, math.nan, 0
-    if len(v) == 1:
-        return float(v[0]), math.nan, 1
-    half = float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
-    return float(v.mean()), half, len(v)
+    from dronerange.experiments.aggregate import mean_ci
+
+    ci = mean_ci(np.array(list(values), dtype=float))
+    return ci.mean, ci.half_width, ci.n
 
 
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:

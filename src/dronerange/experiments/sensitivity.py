@@ -35,6 +35,7 @@ from dronerange.maps import normalise_spec, parse_spec
 
 if TYPE_CHECKING:
     import pandas as pd
+
     from dronerange.experiments.report._claims import Claim
 
 ALPHAS = (0.0, 0.3)

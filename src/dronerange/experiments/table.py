@@ -15,7 +15,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-
 from dronerange.errors import ParameterError
 from dronerange.experiments.aggregate import RATE_COLUMNS, summarise, with_rates
 from dronerange.experiments.figure import label

@@ -26,9 +26,7 @@ class Optimal(Strategy):
             raise ParameterError("the optimal strategy needs the true energies (truth)")
         loaded = ctx.truth(request.config)
         empty = ctx.truth(request.config.empty())
-        ctx.kernel.prefetch([(loaded, True), (empty, False)])
-        out_tree = ctx.kernel.tree(loaded, outbound=True)
-        back_tree = ctx.kernel.tree(empty, outbound=False)
+        out_tree, back_tree = ctx.kernel.trees([(loaded, None, True), (empty, None, False)])
         d = request.destination
         energy = float(out_tree.dist[d] + back_tree.dist[d])
         if within_budget(energy, ctx.budget_j):  # the one "<= B" rule (a tie succeeds)
