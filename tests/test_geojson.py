@@ -121,7 +121,7 @@ def test_shared_graphml_in_its_own_utm_zone() -> None:
 
 def test_cache_stores_and_restores_the_crs(monkeypatch: pytest.MonkeyPatch) -> None:
     first = osm.load_file(GRID6)
-    cached = osm._cache_path(GRID6, osm.LoadOptions())
+    cached = osm._cache._cache_path(GRID6, osm.LoadOptions())
     assert cached.exists()
 
     def no_parse(*_args: Any) -> None:
@@ -135,14 +135,14 @@ def test_cache_stores_and_restores_the_crs(monkeypatch: pytest.MonkeyPatch) -> N
 
 
 def test_cache_entries_of_the_old_format_are_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
-    new_path = osm._cache_path(GRID6, osm.LoadOptions())
+    new_path = osm._cache._cache_path(GRID6, osm.LoadOptions())
     graph = osm.load_file(GRID6, use_cache=False)
     with monkeypatch.context() as patch:  # write an entry as version 1 did (minus the crs)
         patch.setattr(_cache, "CACHE_FORMAT", "dronerange-osm-graph-1")
-        old_path = osm._cache_path(GRID6, osm.LoadOptions())
-        osm._save_cached(old_path, graph, [])
+        old_path = osm._cache._cache_path(GRID6, osm.LoadOptions())
+        osm._cache._save_cached(old_path, graph, [])
     assert old_path != new_path  # version 1 entries live under other names
-    assert osm._load_cached(old_path) is None  # and a renamed one is refused by its format
+    assert osm._cache._load_cached(old_path) is None  # and a renamed one is refused by its format
     assert osm.load_file(GRID6).crs == UTM32
 
 

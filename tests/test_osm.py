@@ -252,7 +252,7 @@ def test_compressed_xml_pbf_and_graphml_give_the_same_graph(tmp_path: Path) -> N
         same_graph(osm.load_file(tmp_path / name, use_cache=False), reference)
 
     # OSMnx GraphML of the same drive network, unprojected and projected.
-    nxg = ox.simplify_graph(osm._read_osm(TOWN, "drive", respect_oneway=False))
+    nxg = ox.simplify_graph(osm._readers._read_osm(TOWN, "drive", respect_oneway=False))
     ox.save_graphml(nxg, tmp_path / "town.graphml")
     ox.save_graphml(ox.project_graph(nxg), tmp_path / "town_utm.graphml")
     same_graph(osm.load_file(tmp_path / "town.graphml", use_cache=False), reference)

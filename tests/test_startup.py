@@ -76,3 +76,21 @@ def test_version_needs_neither_typer_nor_numpy() -> None:
                         "assert buf.getvalue().startswith('dronerange ')",
                         ("typer", "numpy"))
     assert seen == {"typer": False, "numpy": False}
+
+
+def test_every_top_level_module_and_package_has_a_layer() -> None:
+    """A new module joins a layer of the import contract (pyproject.toml), or this fails."""
+    import tomllib
+    from pathlib import Path
+
+    import dronerange
+
+    root = Path(dronerange.__file__).resolve().parent
+    config = tomllib.loads((root.parents[1] / "pyproject.toml").read_text())
+    contract = next(c for c in config["tool"]["importlinter"]["contracts"]
+                    if c["id"] == "layers")
+    layered = {m.strip() for layer in contract["layers"] for m in layer.replace("|", ":")
+               .split(":")}
+    parts = {f"dronerange.{p.stem}" for p in root.glob("*.py") if p.stem != "__init__"}
+    parts |= {f"dronerange.{p.name}" for p in root.iterdir() if (p / "__init__.py").is_file()}
+    assert sorted(parts - layered) == []

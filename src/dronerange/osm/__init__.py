@@ -39,23 +39,17 @@ The package, by task (osmnx's layout: private helpers, one public surface here):
 
 from __future__ import annotations
 
-# The private helpers (marked F401 below) stay importable from here as before the split.
+# The public surface; the private helpers live in their modules (``osm._cache`` ...).
 from dronerange.errors import MapDataError, MapSpecError
 from dronerange.osm._cache import (
     CACHE_DIR_ENV,
     CACHE_FORMAT,
-    _cache_path,  # noqa: F401
-    _file_hash,  # noqa: F401
-    _library_versions,  # noqa: F401
-    _load_cached,  # noqa: F401
-    _save_cached,  # noqa: F401
     cache_dir,
 )
 from dronerange.osm._cities import (
     CITIES,
     DATA_DIR_ENV,
     City,
-    _find_data_file,  # noqa: F401
     city_file,
     city_specs,
     data_dir_candidates,
@@ -64,14 +58,10 @@ from dronerange.osm._cities import (
 )
 from dronerange.osm._download import (
     DOWNLOAD_TIMEOUT_S,
-    _reachable_host,  # noqa: F401
     download,
 )
 from dronerange.osm._filters import DEFAULT_NETWORK, NETWORK_FILTERS, way_passes
 from dronerange.osm._kinds import (
-    _city_crop,  # noqa: F401
-    _options,  # noqa: F401
-    _resolve_path,  # noqa: F401
     build_city,
     build_osm,
 )
@@ -83,23 +73,12 @@ from dronerange.osm._options import (
 )
 from dronerange.osm._pipeline import (
     PROJECTED_CRS_KEY,
-    _clean,  # noqa: F401
-    _crop,  # noqa: F401
-    _parse,  # noqa: F401
-    _project,  # noqa: F401
-    _simplify,  # noqa: F401
-    _to_graph,  # noqa: F401
-    _utm_epsg,  # noqa: F401
     load_file,
 )
 from dronerange.osm._readers import (
     GRAPHML_SUFFIXES,
     PBF_SUFFIXES,
     XML_SUFFIXES,
-    _first_line,  # noqa: F401
-    _read_graphml,  # noqa: F401
-    _read_osm,  # noqa: F401
-    _suffix_kind,  # noqa: F401
 )
 
 __all__ = [

@@ -147,7 +147,7 @@ def data_files(kind: str, params: dict[str, Any]) -> list[Path]:
             files.append(city_file(str(params["name"]).strip().lower(),
                                    params.get("data_dir") or None))
         elif kind == "osm" and params.get("path"):
-            from dronerange.osm import _resolve_path
+            from dronerange.osm._kinds import _resolve_path
 
             files.append(_resolve_path(str(params["path"])))
     except DroneRangeError:  # a missing file: loading the map reports it
