@@ -221,6 +221,7 @@ def test_reproduce_report_from_points_cli(tmp_path: Path) -> None:
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert report.exists() and "wrote" in proc.stdout and "points) in" in proc.stdout
+    assert "--points" in report.read_text()  # the report names its data
     assert (tmp_path / "fig" / "differences.png").exists()
     bad = subprocess.run([*cmd[:6], str(tmp_path / "missing.parquet")], capture_output=True,
                          text=True, timeout=120)

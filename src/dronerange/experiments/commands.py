@@ -339,7 +339,7 @@ def _report_from_points(points: Path, *, out: Path | None, report_path: Path | N
         frame, meta, report_path=report, formats=formats,
         assets=assets if assets is not None else default_assets(report, folder),
         sections=include if include else default_sections(plan.profile),
-        command=command or None)
+        command=command or None, points_file=points)
     typer.echo(f"report from {points} ({len(frame):,} points) in "
                f"{time.perf_counter() - started:.1f} s")
     for path in written:

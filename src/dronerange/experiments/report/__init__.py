@@ -143,20 +143,24 @@ def write_report(plan: Plan, folder: str | Path, *, report_path: str | Path | No
             "folder": str(folder), "compute": _compute(fig_points, table_points, early_points),
             "diagnostics": diagnostics_for(plan), "cities_md": city_extracts_md(plan.maps)}
     points = report_points(fig_points, table_points, early_points)
-    written.append(write_points(points, assets_dir / "points.parquet", meta))
+    points_file = write_points(points, assets_dir / "points.parquet", meta)
+    written.append(points_file)
     return written + report_from_points(points, meta, report_path=report, assets=assets_dir,
-                                        formats=formats, sections=sections)
+                                        formats=formats, sections=sections,
+                                        points_file=points_file)
 
 
 def report_from_points(points: pd.DataFrame, meta: Mapping[str, Any], *,
                        report_path: str | Path, assets: str | Path,
                        formats: Sequence[str] = ("png",), command: str | None = None,
-                       sections: Sequence[str | Path] = ()) -> list[Path]:
+                       sections: Sequence[str | Path] = (),
+                       points_file: str | Path | None = None) -> list[Path]:
     """The report from a points file's rows and metadata (:mod:`._points`), no simulation.
 
     Tables, figures and verdicts are all computed from ``points``; the plan, the wall
     time, the compute totals, the belief diagnostic and the city table come from ``meta``.
-    ``command`` (default: the one in ``meta``) is quoted in the header.
+    ``command`` (default: the one in ``meta``) is quoted in the header; ``points_file``,
+    where the points are stored, is named under *Files*.
     """
     formats = check_formats(formats)
     report, assets_dir = Path(report_path), Path(assets)
@@ -201,7 +205,8 @@ def report_from_points(points: pd.DataFrame, meta: Mapping[str, Any], *,
         history=list(meta.get("history") or []),
         command=str(meta.get("command", "")) if command is None else command,
         extra_md=included_sections(sections, report.parent),
-        cities_md=str(meta.get("cities_md", "")))
+        cities_md=str(meta.get("cities_md", "")),
+        points_file=_relative(Path(points_file), report.parent) if points_file else "")
     report.parent.mkdir(parents=True, exist_ok=True)
     report.write_text(render(facts))
     written.append(report)

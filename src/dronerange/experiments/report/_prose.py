@@ -87,6 +87,7 @@ class ReportFacts:
     command: str = ""
     extra_md: str = ""  # sections from other commands (sensitivity, theorem), verbatim
     cities_md: str = ""  # the city extracts against the paper's squares
+    points_file: str = ""  # the report's data, relative to the report
 
 
 SWEEP_KINDS = ("report", "figure", "table")  # the sweeps whose wall time is the profile's
@@ -240,7 +241,12 @@ LEVELS_MEASURED = (
 
 def _files_md(f: ReportFacts) -> str:
     folder, profile = f.folder, f.plan.profile
-    return "\n".join([
+    data = ([f"* The report's data: [`{f.points_file}`]({f.points_file}) (one row per map, "
+             "seed, strategy, belief, alpha and evaluated request; schema in "
+             "docs/experiments.md); `dronerange reproduce report --points "
+             f"{f.points_file}` remakes this report from it alone, in seconds."]
+            if f.points_file else [])
+    return "\n".join([*data,
         f"* Raw tidy results: `{folder}/figure_points.parquet`, `{folder}/table_points.parquet` "
         f"(one row per run x evaluated request; not in git); per-job files in `{folder}/jobs/`.",
         f"* Aggregates: `{folder}/figure_curves.csv`, `{folder}/table.csv`, `{folder}/table.md`.",
