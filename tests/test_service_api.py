@@ -234,12 +234,14 @@ GOOD_REQUEST = {"destination": 1, "payload_kg": 0.2, "wind_speed": 3.0,
     ({**GOOD_REQUEST, "payload_kg": "0.5"}, 422, "payload_kg: Input should be a valid number"),
     ({**GOOD_REQUEST, "payload_kg": True}, 422, "payload_kg: Input should be a valid number"),
     ({**GOOD_REQUEST, "wind_speed": "5_0"}, 422, "wind_speed: Input should be a valid number"),
-    ({**GOOD_REQUEST, "destination": True}, 422, "destination: Input should be a valid integer"),
+    ({**GOOD_REQUEST, "destination": True}, 422, "destination: Value error, must be a JSON "
+                                                  "integer"),
     (b'{"destination": 1, "payload_kg": 0, "wind_speed": 1, "wind_direction_deg": Infinity}',
      422, "wind_direction_deg: Input should be a finite number"),
     ({**GOOD_REQUEST, "destination": 40}, 422, "destination 40 is not a node"),
     ({**GOOD_REQUEST, "destination": -1}, 422, "destination: Input should be greater than or"),
-    ({**GOOD_REQUEST, "destination": "3"}, 422, "destination: Input should be a valid integer"),
+    ({**GOOD_REQUEST, "destination": "3"}, 422, "destination: Value error, must be a JSON "
+                                                 "integer"),
     ({**GOOD_REQUEST, "destination": 2.5}, 422, "destination"),
     ({**GOOD_REQUEST, "colour": "red"}, 422, "colour: Extra inputs are not permitted"),
     ({"destination": 1}, 422, "payload_kg: Field required"),
@@ -303,9 +305,12 @@ def test_bad_telemetry_changes_nothing(service: tuple[TestClient, ServiceState])
     report = telemetry_for(state.world, answer)
     assert len(report["measurements"]) >= 2
     before = snapshot(client, state)
+    # A report that does not match its trip conflicts with the stored trip: 409.
+    conflicts = {"missing edge", "extra edge", "out of order", "wrong edge", "wrong leg",
+                 "wrong index"}
     for name, body, fragment in _mutations(report, state.graph.n_edges):
         r = client.post(f"/deliveries/{answer['id']}/telemetry", headers=AUTH, json=body)
-        assert r.status_code == 422, (name, r.text)
+        assert r.status_code == (409 if name in conflicts else 422), (name, r.text)
         assert fragment in r.json()["detail"], (name, r.json()["detail"])
         assert snapshot(client, state) == before, name
     nan = json.dumps(report).replace(str(report["energy_used_j"]), "NaN", 1)
@@ -710,7 +715,7 @@ def test_implausible_energies_are_refused_and_change_nothing(
 
 def test_the_index_of_each_measurement_is_checked(
         service: tuple[TestClient, ServiceState]) -> None:
-    """Right leg and edge at the right place, wrong index: 422 naming the index."""
+    """Right leg and edge at the right place, wrong index: 409 naming the index."""
     client, state = service
     answer = accepted(client, state)
     report = telemetry_for(state.world, answer)
@@ -720,7 +725,7 @@ def test_the_index_of_each_measurement_is_checked(
         ms[i]["index"] += 1
         r = client.post(f"/deliveries/{answer['id']}/telemetry", headers=AUTH,
                         json={**report, "measurements": ms})
-        assert r.status_code == 422, r.text
+        assert r.status_code == 409, r.text
         assert f"measurements[{i}] is (leg={ms[i]['leg']}, index={ms[i]['index']}" in \
             r.json()["detail"]
         assert snapshot(client, state) == before

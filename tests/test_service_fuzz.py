@@ -25,10 +25,13 @@ from dronerange.service.state import ServiceSettings, ServiceState
 
 TOKEN = "fuzz-token"
 CASES_PER_OPERATION = 40  # 8 operations: ~320 cases
-CHECKS = [schemathesis.checks.not_a_server_error, schemathesis.checks.status_code_conformance,
-          schemathesis.checks.content_type_conformance,
-          schemathesis.checks.response_schema_conformance,
-          schemathesis.checks.negative_data_rejection]
+schemathesis.checks.load_all_checks()
+# Every check schemathesis has (conformance of statuses, content types, headers and bodies,
+# positive data accepted, negative data rejected, methods and their Allow header, ...);
+# the response time check is off unless given a limit, which a shared CI machine cannot
+# promise.
+CHECKS = [check for check in schemathesis.checks.CHECKS.get_all()
+          if check is not schemathesis.checks.max_response_time]
 
 
 @pytest.fixture

@@ -26,15 +26,20 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import Request
+from starlette.routing import Match
 
 from dronerange import constants as k
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError, NotFoundError, ServiceError
 from dronerange.layout import layout
+from dronerange.service import answers
+from dronerange.service.answers import typed
 from dronerange.service.fleet import router as fleet_router
 from dronerange.service.http import PUBLIC_PATHS, Guard
 from dronerange.service.http import error as _error
+from dronerange.service.openapi import truthful_openapi
 from dronerange.service.operator import router as operator_router
 from dronerange.service.quarantine import router as quarantine_router
 from dronerange.service.schemas import (
@@ -131,7 +136,9 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
                   description="Accepts or rejects delivery requests, hands out trips, learns "
                               "from telemetry and serves the coverage it can promise. "
                               "Writes need a bearer token.",
-                  version="1", lifespan=lifespan, docs_url=None, redoc_url=None)
+                  version="1", lifespan=lifespan, docs_url=None, redoc_url=None,
+                  # operationId = the route's function name: a generated client's method
+                  generate_unique_id_function=lambda route: route.name)
     app.state.service = state
     app.include_router(operator_router)  # the operator's map: /view, /history
     app.include_router(fleet_router)  # GET /fleet: deliveries in flight, by drone
@@ -164,6 +171,13 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
         return _error(503, f"the log cannot be written ({exc}); nothing was recorded, "
                            "retry later", {"Retry-After": "5"})
 
+    @app.exception_handler(StarletteHTTPException)
+    async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:  # every method the path has, not only one route's
+            headers["Allow"] = ", ".join(allowed_methods(app, request.scope))
+        return _error(exc.status_code, str(exc.detail), headers or None)
+
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_request: Request, exc: RequestValidationError
                                 ) -> JSONResponse:
@@ -177,7 +191,7 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
     def page() -> FileResponse:
         return FileResponse(STATIC_DIR / "index.html", media_type="text/html")
 
-    @app.get("/health")
+    @app.get("/health", **typed(answers.Health))
     def health() -> dict[str, Any]:
         """Liveness and what this base serves (the budget is a demo value unless set)."""
         doc: dict[str, Any] = {"status": "ok", "private_reads": settings.private_reads}
@@ -192,32 +206,32 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
     map_bytes = json.dumps(map_doc).encode()  # immutable: serialise once
 
     @app.get("/map", response_class=Response,
-             responses={200: {"content": {"application/json": {}},
-                              "description": "the map layout"}})
+             responses={200: {"model": answers.MapDocument, "description": "the map layout"}})
     def get_map(_auth: Auth = None) -> Response:
         """Nodes and edges as in ``dronerange reachable --json`` without ground truth."""
         return Response(map_bytes, media_type="application/json")
 
-    @app.post("/deliveries", status_code=201,
+    @app.post("/deliveries", status_code=201, **typed(answers.DeliveryAnswer),
               responses=responses(CONFLICT, INVALID, UNAVAILABLE))  # 409: drone in flight
     def post_delivery(body: DeliveryRequest, _auth: Auth = None) -> dict[str, Any]:
         """Accept or reject a request; the delivery and its trip are stored first."""
         config = Configuration(body.payload_kg, body.wind_speed, body.wind_direction_deg)
         return state.request_delivery(body.destination, config, drone_id=body.drone_id)
 
-    @app.get("/deliveries")
+    @app.get("/deliveries", **typed(list[answers.DeliveryRecord]))
     def recent(limit: Annotated[int, Query(ge=1, le=500)] = 20,
                _auth: Auth = None) -> list[dict[str, Any]]:
         """The most recent deliveries, newest first, with their telemetry answers."""
         return state.recent(limit)
 
-    @app.get("/deliveries/{delivery_id}", responses=responses(NOT_FOUND, INVALID))
+    @app.get("/deliveries/{delivery_id}", responses=responses(NOT_FOUND, INVALID),
+             **typed(answers.DeliveryRecord))
     def get_delivery(request: Request, delivery_id: DeliveryId, _auth: Auth = None
                      ) -> dict[str, Any]:
         """One delivery's answer and, once reported, its telemetry answer."""
         return state.delivery(_canonical(request, delivery_id))
 
-    @app.post("/deliveries/{delivery_id}/telemetry",
+    @app.post("/deliveries/{delivery_id}/telemetry", **typed(answers.TelemetryAnswer),
               responses=responses(NOT_FOUND, CONFLICT, INVALID, UNAVAILABLE))
     def post_telemetry(request: Request, delivery_id: DeliveryId, body: TelemetryIn,
                        _auth: Auth = None) -> dict[str, Any]:
@@ -228,14 +242,14 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
             body.delivered, body.energy_used_j)
         return state.report(delivery_id, report)
 
-    @app.post("/deliveries/{delivery_id}/abort",
+    @app.post("/deliveries/{delivery_id}/abort", **typed(answers.TelemetryAnswer),
               responses=responses(NOT_FOUND, CONFLICT, INVALID, UNAVAILABLE))
     def post_abort(request: Request, delivery_id: DeliveryId, _auth: Auth = None
                    ) -> dict[str, Any]:
         """End a flight without telemetry (lost, crashed, refused): the drone is free."""
         return state.abort(_canonical(request, delivery_id))
 
-    @app.get("/coverage", responses=responses(INVALID))
+    @app.get("/coverage", responses=responses(INVALID), **typed(answers.Coverage))
     def coverage(payload_kg: Annotated[float, Query(ge=0.0, le=k.PAYLOAD_MAX_KG)] = 0.0,
                  wind_speed: Annotated[float, Query(ge=0.0, le=k.WIND_SPEED_MAX)] = 0.0,
                  wind_direction_deg: Annotated[float, Query(allow_inf_nan=False)] = 0.0,
@@ -248,12 +262,12 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
             doc["geojson"] = coverage_geojson(lonlat, doc)
         return doc
 
-    @app.get("/stats")
+    @app.get("/stats", **typed(answers.Stats))
     def stats(_auth: Auth = None) -> dict[str, Any]:
         """Counts and rates since the log began."""
         return state.stats()
 
-    @app.get("/belief")
+    @app.get("/belief", **typed(answers.BeliefDigest))
     def belief(_auth: Auth = None) -> dict[str, Any]:
         """A digest of the belief's arrays: two services with equal digests agree."""
         return state.digest()
@@ -279,51 +293,19 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
                      max_bytes=settings.max_body_bytes, allowed_hosts=allowed_hosts)
 
     app.build_middleware_stack = guarded  # type: ignore[method-assign]
-    _truthful_openapi(app, private_reads=settings.private_reads)
+    truthful_openapi(app, private_reads=settings.private_reads, graph=state.graph,
+                     payload_max_kg=state.world.payload_max_kg)
     return app
 
 
-def _truthful_openapi(app: FastAPI, *, private_reads: bool) -> None:
-    """Security where the Guard asks for the token, and the refusals it can answer.
-
-    The Guard (not a route dependency) checks the token, so the document is fixed up
-    once: POSTs always need the bearer token; reads only under ``private_reads``, and
-    never ``/health``. Every operation can be refused with 400 (a Host header not
-    served) and 413 (a body over the limit), and 401 when it needs the token.
-    """
-    build = app.openapi
-
-    def openapi() -> dict[str, Any]:
-        if app.openapi_schema is not None:
-            return app.openapi_schema
-        doc = build()
-        for path, item in doc.get("paths", {}).items():
-            for method, op in item.items():
-                secured = method != "get" or (private_reads and path not in PUBLIC_PATHS)
-                answers = op.setdefault("responses", {})
-                if secured:
-                    op["security"] = [{"HTTPBearer": []}]
-                    answers.setdefault("401", _ref_answer("missing or wrong bearer token"))
-                else:
-                    op.pop("security", None)
-                answers.setdefault("400", _ref_answer("a Host header this server does not "
-                                                      "serve, or malformed JSON"))
-                answers.setdefault("413", _ref_answer("request body larger than the limit"))
-                if "422" in answers:  # FastAPI's default says detail is a list; ours is text
-                    answers["422"] = _ref_answer(answers["422"].get("description", "invalid"),
-                                                 errors=True)
-        app.openapi_schema = doc
-        return doc
-
-    app.openapi = openapi  # type: ignore[method-assign]
-
-
-def _ref_answer(description: str, *, errors: bool = False) -> dict[str, Any]:
-    properties: dict[str, Any] = {"detail": {"type": "string"}}
-    if errors:
-        properties["errors"] = {"type": "array", "items": {"type": "object"}}
-    return {"description": description, "content": {"application/json": {"schema": {
-        "type": "object", "properties": properties, "required": ["detail"]}}}}
+def allowed_methods(app: FastAPI, scope: Any) -> list[str]:
+    """The methods of every route whose path matches the request's, sorted."""
+    methods: set[str] = set()
+    for route in app.router.routes:
+        match, _ = route.matches(scope)
+        if match != Match.NONE:  # PARTIAL: the path matches, another method
+            methods |= set(getattr(route, "methods", None) or ())
+    return sorted(methods)
 
 
 def node_lonlat(graph: Any) -> tuple[list[float], list[float]] | None:

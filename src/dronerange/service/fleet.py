@@ -33,6 +33,7 @@ from starlette.requests import Request
 
 from dronerange.configuration import Configuration
 from dronerange.errors import ConflictError
+from dronerange.service.answers import Fleet, typed
 from dronerange.strategies import InFlightTrip
 
 if TYPE_CHECKING:
@@ -156,7 +157,7 @@ def board_from_log(base: int, in_flight: Iterable[DeliveryRow],
     return FleetBoard(base, [Flight.of(row) for row in in_flight], clock=clock)
 
 
-@router.get("/fleet")
+@router.get("/fleet", **typed(Fleet))
 def fleet(request: Request, _auth: Auth = None) -> dict[str, Any]:
     """Which deliveries are in flight, on which drones, with their trips."""
     board: FleetBoard = request.app.state.service.fleet

@@ -27,12 +27,15 @@ from fastapi import APIRouter, Query, Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.requests import Request
 
+from dronerange import constants as k
 from dronerange.belief import bucket_of, make_belief
 from dronerange.configuration import Configuration
 from dronerange.errors import ParameterError, ThrottledError
 from dronerange.evaluation import frontier_set
 from dronerange.mapview import COLOURS
 from dronerange.planning import TreeKernel, probabilistic_reachable, success_probability
+from dronerange.service import answers
+from dronerange.service.answers import typed
 from dronerange.service.quarantine import QuarantineBoard, replay
 from dronerange.service.schemas import INVALID, THROTTLED, responses
 from dronerange.service.state import ServiceState, prior_rng
@@ -66,7 +69,7 @@ def _state(request: Request) -> ServiceState:
     return state
 
 
-@router.get("/view")
+@router.get("/view", **typed(answers.View))
 def view(request: Request, _auth: Auth = None) -> dict[str, Any]:
     """The page's label, legend (categories and colours) and coordinate frame."""
     state = _state(request)
@@ -130,9 +133,12 @@ def _frame(state: ServiceState, kernel: TreeKernel, belief: Any, config: Configu
             "frontier": [int(v) for v in np.flatnonzero(frontier_set(state.world, learned))]}
 
 
-@router.get("/history", responses=responses(INVALID, THROTTLED))
-def history(request: Request, payload_kg: float = 0.0, wind_speed: float = 0.0,
-            wind_direction_deg: float = 0.0, phi: float | None = None,
+@router.get("/history", responses=responses(INVALID, THROTTLED), **typed(answers.History))
+def history(request: Request,
+            payload_kg: Annotated[float, Query(ge=0.0, le=k.PAYLOAD_MAX_KG)] = 0.0,
+            wind_speed: Annotated[float, Query(ge=0.0, le=k.WIND_SPEED_MAX)] = 0.0,
+            wind_direction_deg: Annotated[float, Query(allow_inf_nan=False)] = 0.0,
+            phi: Annotated[float | None, Query(ge=0.0, le=1.0)] = None,
             every: Annotated[int | None, Query(ge=1, le=10**9)] = None,
             _auth: Auth = None) -> dict[str, Any]:
     """The learned area after 0, N, 2N, ... reports and now, replayed from the log.

@@ -41,14 +41,16 @@ from typing import Annotated, Any, NamedTuple, Protocol
 import numpy as np
 from fastapi import APIRouter, Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict
 from starlette.requests import Request
 
 from dronerange import constants as k
 from dronerange.belief import Belief
 from dronerange.configuration import Configuration
 from dronerange.maps import World
-from dronerange.service.schemas import INVALID, NOT_HELD, UNAVAILABLE, responses
+from dronerange.service import answers
+from dronerange.service.answers import typed
+from dronerange.service.schemas import INVALID, NOT_HELD, UNAVAILABLE, StrictId, responses
 from dronerange.service.store import Action, LoggedReport, Measurement
 
 
@@ -199,8 +201,9 @@ class QuarantineBoard:
                 "drone_id": drone_id, "quarantined": d.quarantined,
                 "since_seq": d.since_seq, "reports": d.reports, "extreme_reports": d.extreme,
                 "recent_extreme": int(sum(d.recent)),
-                "held": [{"delivery_id": r.delivery_id, "seq": r.seq, "z": z,
-                          "reason": reason} for r, z, reason in d.held],
+                "held": [{"delivery_id": r.delivery_id, "seq": r.seq,
+                          "z": z if math.isfinite(z) else None, "reason": reason}
+                         for r, z, reason in d.held],
             })
         return {"rule": {"z_max": Z_MAX, "relative_slack": RELATIVE_SLACK, "window": WINDOW,
                          "quarantine_after": QUARANTINE_AFTER},
@@ -242,24 +245,26 @@ class DroneRef(BaseModel):
     """The drone whose held reports to settle (``null``: requests without a drone id)."""
 
     model_config = ConfigDict(extra="forbid")
-    drone_id: Annotated[int, Field(strict=True, ge=0, le=2**63 - 1)] | None
+    drone_id: StrictId | None
 
 
-@router.get("/quarantine")
+@router.get("/quarantine", **typed(answers.Quarantine))
 def quarantine(request: Request, _auth: Auth = None) -> dict[str, Any]:
     """The rule, and the drones quarantined or holding reports out of the belief."""
     state: QuarantineHost = request.app.state.service
     return state.quarantined()
 
 
-@router.post("/quarantine/release", responses=responses(NOT_HELD, INVALID, UNAVAILABLE))
+@router.post("/quarantine/release", responses=responses(NOT_HELD, INVALID, UNAVAILABLE),
+             **typed(answers.Settled))
 def release(request: Request, body: DroneRef, _auth: Auth = None) -> dict[str, Any]:
     """Learn a drone's held reports, in log order, and end its quarantine."""
     state: QuarantineHost = request.app.state.service
     return state.settle_quarantine(body.drone_id, "release")
 
 
-@router.post("/quarantine/discard", responses=responses(NOT_HELD, INVALID, UNAVAILABLE))
+@router.post("/quarantine/discard", responses=responses(NOT_HELD, INVALID, UNAVAILABLE),
+             **typed(answers.Settled))
 def discard(request: Request, body: DroneRef, _auth: Auth = None) -> dict[str, Any]:
     """Drop a drone's held reports for good and end its quarantine."""
     state: QuarantineHost = request.app.state.service

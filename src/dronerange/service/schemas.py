@@ -2,21 +2,37 @@
 
 Numbers are strict: a float field takes a JSON number (an integer too) but never
 a string (``"0.5"``, ``"5_0"``) or a boolean; an integer field takes only a JSON
-integer. Every range the server enforces statically is in the schema; ranges
-that depend on the map (node and edge ids, the per-edge energy bound) are in the
-descriptions and checked by the service with a 422 that says which.
+integer (``3``, or ``3.0``, which JSON Schema calls an integer too). Every range the
+server enforces statically is in the schema, and the document adds the map's own (node and
+edge ids, the base, the drone's payload: :mod:`dronerange.service.openapi`); the per-edge
+energy bounds are in the descriptions and checked by the service with a 422 that says
+which.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictBool
 
 from dronerange import constants as k
 
-MAX_ID = 2**63 - 1
-StrictId = Annotated[int, Field(strict=True, ge=0, le=MAX_ID)]
+MAX_ID = 2**53 - 1  # the largest integer every JSON client reads exactly
+
+
+def _json_integer(value: Any) -> Any:
+    """A JSON integer: ``3`` or ``3.0`` (JSON Schema calls both integers), never ``"3"``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError("must be a JSON integer")
+    if isinstance(value, float):
+        if not value.is_integer():
+            raise ValueError("must be a JSON integer")
+        return int(value)
+    return value
+
+
+# The bounds before the validator, so that the JSON schema shows them as minimum/maximum.
+StrictId = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(_json_integer)]
 Degrees = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-1e9, le=1e9)]
 Joules = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, le=1e15)]
 
@@ -42,7 +58,7 @@ class MeasurementIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     leg: Literal["outbound", "return"]
-    index: Annotated[int, Field(strict=True, ge=0, le=1_000_000)] = Field(
+    index: Annotated[int, Field(ge=0, le=1_000_000), BeforeValidator(_json_integer)] = Field(
         description="position of the edge within its leg, from 0")
     edge: StrictId = Field(description="the edge id the trip lists at this position")
     energy_j: Joules = Field(
@@ -77,7 +93,8 @@ def _error(description: str, model: type[BaseModel] = ErrorBody) -> dict[str, An
 
 
 NOT_FOUND = {404: _error("no such delivery")}
-CONFLICT = {409: _error("the log already holds something else for this delivery")}
+CONFLICT = {409: _error("the log already holds something else for this delivery, or a "
+                        "report does not match its trip")}
 INVALID = {422: _error("a value out of range, or not what the trip flew",
                        ValidationErrorBody)}
 NOT_HELD = {404: _error("the drone is not quarantined and holds no reports")}

@@ -325,8 +325,8 @@ class ServiceState:
         expected = ([("outbound", i, e) for i, e in enumerate(delivery.outbound_edges)]
                     + [("return", i, e) for i, e in enumerate(delivery.return_edges)])
         ms = report.measurements
-        if len(ms) != len(expected):
-            raise ServiceError(
+        if len(ms) != len(expected):  # 409: the report conflicts with the stored trip
+            raise ConflictError(
                 f"telemetry has {len(ms)} measurements but delivery {delivery.id}'s trip has "
                 f"{len(delivery.outbound_edges)} outbound and {len(delivery.return_edges)} "
                 "return edges; send one measurement per edge flown, in trip order")
@@ -341,6 +341,11 @@ class ServiceState:
             if not (math.isfinite(m.energy_j) and m.energy_j >= 0):
                 raise ServiceError(f"measurements[{i}].energy_j must be a finite number >= 0,"
                                    f" got {m.energy_j}")
+            if (m.leg, m.index, m.edge) != (leg, index, edge):
+                raise ConflictError(
+                    f"measurements[{i}] is (leg={m.leg}, index={m.index}, edge={m.edge}) but "
+                    f"the trip's edge number {i} is (leg={leg}, index={index}, edge={edge}); "
+                    "send one measurement per edge of the trip, in trip order")
             bound = float(self.max_edge_energy_j[m.edge])
             floor = float(self.min_edge_energy_j[m.edge])
             if m.energy_j < floor:
@@ -354,11 +359,6 @@ class ServiceState:
                     f"can take: {self.settings.max_energy_factor:g} x the prior's upper "
                     f"bound, {bound:.6g} J; send joules per edge (or start the server with a "
                     "larger --max-energy-factor)")
-            if (m.leg, m.index, m.edge) != (leg, index, edge):
-                raise ServiceError(
-                    f"measurements[{i}] is (leg={m.leg}, index={m.index}, edge={m.edge}) but "
-                    f"the trip's edge number {i} is (leg={leg}, index={index}, edge={edge}); "
-                    "send one measurement per edge of the trip, in trip order")
         total = math.fsum(m.energy_j for m in ms)
         used = report.energy_used_j
         if not (math.isfinite(used) and used >= 0):
@@ -393,9 +393,9 @@ class ServiceState:
                                     "telemetry report; a report is final")
             try:
                 outbound, back = self._validate(delivery, report)
-            except ServiceError as exc:
-                raise ServiceError(f"{exc}. The flight stays in the air until a valid report "
-                                   f"or POST /deliveries/{delivery_id}/abort ends it") from None
+            except ServiceError as exc:  # the same status, with how to end the flight
+                raise type(exc)(f"{exc}. The flight stays in the air until a valid report or "
+                                f"POST /deliveries/{delivery_id}/abort ends it") from None
             config = Configuration(delivery.payload_kg, delivery.wind_speed,
                                    delivery.wind_direction_deg)
             drone = delivery.answer.get("drone_id")
