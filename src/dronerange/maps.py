@@ -377,6 +377,23 @@ class World:
         return self.budget_j - self.physics.trip_fixed_j(config)
 
     @property
+    def engine(self) -> str:
+        """The engine its kernel runs on (:mod:`dronerange.engines`): ``python`` or ``native``."""
+        return self.kernel.engine
+
+    def with_engine(self, engine: str | None) -> World:
+        """The same world on ``engine`` (None: the default): itself when it runs there already.
+
+        Otherwise a copy with a kernel of its own on that engine (an empty tree cache).
+        """
+        from dronerange.engines import resolve_engine
+
+        chosen = resolve_engine(engine)
+        if chosen == self.engine:
+            return self
+        return dataclasses.replace(self, kernel=TreeKernel(self.graph, engine=chosen))
+
+    @property
     def payload_max_kg(self) -> float:
         """The largest payload requests carry: the drone's, else the configuration box's."""
         if self.drone is not None:
@@ -433,12 +450,15 @@ class WorldOptions(TypedDict, total=False):
         The relative sd of the per-flight energy noise (default 0).
     budget_j
         A physical battery in joules (default: calibrated on the panel).
+    engine
+        The engine of the world's kernel (:mod:`dronerange.engines`; None: the default).
     """
 
     physics: EnergyModel
     drone: DroneProfile | None
     noise: float
     budget_j: float | None
+    engine: str | None
 
 
 def world_from_graph(spec: str, seed: int, graph: Graph, buildings: np.random.Generator,
@@ -458,7 +478,7 @@ def world_from_graph(spec: str, seed: int, graph: Graph, buildings: np.random.Ge
     noise = options.get("noise", 0.0)
     budget_j = options.get("budget_j")
     check_noise(noise)
-    kernel = TreeKernel(graph)
+    kernel = TreeKernel(graph, engine=options.get("engine"))
     shelter = place_shelter(graph, buildings)
     if budget_j is not None:  # a physical battery, given (spec key budget_j, --budget-j)
         budget = check_budget_j(budget_j, name="budget_j")
@@ -500,7 +520,7 @@ def warn_if_unreachable(world: World) -> bool:
 
 
 @lru_cache(maxsize=16)
-def _load(normal: str) -> World:
+def _load(normal: str, engine: str) -> World:
     kind, params = parse_spec(normal)
     geometry, buildings, panel = map_streams(params["seed"])
     graph = map_kinds()[kind].build(params, geometry)
@@ -509,7 +529,7 @@ def _load(normal: str) -> World:
     physics = with_structures(physics, params.get("structure_j", 0.0))
     return world_from_graph(normal, params["seed"], graph, buildings, panel,
                             physics=physics, drone=drone, noise=params.get("noise", 0.0),
-                            budget_j=params.get("budget_j") or None)
+                            budget_j=params.get("budget_j") or None, engine=engine)
 
 
 _PER_THREAD = threading.local()
@@ -518,31 +538,34 @@ _CLAIM = threading.Lock()
 PER_THREAD_WORLDS = 16
 
 
-def _thread_world(normal: str) -> World:
-    """The calling thread's world for ``normal``: the built one, or a copy with a kernel of its own.
+def _thread_world(normal: str, engine: str) -> World:
+    """The calling thread's world: the built one, or a copy with a kernel of its own.
 
     A :class:`~dronerange.planning.TreeKernel` overwrites its buffers on every solve and is
     not thread-safe, so no two threads share one: the first thread to ask takes the built
     world, every other thread a copy sharing its graph, shelter and budget (all read-only)
     with a fresh kernel. Each thread keeps its last ``PER_THREAD_WORLDS`` worlds.
     """
-    cache: OrderedDict[str, World] = _PER_THREAD.__dict__.setdefault("worlds", OrderedDict())
-    world = cache.get(normal)
+    cache: OrderedDict[tuple[str, str], World] = _PER_THREAD.__dict__.setdefault(
+        "worlds", OrderedDict())
+    world = cache.get((normal, engine))
     if world is None:
-        built = _load(normal)
+        built = _load(normal, engine)
         with _CLAIM:
             first = id(built) not in _CLAIMED
             _CLAIMED.add(id(built))
-        world = built if first else dataclasses.replace(built, kernel=TreeKernel(built.graph))
-        cache[normal] = world
+        world = built if first else dataclasses.replace(
+            built, kernel=TreeKernel(built.graph, engine=engine))
+        cache[normal, engine] = world
         if len(cache) > PER_THREAD_WORLDS:
             cache.popitem(last=False)
     else:
-        cache.move_to_end(normal)
+        cache.move_to_end((normal, engine))
     return world
 
 
-def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
+def load_world(spec: str, *, budget_j: float | str | None = None, engine: str | None = None
+               ) -> World:
     """Build (or reuse, within a thread) the world a spec names.
 
     Parameters
@@ -553,12 +576,15 @@ def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
         A physical battery budget in joules (the same as the spec's ``budget_j=`` key);
         None keeps the spec's budget (by default calibrated to reach about 60% of
         destinations, DESIGN §4).
+    engine
+        The engine of its kernel, ``python`` or ``native`` (None: the default,
+        :func:`dronerange.engines.default_engine`). Both give the same results.
 
     Returns
     -------
     World
-        The same object for the same normalised spec within a thread; another thread gets
-        a world with the same graph, shelter and budget and a tree kernel of its own.
+        The same object for the same normalised spec and engine within a thread; another
+        thread gets a world with the same graph, shelter and budget and a kernel of its own.
 
     Examples
     --------
@@ -566,4 +592,7 @@ def load_world(spec: str, *, budget_j: float | str | None = None) -> World:
     >>> world.graph.n_nodes, world.budget_j > 0
     (16, True)
     """
-    return _thread_world(normalise_spec(spec_with_budget(spec, budget_j)))
+    from dronerange.engines import resolve_engine
+
+    return _thread_world(normalise_spec(spec_with_budget(spec, budget_j)),
+                         resolve_engine(engine))

@@ -71,6 +71,7 @@ def serve(
     flight_grace: Annotated[float, typer.Option(
         help="... plus this many seconds (take-off, landing, queues).")
                             ] = DEFAULT_FLIGHT_GRACE_S,
+    engine: opt.EngineOption = None,
 ) -> None:
     """Run the base-station service: HTTP API, durable log, live coverage map at /."""
     from dronerange.service.serving import serve as run_service
@@ -84,7 +85,8 @@ def serve(
         strategy=strategy, belief=belief, phi=phi, alpha=alpha, beta=beta, seed=seed,
         budget_j=budget_j, private_reads=private_reads, max_body_bytes=max_body_bytes,
         max_energy_factor=max_energy_factor, write_timeout_s=write_timeout,
-        flight_margin=flight_margin, flight_grace_s=flight_grace)
+        flight_margin=flight_margin, flight_grace_s=flight_grace,
+        engine=opt.apply_engine(engine))
     # Options, paths and the port are checked before the log or the token is written.
     run_service(settings, host=host, port=port, token=token, log_level=log_level,
                 allowed_hosts=allowed_host, request_timeout_s=request_timeout,

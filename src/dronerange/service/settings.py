@@ -55,10 +55,13 @@ class ServiceSettings:
     write_timeout_s: float = DEFAULT_WRITE_TIMEOUT_S
     flight_margin: float = DEFAULT_FLIGHT_MARGIN
     flight_grace_s: float = DEFAULT_FLIGHT_GRACE_S
+    engine: str | None = None  # the request engine (dronerange.engines); None: the default
 
     def __post_init__(self) -> None:
         from dronerange.belief import belief_class
+        from dronerange.engines import resolve_engine
 
+        resolve_engine(self.engine)  # an unknown or uninstalled engine: one line, no log
         StrategyParams(phi=self.phi, alpha=self.alpha, beta=self.beta)
         belief_class(self.belief)  # an unknown name is one line before the log is opened
         if self.budget_j is not None and not (math.isfinite(self.budget_j)
