@@ -157,6 +157,8 @@ def summarise(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
 def _summarise_clustered(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
                          confidence: float) -> pd.DataFrame:
     """:func:`summarise` with the two-stage cluster bootstrap (one draw for every value)."""
+    import pandas as pd
+
     from dronerange.experiments.stats import bootstrap_columns
 
     records = []
