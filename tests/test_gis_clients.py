@@ -38,7 +38,7 @@ def _private_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def same_world(a: World, b: World) -> None:
-    for name in ("x", "y", "tail", "head", "length_m", "shape_ptr", "shape_xy"):
+    for name in ("x", "y", "tail", "head", "length_m", "shape_ptr", "shape_xy", "osm_id"):
         left, right = getattr(a.graph, name), getattr(b.graph, name)
         assert (left is None) == (right is None), name
         if left is not None:

@@ -37,11 +37,17 @@ def _digest(graph: Graph) -> str:
     return h.hexdigest()[:16]
 
 
-def _osm_ids(nxg: nx.MultiDiGraph, ids: list[Any]) -> np.ndarray | None:
-    """OSM ids: the nodes' ``osm_id`` attributes (as ``to_networkx`` writes) or their keys."""
+def _osm_ids(nxg: nx.MultiDiGraph, ids: list[Any], crs: str | None) -> np.ndarray | None:
+    """OSM ids: the nodes' ``osm_id`` attributes (as ``to_networkx`` writes) or their keys.
+
+    A graph in local metres (no ``crs``: a generated map's) has no OSM ids: its keys are
+    only node numbers.
+    """
     try:
         if all("osm_id" in nxg.nodes[n] for n in ids):
             return np.array([int(nxg.nodes[n]["osm_id"]) for n in ids], dtype=np.int64)
+        if crs is None:
+            return None
         return np.array([int(n) for n in ids], dtype=np.int64)
     except (TypeError, ValueError):
         return None
@@ -153,7 +159,7 @@ def from_networkx(nxg: nx.MultiDiGraph | nx.DiGraph | nx.Graph, *, seed: int = 0
         if shapes is not None:
             shapes += [None if s is None else s[::-1]
                        for s, m in zip(shapes, missing, strict=True) if m]
-    graph = Graph.from_edges(x, y, tail, head, length_m=length, osm_id=_osm_ids(nxg, ids),
+    graph = Graph.from_edges(x, y, tail, head, length_m=length, osm_id=_osm_ids(nxg, ids, crs),
                              source="networkx graph", crs=crs, shapes=shapes)
     _, buildings, panel = map_streams(seed)
     spec = f"{NETWORKX_KIND}:sha={_digest(graph)},seed={seed}"
