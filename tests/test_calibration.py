@@ -449,6 +449,9 @@ def test_calibrate_from_a_base_flown_with_liu_truth(tmp_path: Path) -> None:
     assert reported >= 5
     result = calibrate_from_db(db, model="liu", drone=M100)
     assert result.heldout_mape < 1e-3
+    # The published constants miss the perturbed truth; the fit does not.
+    assert result.baseline_mape is not None and result.baseline_mape > 0.01
+    assert result.beat_baseline
     world = load_world(spec)
     for config in random_configurations(np.random.default_rng(1), 5):
         np.testing.assert_allclose(

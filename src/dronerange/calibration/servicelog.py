@@ -8,7 +8,8 @@ per-edge wind or airspeed, so only what the edge energies see can be learned: fo
 ``liu`` at one cruise airspeed that is the power as a function of payload, so the
 fit is a ridge pull (weight 1e-3) toward the drone's coefficients plus the relative
 least squares of the edge energies. Held-out error: k-fold over deliveries (each
-delivery's trip energy).
+delivery's trip energy); the baseline is the same error of the starting constants (the
+drone's liu coefficients, or eq. 3's default scales at the drone's mass and airspeed).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from dronerange.maps import World, load_world
 from dronerange.physics.base import EnergyModel
 from dronerange.physics.drones import DroneProfile, LiuCoefficients
 from dronerange.physics.liu import LiuModel
+from dronerange.physics.paper import DEFAULT as PAPER_DEFAULT
 from dronerange.physics.paper import PaperModel
 
 RIDGE = 1e-3
@@ -135,9 +137,18 @@ def calibrate_from_db(path: Path, *, model: str, drone: DroneProfile, folds: int
             predicted[delivery] += float(
                 fitted.edge_energy(world.graph, world.shelter, config)[edges].sum())
     final = _fit_db(world, rows, model, drone)
+    start: EnergyModel = (LiuModel(drone=drone) if model == "liu" else PaperModel(
+        ad=PAPER_DEFAULT.ad, b=PAPER_DEFAULT.b, c=PAPER_DEFAULT.c, mass_kg=drone.mass_kg,
+        airspeed=drone.cruise_airspeed))
+    baseline = dict.fromkeys(measured, 0.0)
+    for delivery, config, edges, _ in rows:
+        baseline[delivery] += float(start.edge_energy(world.graph, world.shelter,
+                                                      config)[edges].sum())
     errors = [abs(predicted[d] - measured[d]) / measured[d] for d in measured]
-    flights = [{"flight": str(d), "measured_j": measured[d], "predicted_j": predicted[d]}
-               for d in measured]
+    flights = [{"flight": str(d), "measured_j": measured[d], "predicted_j": predicted[d],
+                "baseline_j": baseline[d], "error": (predicted[d] - measured[d]) / measured[d],
+                "negative_current_rows": 0} for d in measured]
     constants = {key: float(v) for key, v in final.describe()["constants"].items()}
     return Calibration(model=final, constants=constants, heldout_mape=float(np.mean(errors)),
-                       flights=flights)
+                       flights=flights, baseline_mape=float(np.mean(
+                           [abs(baseline[d] - measured[d]) / measured[d] for d in measured])))
