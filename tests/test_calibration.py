@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from _flightlogs import CLIMB_MS, DESCENT_MS, write_logs
 from _helpers import cli, drive
@@ -579,3 +581,34 @@ def test_simulate_with_the_prior_from_a_fit(quirky_logs: Path, tmp_path: Path,
                          "--prior-from-fit")
     assert code == 2 and out == "" and err.count("\n") == 1
     assert "--prior-from-fit needs --physics FIT.json" in err
+
+
+def test_a_large_drift_is_a_warning_and_still_fitted(tmp_path: Path) -> None:
+    root = write_logs(tmp_path, TRUTH, M100, flights=4, seed=8, quirks={1: {"drift_m": 8.0}})
+    logs = read_logs(root)
+    (warning,) = [w for w in logs.warnings if w.startswith("flight 2:")]
+    assert "lands +8.0 m from where it took off" in warning
+    result = calibrate(logs, model="liu", drone=M100, folds=2)
+    assert abs(next(r for r in result.flights if r["flight"] == "2")["error"]) < 0.01
+
+
+@settings(max_examples=25, deadline=None)
+@given(drift=st.floats(-4.0, 4.0), hover=st.floats(1.0, 3.0), level=st.sampled_from([25.0, 60.0]),
+       hz=st.sampled_from([5.0, 10.0]), seed=st.integers(0, 2**16))
+def test_airborne_is_exactly_the_motors_on_span(drift: float, hover: float, level: float,
+                                                hz: float, seed: int) -> None:
+    """Whatever the drift (a few metres) and however low the hover, airborne == motors on."""
+    from _flightlogs import flight_frame
+    from dronerange.calibration.phases import detect_phases
+
+    rng = np.random.default_rng(seed)
+    for hover_m in (hover, None):
+        frame = flight_frame(TRUTH, M100, payload_kg=0.25, speed=6.0, levels=[level],
+                             wind_from=(1.0, -2.0), headings_deg=[30.0], leg_s=20.0,
+                             factor=1.0, rng=rng, hz=hz, hover_m=hover_m, drift_m=drift)
+        power = (frame["battery_voltage"] * frame["battery_current"]).to_numpy()
+        phases = detect_phases(frame["time"].to_numpy(), power,
+                               frame["position_z"].to_numpy(), frame["velocity_z"].to_numpy())
+        motors = power > 50
+        np.testing.assert_array_equal(phases.phase != GROUND, motors)
+        assert phases.notes == ()
