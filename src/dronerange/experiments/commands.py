@@ -144,11 +144,12 @@ def figure(
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, figure_format: FormatOpt = "png",
-    data_dir: opt.DataDirOption = None,
+    data_dir: opt.DataDirOption = None, engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
 ) -> None:
     """Experiment 1: recall, precision, edge coverage vs requests (figure.png + tidy data)."""
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     from dronerange.experiments.figure import figure_note, write_figure
     from dronerange.experiments.profiles import make_plan
     from dronerange.experiments.report import check_formats
@@ -165,7 +166,8 @@ def figure(
     result = _run(jobs, folder, executor,
                   profile=profile, estimate_only=estimate_only, progress=progress,
                   description="figure")
-    paths = write_figure(result.points, folder, note=figure_note(plan), formats=formats)
+    paths = write_figure(result.points, folder, note=figure_note(plan), formats=formats,
+                         metadata=plan.metadata(command="figure"))
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in paths.values():
         typer.echo(f"wrote {path}")
@@ -186,10 +188,12 @@ def table(
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, data_dir: opt.DataDirOption = None,
+    engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
 ) -> None:
     """Experiment 2 (Table I): rates, recall, precision per alpha, beside the paper's."""
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     from dronerange.experiments.profiles import make_plan
     from dronerange.experiments.sweep import ResultStore
     from dronerange.experiments.table import print_table, table_values, write_table
@@ -213,7 +217,8 @@ def table(
     values = table_values(result.points, plan.table_requests)
     print_table(values)
     paths = write_table(values, folder, requests=plan.table_requests,
-                        note=plan.describe(), points=result.points)
+                        note=plan.describe(), points=result.points,
+                        metadata=plan.metadata(command="table"))
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in paths.values():
         typer.echo(f"wrote {path}")
@@ -250,7 +255,7 @@ def report(
     workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
     dask_local: DaskLocalOpt = None, estimate_only: EstimateOpt = False,
     progress: ProgressOpt = True, figure_format: FormatOpt = "png",
-    data_dir: opt.DataDirOption = None,
+    data_dir: opt.DataDirOption = None, engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
     early: Annotated[str, typer.Option(
         help="EVERY:UNTIL: the per-map-family figure also evaluates every EVERY requests "
@@ -269,6 +274,7 @@ def report(
 ) -> None:
     """Run the figure and the table (one sweep), then write OUT/REPORT.md with the comparison."""
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     import shlex
     import sys
 
@@ -337,7 +343,7 @@ def _report_from_points(points: Path, *, out: Path | None, report_path: Path | N
         frame, meta, report_path=report, formats=formats,
         assets=assets if assets is not None else default_assets(report, folder),
         sections=include if include else default_sections(plan.profile),
-        command=command or None)
+        command=command or None, points_file=points)
     typer.echo(f"report from {points} ({len(frame):,} points) in "
                f"{time.perf_counter() - started:.1f} s")
     for path in written:
@@ -367,7 +373,7 @@ def sweep(
     eval_every: Annotated[int, typer.Option(help="Panel evaluation every N requests.")
                           ] = 100,
     panel_size: opt.PanelSizeOption = opt.DEFAULT_PANEL_SIZE,
-    data_dir: opt.DataDirOption = None,
+    data_dir: opt.DataDirOption = None, engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
     keep_rows: Annotated[bool, typer.Option(help="Also save every result row per job.")
                          ] = False,
@@ -388,6 +394,7 @@ def sweep(
 
     check_output_dir(out, "--out")
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     specs, note = map_set(maps)
     specs = [spec_with_budget(spec_with_physics(spec, physics, drone), budget_j)
              for spec in specs]
@@ -429,10 +436,11 @@ def curves(
     requests: Annotated[int | None, typer.Option(
         help="Requests per run (default: the profile's; "
              + profile_defaults("figure_requests") + ").")] = None,
-    early: Annotated[str, typer.Option(
+    early: Annotated[str | None, typer.Option(
         help="EVERY:UNTIL: also evaluate every EVERY requests for the first UNTIL "
              "(extra runs of UNTIL requests; a run's first m requests are an m-request "
-             "run). '0:0' for none.")] = "10:500",
+             "run). Default 10:500, capped at the figure's requests. '0:0' for none.")
+    ] = None,
     eval_every: EvalOpt = None, panel_size: PanelOpt = None, phi: PhiOpt = None,
     beta: BetaOpt = None, belief: BeliefOpt = None, strategies: StrategiesOpt = None,
     out: OutOpt = None, workers: WorkersOpt = None, scheduler: SchedulerOpt = None,
@@ -441,7 +449,7 @@ def curves(
     log_x: Annotated[bool, typer.Option("--log-x/--linear-x",
                                         help="Requests on a log axis (shows the start).")
                      ] = True,
-    data_dir: opt.DataDirOption = None,
+    data_dir: opt.DataDirOption = None, engine: opt.EngineOption = None,
     budget_j: opt.BudgetOption = None,
 ) -> None:
     """The figure readers expect: recall, precision, coverage; one row per map family.
@@ -451,6 +459,7 @@ def curves(
     OUT/curves_points.parquet.
     """
     opt.apply_data_dir(data_dir)
+    opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
     from dronerange.experiments.figure import draw_family_figure, figure_note, with_early
     from dronerange.experiments.profiles import make_plan
     from dronerange.experiments.report import check_formats
@@ -459,7 +468,7 @@ def curves(
     plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
                      figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
                      phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
-                     early=None if early in ("0:0", "") else early, budget_j=budget_j)
+                     early="default" if early is None else early, budget_j=budget_j)
     folder = _out(out, profile)
     main_jobs, early_jobs = plan.figure_jobs(), plan.early_jobs()
     executor = _executor(workers, scheduler, dask_local)
@@ -476,7 +485,10 @@ def curves(
                                 f"{plan.early_until}" if early_jobs else "")
     written = [draw_family_figure(points, folder / f"curves.{fmt}", note=note,
                                   xscale="log" if log_x else "linear") for fmt in formats]
-    points.to_parquet(folder / "curves_points.parquet", index=False)
+    from dronerange.experiments.provenance import write_points
+
+    write_points(points, folder / "curves_points.parquet", note=note,
+                 metadata=plan.metadata(command="curves"))
     written.append(folder / "curves_points.parquet")
     typer.echo(f"{result.ran} jobs run, {result.skipped} reused, {result.wall_s:.1f} s")
     for path in written:
