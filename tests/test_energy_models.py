@@ -156,7 +156,8 @@ def test_the_drones_payload_box_holds_under_the_paper_model_too() -> None:
     ({"cruise_airspeed": 9.0}, "cannot hold a track against the largest wind"),
     ({"max_payload_kg": 1.5}, "max_payload_kg must be in"),
     ({"reserve": 1.0}, "reserve must be in"),
-    ({"battery_wh": float("nan")}, "battery_wh must be a finite number"),
+    ({"battery_wh": "lots"}, "battery_wh must be a finite number"),
+    ({"battery_wh": float("nan")}, r"mine\.json: not a drone profile \(NaN is not a JSON number\)"),
     ({"colour": "red"}, "unknown drone profile keys colour"),
 ])
 def test_a_profile_that_cannot_fly_is_one_line(tmp_path: Path, patch: dict[str, object],
