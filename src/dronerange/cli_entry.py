@@ -15,7 +15,9 @@ def main(argv: list[str] | None = None) -> None:
     """Console entry point; the same exit codes and messages as :func:`dronerange.cli.main`."""
     args = sys.argv[1:] if argv is None else argv
     if args == ["--version"]:
-        sys.stdout.write(version_line() + "\n")
+        from dronerange.engines import describe  # the engine: no numpy either
+
+        sys.stdout.write(f"{version_line()} ({describe()})\n")
         return
     from dronerange.cli import main as run
 
