@@ -342,7 +342,7 @@ def test_read_only_folder_is_refused(run_cli, tmp_path: Path,  # type: ignore
 
 
 BAD_SIZES = [
-    (("simulate", "--seed", "-1"), "--seed must be >= 0"),
+    (("simulate", "--seed", "-1"), "--seed must be in [0, 2**63), got -1"),
     (("simulate", "--map", "random:n=10000000000"), "above the limit of 250000"),
     (("reachable", "--map", "grid:n=100000"), "above the limit of 250000"),
     (("simulate", "--requests", "99999999999999999999"), "--requests must be at most"),

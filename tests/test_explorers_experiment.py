@@ -12,9 +12,9 @@ import pytest
 from dronerange.experiments.explorers import (
     METRICS,
     pareto_front,
+    pareto_summary,
     run_explorers,
     section,
-    summarise,
 )
 
 
@@ -28,7 +28,7 @@ def final_rows(points: dict[str, list[tuple[float, float]]]) -> pd.DataFrame:
 
 
 def test_intervals_are_student_t_by_hand() -> None:
-    summary = summarise(final_rows({"a": [(0.8, 0.5), (0.9, 0.7), (1.0, 0.9)]}))
+    summary = pareto_summary(final_rows({"a": [(0.8, 0.5), (0.9, 0.7), (1.0, 0.9)]}))
     row = summary.iloc[0]
     assert row["runs"] == 3 and row["success_rate"] == pytest.approx(0.9)
     # t(0.975, 2) = 4.302653; sd = 0.1; half-width = 4.302653 * 0.1 / sqrt(3)
@@ -38,7 +38,7 @@ def test_intervals_are_student_t_by_hand() -> None:
 
 def test_pareto_front_by_hand() -> None:
     """b dominates a; c trades success for recall; optimal is left out; ties keep both."""
-    summary = summarise(final_rows({
+    summary = pareto_summary(final_rows({
         "a": [(0.80, 0.80)], "b": [(0.90, 0.85)], "c": [(0.70, 0.95)], "d": [(0.90, 0.85)],
         "optimal": [(1.0, 1.0)]}))
     assert pareto_front(summary, 0.0) == ["c", "b", "d"]
@@ -50,7 +50,7 @@ def test_a_tiny_comparison_end_to_end() -> None:
     assert set(final["rule"]) == {"shortest-path", "frontier", "random", "optimal", "thompson",
                                   "risk-aware", "safe-gp (gp)", "thompson (gp)",
                                   "frontier (continuous)"}
-    summary = summarise(final)
+    summary = pareto_summary(final)
     text = section(summary, None, figure="f.png", note="note")
     assert text.startswith("## Exploration rules compared") and "alpha = 0:" in text
 

@@ -180,11 +180,11 @@ def test_the_same_seed_gives_the_same_fleet_rows() -> None:
 
 @pytest.mark.parametrize(("kw", "message"), [
     ({"drones": 0}, "drones must be an integer >= 1"),
-    ({"rate_per_h": 0.0}, "rate-per-h must be a positive number"),
-    ({"rate_per_h": -3.0}, "rate-per-h must be a positive number"),
-    ({"rate_per_h": float("nan")}, "rate-per-h must be a positive number"),
-    ({"turnaround_s": -1.0}, "turnaround-s must be >= 0"),
-    ({"max_wait_s": -1.0}, "max-wait-s must be >= 0"),
+    ({"rate_per_h": 0.0}, "rate_per_h must be a positive number"),
+    ({"rate_per_h": -3.0}, "rate_per_h must be a positive number"),
+    ({"rate_per_h": float("nan")}, "rate_per_h must be a positive number"),
+    ({"turnaround_s": -1.0}, "turnaround_s must be >= 0"),
+    ({"max_wait_s": -1.0}, "max_wait_s must be >= 0"),
     ({"bases": 0}, "bases must be >= 1"),
 ])
 def test_bad_fleet_settings(kw: dict, message: str) -> None:

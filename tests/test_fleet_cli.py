@@ -48,14 +48,14 @@ def test_without_fleet_options_the_loop_runs(capsys: pytest.CaptureFixture[str],
 
 @pytest.mark.parametrize(("args", "message"), [
     (("--drones", "0"), "drones must be an integer >= 1"),
-    (("--rate-per-h", "0"), "rate-per-h must be a positive number"),
-    (("--rate-per-h", "-1.5"), "rate-per-h must be a positive number"),
+    (("--rate-per-h", "0"), "--rate-per-h must be a positive number"),
+    (("--rate-per-h", "-1.5"), "--rate-per-h must be a positive number"),
     (("--bases", "25"), "bases = 25 needs more nodes than the map's 25"),
     (("--bases-at", "3,3"), "base 3 is listed twice"),
     (("--bases-at", "3,99"), "base 99 is not a node"),
     (("--bases-at", "3;4"), "--bases-at takes node ids separated by commas"),
-    (("--turnaround-s", "-5"), "turnaround-s must be >= 0"),
-    (("--max-wait-s", "-1"), "max-wait-s must be >= 0"),
+    (("--turnaround-s", "-5"), "--turnaround-s must be >= 0"),
+    (("--max-wait-s", "-1"), "--max-wait-s must be >= 0"),
     (("--bases", "2", "--bases-at", "1,2"), "give --bases or --bases-at, not both"),
 ])
 def test_bad_fleet_input_is_one_line_and_exit_code_2(capsys: pytest.CaptureFixture[str],

@@ -42,7 +42,7 @@ def test_speed_up_is_throughput_times_efficiency() -> None:
     profile = F.profile_with("smoke", variants=("coordinated",), bases=())
     runs = F.run_sweep(profile)
     assert len(runs) == len(F.jobs(profile)) == 2
-    summary = F.summarise(runs).set_index(["sweep", "variant", "drones"])
+    summary = F.speedup_summary(runs).set_index(["sweep", "variant", "drones"])
     one = summary.loc[("drones", "coordinated", 1)]
     four = summary.loc[("drones", "coordinated", 4)]
     assert one["coverage_speedup"] == 1.0 and one["coverage_efficiency"] == 1.0

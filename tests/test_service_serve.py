@@ -240,7 +240,7 @@ def test_a_second_serve_on_another_name_of_a_live_log_is_refused(
 def test_fly_refuses_bad_numbers_before_connecting(
         capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
     for args, message in ((("--retries", "-1"), "--retries must be >= 0, got -1"),
-                          (("--seed", "-1"), "--seed must be >= 0, got -1"),
+                          (("--seed", "-1"), "--seed must be in [0, 2**63), got -1"),
                           (("--requests", "0"), "--requests must be >= 1"),
                           (("--physics", "nosuch"), "unknown energy model 'nosuch'"),
                           (("--drone", "nosuch"), "unknown drone 'nosuch'")):

@@ -19,7 +19,7 @@ from dronerange import constants as k
 from dronerange import fleet_cli as fleet_opt
 from dronerange.cli_paths import check_output, prepare_output
 from dronerange.configuration import Configuration
-from dronerange.errors import DroneRangeError, ParameterError
+from dronerange.errors import DroneRangeError, ParameterError, check_seed
 from dronerange.layout import layout
 from dronerange.physics.options import spec_with_physics
 from dronerange.progress import progress_bar
@@ -130,8 +130,7 @@ def simulate(
     from dronerange.sim import SimulationSettings
 
     # Every option is checked before the map is built or any file is made.
-    if seed < 0:
-        raise ParameterError(f"--seed must be >= 0, got {seed}")
+    check_seed(seed, "--seed")
     if requests > MAX_REQUESTS:
         raise ParameterError(f"--requests must be at most {MAX_REQUESTS:,} (each request "
                              f"keeps a result row), got {requests}")

@@ -18,7 +18,7 @@ from dronerange import constants as k
 from dronerange import fleet_cli as fleet_opt
 from dronerange.configuration import Configuration
 from dronerange.errors import ParameterError
-from dronerange.mapview import plot_map, summarise
+from dronerange.mapview import picture_counts, plot_map
 from dronerange.physics.options import spec_with_physics
 
 
@@ -95,11 +95,11 @@ def map_command(
         else:
             from dronerange.basemap import plot_bases
 
-            picture = summarise(world, config, belief=belief, phi=phi)
+            picture = picture_counts(world, config, belief=belief, phi=phi)
             served = plot_bases(world, config, plot, count=several.bases,
                                 at=several.bases_at, title=map_spec)
     else:
-        picture = summarise(world, config, belief=belief, phi=phi)
+        picture = picture_counts(world, config, belief=belief, phi=phi)
     if geojson is not None or gpkg is not None:
         from dronerange.geo import write_exports
 

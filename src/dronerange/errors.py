@@ -146,3 +146,19 @@ def option_message(option: str, rule: str, value: object = _NO_VALUE) -> str:
     """
     text = f"{option} {rule}"
     return text if value is _NO_VALUE else f"{text}, got {value!r}"
+
+
+SEED_RULE = "must be in [0, 2**63)"
+
+
+def check_seed(seed: int, option: str = "seed") -> int:
+    """``seed`` if it is a valid seed (``0 <= seed < 2**63``), else one line naming ``option``.
+
+    >>> check_seed(-1, "--seed")
+    Traceback (most recent call last):
+    ...
+    dronerange.errors.ParameterError: --seed must be in [0, 2**63), got -1
+    """
+    if not 0 <= seed < 2**63:
+        raise ParameterError(option_message(option, SEED_RULE, seed))
+    return seed

@@ -10,13 +10,14 @@ whichever applies. Bad values raise a one-line
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from dronerange import constants as k
-from dronerange.errors import ParameterError
+from dronerange.errors import ParameterError, option_message
 
 if TYPE_CHECKING:
     from dronerange.maps import World
@@ -69,6 +70,13 @@ def fleet_settings(*, drones: int | None = None, rate_per_h: float | None = None
         return None
     if bases is not None and bases_at is not None:
         raise ParameterError("give --bases or --bases-at, not both")
+    # The options as typed, before FleetSettings checks its parameters by their names.
+    if rate_per_h is not None and not (math.isfinite(rate_per_h) and rate_per_h > 0):
+        raise ParameterError(option_message("--rate-per-h", "must be a positive number",
+                                            rate_per_h))
+    for option, value in (("--turnaround-s", turnaround_s), ("--max-wait-s", max_wait_s)):
+        if value is not None and not (value >= 0):  # NaN fails too
+            raise ParameterError(option_message(option, "must be >= 0", value))
     from dronerange.sim import FleetSettings
 
     return FleetSettings(

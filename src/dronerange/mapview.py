@@ -245,7 +245,7 @@ def _picture(world: Any, truth: np.ndarray, learned: np.ndarray | None,
                          "precision": hit / n_learned if n_learned else 1.0})
 
 
-def summarise(world: Any, config: Configuration, *, belief: Any | None = None,
+def picture_counts(world: Any, config: Configuration, *, belief: Any | None = None,
               phi: float = k.PHI) -> MapPicture:
     """The counts a picture would show, without drawing it."""
     return _picture(world, *node_sets(world, config, belief=belief, phi=phi))

@@ -8,7 +8,7 @@ requests and prior under every rule) for 2,000 requests at each alpha, through
 trips) against the recall after the last request, with Student-t 95% intervals over the
 runs; the section says which rules are on the Pareto front at each alpha.
 
-:func:`belief_diagnostic` measures what the report's belief diagnostic measured (known edges
+:func:`known_edge_error` measures what the report's belief diagnostic measured (known edges
 off by about 10% because a bucket spans ±36°, ±1.25 m/s and ±1/6 kg) for ``paper`` and
 ``continuous``.
 """
@@ -76,7 +76,7 @@ def _interval(values: pd.Series) -> tuple[float, float]:
     return ci.mean, ci.half_width
 
 
-def summarise(final: pd.DataFrame) -> pd.DataFrame:
+def pareto_summary(final: pd.DataFrame) -> pd.DataFrame:
     """Per rule and alpha: runs, and mean and CI half-width of every metric."""
     import pandas as pd
 
@@ -139,7 +139,7 @@ def plot_pareto(summary: pd.DataFrame, path: Path) -> Path:
     return path
 
 
-def belief_diagnostic(map_spec: str = MAPS[0], *, seeds: Sequence[int] = (1, 2),
+def known_edge_error(map_spec: str = MAPS[0], *, seeds: Sequence[int] = (1, 2),
                       requests: int = 2000, probes: int = 200) -> pd.DataFrame:
     """How far the belief is from the truth on edges it has measured, paper vs continuous.
 
@@ -211,13 +211,13 @@ def write_explorers(folder: Path, final: pd.DataFrame, *,
                     diagnostic: pd.DataFrame | None = None, note: str = "") -> str:
     """Write the study's data, figure and section into ``folder``; the section.
 
-    ``final`` is :func:`run_explorers`' table, ``diagnostic`` :func:`belief_diagnostic`'s.
+    ``final`` is :func:`run_explorers`' table, ``diagnostic`` :func:`known_edge_error`'s.
     Writes ``explorers_final.csv``, ``explorers_summary.csv``, ``explorers.png`` and
     ``explorers.md``.
     """
     folder.mkdir(parents=True, exist_ok=True)
     final.to_csv(folder / "explorers_final.csv", index=False)
-    summary = summarise(final)
+    summary = pareto_summary(final)
     summary.to_csv(folder / "explorers_summary.csv", index=False)
     figure = plot_pareto(summary, folder / "explorers.png")
     text = section(summary, diagnostic, figure=figure.name, note=note)

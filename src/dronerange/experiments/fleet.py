@@ -203,7 +203,7 @@ def _ci(values: Iterable[float]) -> tuple[float, float, int]:
     return ci.mean, ci.half_width, ci.n
 
 
-def summarise(runs: pd.DataFrame) -> pd.DataFrame:
+def speedup_summary(runs: pd.DataFrame) -> pd.DataFrame:
     """Per (sweep, variant, drones, bases): means ± CIs and the speed-up decomposition.
 
     Ratios are per run against the same map and seed's one-drone coordinated run,
@@ -426,7 +426,7 @@ def write_fleet(folder: Path, profile: str, *, workers: int = 1,
     folder.mkdir(parents=True, exist_ok=True)
     runs = run_sweep(chosen, workers=workers, on_done=on_done)
     runs.to_csv(folder / "fleet_runs.csv", index=False)
-    summary = summarise(runs)
+    summary = speedup_summary(runs)
     summary.to_csv(folder / "fleet_summary.csv", index=False)
     figure(summary, folder / "fleet.png")
     command = f"dronerange reproduce fleet --profile {profile}"
@@ -441,4 +441,4 @@ def profile_with(name: str, **changes: Any) -> FleetProfile:
 
 
 __all__ = ["PROFILES", "FleetJob", "FleetProfile", "figure", "first_reach", "jobs",
-           "profile_with", "run_job", "run_sweep", "section", "summarise", "write_fleet"]
+           "profile_with", "run_job", "run_sweep", "section", "speedup_summary", "write_fleet"]

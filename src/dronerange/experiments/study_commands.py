@@ -47,7 +47,7 @@ def explorers_command(
                                              help="Also the belief diagnostic.")] = True,
 ) -> None:
     """Every exploration rule on one Pareto plot (success rate vs recall, 95% CIs)."""
-    from dronerange.experiments.explorers import belief_diagnostic, run_explorers, write_explorers
+    from dronerange.experiments.explorers import known_edge_error, run_explorers, write_explorers
 
     opt.apply_data_dir(data_dir)
     try:
@@ -64,7 +64,7 @@ def explorers_command(
     map_list = [m for m in maps.split(";") if m.strip()]
     final = run_explorers(map_list, seeds=seed_list, alphas=alpha_list, requests=requests,
                           eval_every=eval_every, workers=workers, progress=True)
-    diag = belief_diagnostic(map_list[0], seeds=seed_list, requests=requests) if diagnostic \
+    diag = known_edge_error(map_list[0], seeds=seed_list, requests=requests) if diagnostic \
         else None
     note = (f"Made by `dronerange reproduce explorers --maps '{maps}' --seeds {seeds} "
             f"--alphas {alphas} --requests {requests} --eval-every {eval_every}`: "

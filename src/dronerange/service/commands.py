@@ -11,6 +11,7 @@ import typer
 
 from dronerange import cli_options as opt
 from dronerange import constants as k
+from dronerange.errors import check_seed
 from dronerange.physics.options import spec_with_physics
 from dronerange.service.settings import (
     DEFAULT_FLIGHT_GRACE_S,
@@ -128,8 +129,7 @@ def fly(
     secret = token or os.environ.get("DRONERANGE_TOKEN")
     if retries < 0:
         raise ServiceError(f"--retries must be >= 0, got {retries}")
-    if seed < 0:
-        raise ServiceError(f"--seed must be >= 0, got {seed}")
+    check_seed(seed, "--seed")
     opt.apply_data_dir(data_dir)
     spec = None if map_spec is None else spec_with_physics(map_spec, physics, drone)
     if spec is None and (physics is not None or drone is not None):

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dronerange import constants as k
-from dronerange.errors import DroneRangeError, ParameterError, ServiceError
+from dronerange.errors import DroneRangeError, ParameterError, ServiceError, check_seed
 from dronerange.maps import fingerprint, parse_spec
 from dronerange.strategies import StrategyParams
 
@@ -69,8 +69,7 @@ class ServiceSettings:
             raise ParameterError(f"--budget-j must be a positive number, got {self.budget_j}")
         if self.max_body_bytes < 1024:
             raise ParameterError("the body size limit must be at least 1024 bytes")
-        if not 0 <= self.seed < 2**63:
-            raise ParameterError(f"--seed must be in [0, 2**63), got {self.seed}")
+        check_seed(self.seed, "--seed")
         if not (math.isfinite(self.max_energy_factor) and self.max_energy_factor >= 1):
             raise ParameterError(f"--max-energy-factor must be a number >= 1, got "
                                  f"{self.max_energy_factor}")

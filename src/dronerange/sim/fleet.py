@@ -34,7 +34,7 @@ import numpy as np
 
 from dronerange import constants as k
 from dronerange.configuration import Configuration
-from dronerange.errors import ParameterError
+from dronerange.errors import ParameterError, option_message
 from dronerange.evaluation import Metrics, learned_reachable
 from dronerange.maps import World
 from dronerange.sim.bases import base_world, destinations, place_bases, union_learned, union_metrics
@@ -82,11 +82,12 @@ class FleetSettings:
             raise ParameterError(f"drones must be an integer >= 1, got {self.drones}")
         if self.rate_per_h is not None and not (math.isfinite(self.rate_per_h)
                                                 and self.rate_per_h > 0):
-            raise ParameterError(f"rate-per-h must be a positive number, got {self.rate_per_h}")
+            raise ParameterError(option_message("rate_per_h", "must be a positive number",
+                                                self.rate_per_h))
         if not (math.isfinite(self.turnaround_s) and self.turnaround_s >= 0):
-            raise ParameterError(f"turnaround-s must be >= 0, got {self.turnaround_s}")
+            raise ParameterError(option_message("turnaround_s", "must be >= 0", self.turnaround_s))
         if math.isnan(self.max_wait_s) or self.max_wait_s < 0:
-            raise ParameterError(f"max-wait-s must be >= 0, got {self.max_wait_s}")
+            raise ParameterError(option_message("max_wait_s", "must be >= 0", self.max_wait_s))
         if self.bases < 1:
             raise ParameterError(f"bases must be >= 1, got {self.bases}")
 
