@@ -20,12 +20,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
-from scipy import stats
 
 from dronerange.errors import ParameterError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 2000
@@ -64,6 +66,7 @@ def mean_ci(values: Sequence[float] | np.ndarray | pd.Series,
     >>> round(ci.mean, 6), round(ci.half_width, 4), ci.n
     (2.0, 2.4841, 3)
     """
+    from scipy import stats
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
     n = len(x)
@@ -130,6 +133,7 @@ def summarise(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
     two-stage bootstrap over maps then seeds, families weighted equally; ``per_run`` needs
     a ``map`` column; the mean is then the equal-family-weight mean).
     """
+    import pandas as pd
     if interval not in INTERVALS:
         raise ParameterError(f"interval must be one of {INTERVALS}, got {interval!r}")
     if interval == "cluster":
@@ -153,6 +157,8 @@ def summarise(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
 def _summarise_clustered(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
                          confidence: float) -> pd.DataFrame:
     """:func:`summarise` with the two-stage cluster bootstrap (one draw for every value)."""
+    import pandas as pd
+
     from dronerange.experiments.stats import bootstrap_columns
 
     records = []

@@ -32,6 +32,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.requests import Request
 
 from dronerange.errors import ServiceError
+from dronerange.service.answers import Bases, typed
 from dronerange.service.store import LogStore
 
 POLL_S = 0.5
@@ -147,7 +148,7 @@ def bases_doc(state: Base) -> dict[str, Any]:
     return {"base": state.base_name, "log_seq": state.store.last_seq(), "bases": rows}
 
 
-@router.get("/bases")
+@router.get("/bases", **typed(Bases))
 def bases(request: Request, _auth: Auth = None) -> dict[str, Any]:
     """The bases sharing this log: names, nodes, last-seen times, reports applied."""
     state: Base = request.app.state.service

@@ -10,14 +10,16 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
-from typing import ClassVar
+from types import MappingProxyType
+from typing import Any, ClassVar
 
 import numpy as np
 
 from dronerange import constants as k
 from dronerange.belief import Belief
+from dronerange.belief.protocol import joint_moments
 from dronerange.configuration import Configuration
 from dronerange.errors import ParameterError
 from dronerange.graph import FloatArray, Graph
@@ -212,12 +214,12 @@ class PlanningContext:
                 ) -> tuple[float, float]:
         """Belief mean and variance of a trip's energy.
 
-        A belief with covariances (``trip_mean_variance``, the ``gp`` belief) gives the
+        A belief that declares covariances (``joint_moments``, the ``gp`` belief) gives the
         variance of the sum, ``1^T Sigma 1``; the others sum independent variances.
         """
-        joint = getattr(self.belief, "trip_mean_variance", None)
-        if joint is not None:
-            mean, var = joint(config, outbound, back)
+        belief = self.belief
+        if joint_moments(belief):
+            mean, var = belief.trip_mean_variance(config, outbound, back)
             return float(mean), float(var)
         lm, lv, em, ev = self.belief.trip_moments(config)
         out = np.asarray(outbound, dtype=np.intp)
@@ -289,6 +291,9 @@ class Strategy(ABC):
     version: ClassVar[str] = "1"
     needs_truth: ClassVar[bool] = False
     plans_on_mean_trees: ClassVar[bool] = False
+    # Declared defaults, so a subclass that skips __init__ still reads them (no probing).
+    overrides: Mapping[str, float] = MappingProxyType({})
+    _params_cache: tuple[StrategyParams, StrategyParams] | None = None
 
     def __init__(self, *, phi: float | None = None, alpha: float | None = None,
                  beta: float | None = None) -> None:
@@ -298,9 +303,36 @@ class Strategy(ABC):
         self.overrides = overrides
         self._params_cache: tuple[StrategyParams, StrategyParams] | None = None
 
+    # Options stored under another attribute than their name (safe-gp keeps beta as
+    # ``confidence``: the base's beta is Frontier's expansion probability).
+    _option_attrs: ClassVar[Mapping[str, str]] = MappingProxyType({})
+
+    def get_params(self) -> dict[str, Any]:
+        """The strategy's keyword options and their values, as scikit-learn's estimators.
+
+        Every keyword of the constructors (through ``**params`` to the base's ``phi``,
+        ``alpha`` and ``beta``); an option left unset is its default (``None``: the run's
+        value). ``make_strategy(name, **strategy.get_params())`` builds the same strategy.
+
+        >>> from dronerange.strategies import make_strategy
+        >>> make_strategy("random", low=0.2).get_params()
+        {'low': 0.2, 'high': 1.0, 'phi': None, 'alpha': None, 'beta': None}
+        """
+        from dronerange.registry import option_defaults
+
+        found: dict[str, Any] = {}
+        for name, default in (option_defaults(type(self)) or {}).items():
+            if name in self._option_attrs:
+                found[name] = getattr(self, self._option_attrs[name])
+            elif name in ("phi", "alpha", "beta"):
+                found[name] = self.overrides.get(name, default)
+            else:
+                found[name] = vars(self).get(name, default)
+        return found
+
     def params(self, ctx: PlanningContext) -> StrategyParams:
         """The parameters this strategy decides with: the run's, with its overrides."""
-        if not getattr(self, "overrides", None):
+        if not self.overrides:
             return ctx.params
         cached = self._params_cache
         if cached is None or cached[0] is not ctx.params:
