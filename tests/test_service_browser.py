@@ -23,6 +23,7 @@ import httpx
 import numpy as np
 import pytest
 
+from dronerange.configuration import Configuration
 from dronerange.mapview import COLOURS
 from dronerange.service.app import create_app
 from dronerange.service.client import connect, fly
@@ -434,6 +435,30 @@ def test_an_osm_map_draws_its_streets_as_they_run(browser: Any, tmp_path: Path) 
             pts = np.array(d["points"])
             assert float(np.hypot(*np.diff(pts, axis=0).T).sum()) == pytest.approx(
                 float(g.length_m[e]), rel=0.01)
+        page.close()
+    finally:
+        s.stop()
+
+
+def test_the_page_lists_overdue_flights(browser: Any, tmp_path: Path) -> None:
+    """A flight past its deadline is named under the header; it goes when aborted."""
+    s = ThreadServer(tmp_path, flight_margin=0.0, flight_grace_s=0.0)
+    try:
+        state = s.state
+        answer = next(a for a in (state.request_delivery(int(d), Configuration(0, 0, 0),
+                                                         drone_id=4)
+                                  for d in state.graph.destinations) if a["accepted"])
+        page = browser.new_page()
+        page.goto(f"{s.url}/?poll=150")
+        page.wait_for_selector("#stats[data-deliveries]", timeout=20_000)
+        assert page.get_attribute("#overdue", "data-overdue") == "0"
+        assert page.is_hidden("#overdue")
+        state.clock = lambda: 4_000_000_000.0  # long after the deadline
+        page.wait_for_selector("#overdue[data-overdue='1']", timeout=20_000)
+        text = page.text_content("#overdue") or ""
+        assert f"delivery {answer['id']} (drone 4)" in text and answer["deadline"] in text
+        state.abort(answer["id"])
+        page.wait_for_selector("#overdue[data-overdue='0']", state="hidden", timeout=20_000)
         page.close()
     finally:
         s.stop()
