@@ -1,4 +1,5 @@
-"""Four drones against one server, SIGKILL mid-stream: the restart replays the same belief.
+"""Four drones against one server, SIGKILL mid-stream: the restart replays the same belief,
+and a new ``fly --drones 4`` settles the flights left in the air and resumes.
 
 The server and ``fly --drones 4`` run as separate processes through the real command line;
 each drone holds its report for its trip's flight time (scaled), so deliveries of different
@@ -93,4 +94,15 @@ def test_four_drones_sigkill_mid_stream_replays_the_commit_order(
         refused = httpx.post(f"{second.url}/deliveries", json={**body, "drone_id": busy[0]},
                              headers=headers)
         assert refused.status_code == 409 and "is flying delivery" in refused.json()["detail"]
+    # A new `fly --drones 4` settles the flights its drones left in the air, then flies on.
+    left = httpx.get(f"{second.url}/fleet").json()["flights"]
+    resumed = fly(second, token, "--map", SPEC, "--requests", "8", "--seed", "6", "--drones",
+                  "4", "--json")
+    out, err = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, err
+    assert json.loads(out.strip().splitlines()[-1])["settled"] == len(left) >= 1
+    assert httpx.get(f"{second.url}/fleet").json()["in_flight"] == 0
+    for flight in left:  # each re-reported with its trip's true energies, not aborted
+        tel = httpx.get(f"{second.url}/deliveries/{flight['delivery_id']}").json()["telemetry"]
+        assert tel["measurements"] == len(flight["outbound_edges"] + flight["return_edges"])
     second.stop()

@@ -3,8 +3,10 @@
 A hostile or broken file must give a one-line error that names it, never a traceback,
 and must not take the process's memory or stack. :func:`read_json` reads at most
 :data:`MAX_JSON_BYTES`, strict UTF-8, at most :data:`MAX_JSON_DEPTH` levels of arrays
-and objects, numbers of at most :data:`MAX_NUMBER_CHARS` characters, no ``NaN`` or
-``Infinity``, and refuses a pickle with the reason.
+and objects, numbers of at most :data:`MAX_NUMBER_CHARS` characters, and refuses a
+pickle with the reason. Values are checked by their readers (a profile's or a model's
+fields must be finite, so ``NaN``, ``Infinity`` and ``1e999`` are refused there, naming
+the field).
 
 >>> import tempfile, pathlib
 >>> path = pathlib.Path(tempfile.mkdtemp()) / "x.json"
@@ -16,7 +18,6 @@ and objects, numbers of at most :data:`MAX_NUMBER_CHARS` characters, no ``NaN`` 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -85,18 +86,11 @@ def read_json(path: str | Path, *, what: str, error: type[Exception]) -> Any:
             if len(token) > MAX_NUMBER_CHARS:
                 raise ValueError(f"a number of {len(token)} characters (at most "
                                  f"{MAX_NUMBER_CHARS})")
-            value = kind(token)
-            if not math.isfinite(value):
-                raise ValueError(f"{token} is not a finite number")
-            return value
+            return kind(token)
         return parse
 
-    def constant(token: str) -> Any:
-        raise ValueError(f"{token} is not a JSON number")
-
     try:
-        return json.loads(text, parse_int=number(int), parse_float=number(float),
-                          parse_constant=constant)
+        return json.loads(text, parse_int=number(int), parse_float=number(float))
     except json.JSONDecodeError as exc:
         raise error(f"{path}: not JSON ({exc.msg}, line {exc.lineno})") from None
     except (ValueError, RecursionError) as exc:

@@ -194,7 +194,7 @@ def profile_from_dict(data: Any, *, source: str) -> DroneProfile:
     values.setdefault("id", Path(source).stem)
     try:
         return replace(M100, **values)
-    except TypeError as exc:
+    except (TypeError, DroneProfileError) as exc:  # the profile's own checks: name the file
         raise DroneProfileError(f"{source}: {exc}") from None
 
 
