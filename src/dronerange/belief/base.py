@@ -18,11 +18,9 @@ from __future__ import annotations
 import itertools
 from abc import ABC, abstractmethod
 from collections.abc import Hashable, Sequence
-from typing import ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from scipy.linalg.lapack import dgesv
-from scipy.spatial import cKDTree
 
 from dronerange import constants as k
 from dronerange.belief.buckets import (
@@ -38,6 +36,9 @@ from dronerange.belief.stats import KnownStats, PriorRatios
 from dronerange.configuration import Configuration
 from dronerange.errors import MeasurementError, ParameterError
 from dronerange.graph import FloatArray, Graph, IntArray
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 _EYE = np.eye(N_FEATURES)
 _UIDS = itertools.count()  # a fresh number for every belief object (copies included)
@@ -69,6 +70,8 @@ class Belief(ABC):
     """
 
     name: ClassVar[str]
+    plugin_version: ClassVar[str] = "1"  # the registry's version (bump when moments change)
+    joint_moments: ClassVar[bool] = False  # covariances between edges (belief/protocol.py)
 
     def __init__(self, graph: Graph, rng: np.random.Generator, *,  # noqa: PLR0913  (options)
                  c1: float = k.C1, c2: float = k.C2_PER_M, ridge: float = k.RIDGE,
@@ -96,6 +99,7 @@ class Belief(ABC):
         self._coef_list = [0.0] * N_FEATURES
         self._sigma_per_m = 0.0
         # Per-graph and per-flight caches of the bucket vectors' ingredients.
+        self.prior_k_j_per_m = float(prior_k_j_per_m)
         scale = prior_k_j_per_m * graph.length_m  # the world's model sets k (physics/)
         self.prior_scale = scale
         self.prior_sigma = np.full(e, k.PRIOR_SIGMA_FACTOR) * scale
@@ -144,6 +148,25 @@ class Belief(ABC):
         """Copies and unpickled beliefs get a uid of their own: they learn apart."""
         self.__dict__.update(state)
         self.uid = next(_UIDS)
+
+    def get_params(self) -> dict[str, Any]:
+        """The belief's keyword options and their values (not the prior's ratios).
+
+        ``make_belief(name, graph, rng, **belief.get_params())`` builds the same belief.
+
+        >>> import numpy as np
+        >>> from dronerange.belief import make_belief
+        >>> from dronerange.maps import load_world
+        >>> b = make_belief("paper:sigma_scale=0.5", load_world("grid:n=4").graph,
+        ...                 np.random.default_rng(0))
+        >>> b.get_params()["sigma_scale"], b.get_params()["c1"] == k.C1
+        (0.5, True)
+        """
+        from dronerange.registry import option_defaults
+
+        return {name: vars(self).get(name, default)
+                for name, default in (option_defaults(type(self)) or {}).items()
+                if name != "prior_ratio"}
 
     def tree_key(self, config: Configuration) -> Hashable:
         """The key under which a tree kernel may cache trees of ``trip_moments(config)``.
@@ -256,6 +279,7 @@ class Belief(ABC):
         50 new edges on a metro map: ~15 ms instead of ~60-90 ms for the 1.2 M pairs;
         the same distances bit for bit, tested).
         """
+        from scipy.spatial import cKDTree
         g = self.graph
         x, y = g.mid_x[new], g.mid_y[new]
         box = ((g.mid_x >= x.min() - radius) & (g.mid_x <= x.max() + radius)
@@ -294,6 +318,7 @@ class Belief(ABC):
 
     def fit(self) -> tuple[FloatArray, float]:
         """Ridge coefficients and RMS residual per metre; O(features^3), cached per version."""
+        from scipy.linalg.lapack import dgesv
         if self._fit_version != self.version:
             a = self.xtx + self.ridge * _EYE
             _, _, solved, info = dgesv(a, self.xty)  # LAPACK gesv, as np.linalg.solve

@@ -194,20 +194,16 @@ def run_sweep(profile: FleetProfile, *, workers: int = 1,
 
 
 def _ci(values: Iterable[float]) -> tuple[float, float, int]:
-    """Mean, 95% Student-t half-width and count of the finite values."""
+    """Mean, 95% Student-t half-width and count of the finite values (``mean_ci``)."""
     import numpy as np
-    from scipy import stats
 
-    v = np.array([x for x in values if math.isfinite(x)], dtype=float)
-    if not len(v):
-        return math.nan, math.nan, 0
-    if len(v) == 1:
-        return float(v[0]), math.nan, 1
-    half = float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
-    return float(v.mean()), half, len(v)
+    from dronerange.experiments.aggregate import mean_ci
+
+    ci = mean_ci(np.array(list(values), dtype=float))
+    return ci.mean, ci.half_width, ci.n
 
 
-def summarise(runs: pd.DataFrame) -> pd.DataFrame:
+def speedup_summary(runs: pd.DataFrame) -> pd.DataFrame:
     """Per (sweep, variant, drones, bases): means ± CIs and the speed-up decomposition.
 
     Ratios are per run against the same map and seed's one-drone coordinated run,
@@ -430,7 +426,7 @@ def write_fleet(folder: Path, profile: str, *, workers: int = 1,
     folder.mkdir(parents=True, exist_ok=True)
     runs = run_sweep(chosen, workers=workers, on_done=on_done)
     runs.to_csv(folder / "fleet_runs.csv", index=False)
-    summary = summarise(runs)
+    summary = speedup_summary(runs)
     summary.to_csv(folder / "fleet_summary.csv", index=False)
     figure(summary, folder / "fleet.png")
     command = f"dronerange reproduce fleet --profile {profile}"
@@ -445,4 +441,4 @@ def profile_with(name: str, **changes: Any) -> FleetProfile:
 
 
 __all__ = ["PROFILES", "FleetJob", "FleetProfile", "figure", "first_reach", "jobs",
-           "profile_with", "run_job", "run_sweep", "section", "summarise", "write_fleet"]
+           "profile_with", "run_job", "run_sweep", "section", "speedup_summary", "write_fleet"]

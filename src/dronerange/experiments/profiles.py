@@ -19,11 +19,13 @@ import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypedDict, Unpack
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 from dronerange import constants as k
 from dronerange.errors import ParameterError
-from dronerange.experiments.sweep import Job
+
+if TYPE_CHECKING:
+    from dronerange.experiments.sweep import Job
 
 PAPER_ALPHAS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
 FIGURE_STRATEGIES = ("shortest-path", "frontier", "optimal", "random")
@@ -156,6 +158,7 @@ class Plan:
 
     def _job(self, spec: str, seed: int, strategy: str, belief: str, requests: int,
              alpha: float) -> Job:
+        from dronerange.experiments.sweep import Job
         return Job(map_spec=spec, seed=seed, strategy=strategy, belief=belief,
                    requests=requests, alpha=alpha, beta=self.beta, phi=self.phi,
                    eval_every=self.eval_every, panel_size=self.panel_size)
@@ -174,6 +177,7 @@ class Plan:
         A run's first m requests are an m-request run: the learning curve's start at a
         finer cadence, for the cost of ``early_until`` requests a run.
         """
+        from dronerange.experiments.sweep import Job
         if not self.early_every:
             return []
         from dronerange.maps import normalise_spec
@@ -314,6 +318,27 @@ def parse_list(text: str, option: str) -> tuple[str, ...]:
     return items
 
 
+def parse_specs(text: str, option: str) -> tuple[str, ...]:
+    """Comma-separated plug-in specs, each with its options: ``frontier,safe-gp:beta=2,phi=0.9``.
+
+    A part with ``=`` but no ``:`` is one more option of the spec before it, so a list of
+    strategies (or beliefs) and their options reads as one value.
+
+    >>> parse_specs("frontier,safe-gp:beta=2,phi=0.9,thompson", "--strategy")
+    ('frontier', 'safe-gp:beta=2,phi=0.9', 'thompson')
+    """
+    specs: list[str] = []
+    for part in parse_list(text, option):
+        if "=" in part and ":" not in part:
+            if not specs:
+                raise ParameterError(f"{option} {text!r}: an option {part!r} needs a name "
+                                     "before it (name:key=value)")
+            specs[-1] += "," + part
+        else:
+            specs.append(part)
+    return tuple(specs)
+
+
 def parse_floats(text: str, option: str) -> tuple[float, ...]:
     """The comma-separated numbers of ``option``; a non-number raises :class:`ParameterError`."""
     try:
@@ -349,10 +374,10 @@ class PlanOverrides(TypedDict, total=False):
 # Overrides parsed from their command-line text: plan field(s) and parser.
 _PARSED: dict[str, tuple[str, Any]] = {
     "alphas": ("alphas", lambda v: parse_floats(v, "--alpha")),
-    "figure_strategies": ("figure_strategies", lambda v: parse_list(v, "--strategy")),
-    "table_strategies": ("table_strategies", lambda v: parse_list(v, "--strategy")),
-    "beliefs": ("beliefs", lambda v: parse_list(v, "--belief")),
-    "table_beliefs": ("table_beliefs", lambda v: parse_list(v, "--table-belief")),
+    "figure_strategies": ("figure_strategies", lambda v: parse_specs(v, "--strategy")),
+    "table_strategies": ("table_strategies", lambda v: parse_specs(v, "--strategy")),
+    "beliefs": ("beliefs", lambda v: parse_specs(v, "--belief")),
+    "table_beliefs": ("table_beliefs", lambda v: parse_specs(v, "--table-belief")),
 }
 
 
