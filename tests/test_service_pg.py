@@ -146,7 +146,7 @@ def test_one_process_per_base_and_a_base_keeps_its_node(pg_url: str) -> None:
     with pytest.raises(ServiceError, match=r"base 'north' stands at node 5 in this log; start "
                                            r"it with --base-node 5"):
         pg_state(pg_url, "north", 6)
-    with pytest.raises(ParameterError, match=r"--base-node 40 is not a node"):
+    with pytest.raises(ParameterError, match=r"base_node 40 is not a node"):
         pg_state(pg_url, "south", 40)
     pg_state(pg_url, "north", 5).close()  # the claim died with its process: free again
 

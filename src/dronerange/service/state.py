@@ -200,7 +200,7 @@ class ServiceState:
         self.map_world = load_world(s.map_spec, engine=s.engine)  # rooted at the map's base
         node = self.map_world.graph.base if s.base_node is None else s.base_node
         if not 0 <= node < self.map_world.graph.n_nodes:
-            raise ParameterError(f"--base-node {node} is not a node of {self.map_world.spec} "
+            raise ParameterError(f"base_node {node} is not a node of {self.map_world.spec} "
                                  f"(node ids are 0..{self.map_world.graph.n_nodes - 1})")
         self.world = rooted(self.map_world, node)  # this base's trips start at node
         self.graph = self.world.graph
