@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -93,6 +93,17 @@ class CsrBuffers:
         return matrix
 
 
+
+def dijkstra(*args: Any, **kwargs: Any) -> Any:
+    """Scipy's Dijkstra, imported on its first call (the kernel's one way to it).
+
+    A module-level name, so a test can count the kernel's scipy calls by replacing it;
+    importing it here at first use keeps scipy off the import path of ``--help``.
+    """
+    from scipy.sparse.csgraph import dijkstra as solve
+
+    return solve(*args, **kwargs)
+
 def solve_trees(buffers: CsrBuffers, jobs: Sequence[tuple[FloatArray, bool]], source: int,
                 limit: float = np.inf) -> list[Solution]:
     """The tree from ``source`` of each ``(weights, outbound)``, in as few scipy calls as pay.
@@ -103,7 +114,6 @@ def solve_trees(buffers: CsrBuffers, jobs: Sequence[tuple[FloatArray, bool]], so
     and no predecessor, and every node within it gets the distance and predecessor of
     the unbounded run (the settling order up to ``limit`` is the same).
     """
-    from scipy.sparse.csgraph import dijkstra
     per_call = min(MAX_BLOCKS, max(1, BATCH_NODES // buffers.n_nodes))
     out: list[Solution] = []
     for start in range(0, len(jobs), per_call):
@@ -123,7 +133,6 @@ def solve_trees(buffers: CsrBuffers, jobs: Sequence[tuple[FloatArray, bool]], so
 
 def _solve_batch(buffers: CsrBuffers, chunk: Sequence[tuple[FloatArray, bool]], source: int,
                  limit: float) -> list[Solution]:
-    from scipy.sparse.csgraph import dijkstra
     n = buffers.n_nodes
     k = len(chunk)
     blocks = np.arange(k)
@@ -143,7 +152,6 @@ def _solve_batch(buffers: CsrBuffers, chunk: Sequence[tuple[FloatArray, bool]], 
 def distances_from(buffers: CsrBuffers, weights: FloatArray, outbound: bool, source: int
                    ) -> tuple[FloatArray, IntArray]:
     """Distances and predecessors from any ``source`` (one uncached scipy call)."""
-    from scipy.sparse.csgraph import dijkstra
     dist, pred = dijkstra(buffers.load(weights, outbound), directed=True, indices=source,
                           return_predecessors=True)
     return dist, pred.astype(np.int64)
@@ -152,7 +160,6 @@ def distances_from(buffers: CsrBuffers, weights: FloatArray, outbound: bool, sou
 def reachable_from(buffers: CsrBuffers, mask: np.ndarray, sources: IntArray, forward: bool
                    ) -> np.ndarray:
     """Nodes reachable from any of ``sources`` over edges in ``mask`` (multi-source)."""
-    from scipy.sparse.csgraph import dijkstra
     if not len(sources):
         return np.zeros(buffers.n_nodes, dtype=bool)
     weights = np.where(mask, 1.0, np.inf)
