@@ -7,8 +7,19 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 LOCK_PYTHON ?= 3.11
+# The rl extra (Stable-Baselines3, sb3-contrib, torch: gigabytes) has a lock of its own, installed
+# into the same venv by `make test-rl` only. Every other extra is in requirements.lock.
+RL_LOCK := requirements-rl.lock
+RL_STAMP := $(VENV)/.installed-rl
+LOCK_EXTRAS = $(shell $(PYTHON) -c 'import tomllib; extras = tomllib.load(open("pyproject.toml", \
+	"rb"))["project"]["optional-dependencies"]; print(*(f"--extra {e}" for e in extras if e != "rl"))')
+# Torch's Linux wheel on PyPI links against NVIDIA's CUDA libraries, so they are installed (torch
+# does not load without them), but these GPU-only packages, which torch imports only on a GPU or
+# for torch.compile, are left out of the rl lock: about 530 MB of the 3.2 GB download.
+RL_GPU_ONLY := triton nvidia-cusolver nvidia-cuda-cccl nvidia-nvtx cuda-toolkit cuda-bindings \
+	cuda-pathfinder
 
-.PHONY: run test lint bench lock clean
+.PHONY: run test test-rl lint bench lock clean
 
 $(STAMP): $(LOCK) pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -17,6 +28,11 @@ $(STAMP): $(LOCK) pyproject.toml
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
 		--no-build-isolation -e .
 	touch $(STAMP)
+
+$(RL_STAMP): $(STAMP) $(RL_LOCK)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --require-hashes \
+		--no-deps -r $(RL_LOCK)
+	touch $(RL_STAMP)
 
 ## Frontier on the built-in default map: progress bar, summary table, plot in out/.
 run: $(STAMP)
@@ -30,15 +46,25 @@ test: $(STAMP)
 	$(BIN)/mypy
 	$(BIN)/pytest -q
 
+## The RL clients (the rl extra): SB3's check_env, MaskablePPO on a tiny map, behaviour cloning.
+test-rl: $(RL_STAMP)
+	$(BIN)/python -c "import torch, stable_baselines3, sb3_contrib"  # no silent skips
+	$(BIN)/pytest -q -m rl tests/test_gym_rl.py
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_requests.py
 
 ## Re-resolve every dependency (pyproject ranges, all extras, requirements.in, constraints.txt)
-## to today's newest versions with hashes; commit the new lock after `make test` passes.
+## with hashes, keeping the pins already there; the rl extra within requirements.lock's pins.
+## Commit the new locks after `make test` and `make test-rl` pass.
 lock: $(STAMP)
-	$(BIN)/uv pip compile pyproject.toml requirements.in --all-extras --generate-hashes \
+	$(BIN)/uv pip compile pyproject.toml requirements.in $(LOCK_EXTRAS) --generate-hashes \
 		--python-version $(LOCK_PYTHON) --constraint constraints.txt \
 		--custom-compile-command "make lock" --quiet -o $(LOCK)
+	$(BIN)/uv pip compile pyproject.toml --extra rl --generate-hashes \
+		--python-version $(LOCK_PYTHON) --constraint constraints.txt --constraint $(LOCK) \
+		$(addprefix --no-emit-package ,$(RL_GPU_ONLY)) \
+		--custom-compile-command "make lock" --quiet -o $(RL_LOCK)
 	$(MAKE) $(STAMP)
 
 clean:

@@ -104,6 +104,8 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
             "known": box(0.0, 1.0, (2, e), _FLOAT),
             "candidates": box(0.0, CLIP, (expansions, 4), _FLOAT),
             "explore_draw": box(0.0, 1.0, (1,), _FLOAT),
+            "passes": box(0.0, 1.0, (expansions,), _FLOAT),
+            "explores": box(0.0, 1.0, (1,), _FLOAT),
         })
         self._scale = self.world.physics.prior_k_j_per_m * g.length_m
         self._run_seed: int | None = None
@@ -248,6 +250,10 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
             "known": (var == 0).astype(_FLOAT),
             "candidates": clip(cands, 0, CLIP).astype(_FLOAT),
             "explore_draw": np.array([self._explore_draw], _FLOAT),
+            # What Frontier decides on, with the env's phi and beta (tested in float64):
+            "passes": np.array([c is not None and c.decision_probability >= self.params.phi
+                                for c in self._candidates], _FLOAT),
+            "explores": np.array([self._explore_draw < self.params.beta], _FLOAT),
         }
 
     def _info(self) -> dict[str, Any]:

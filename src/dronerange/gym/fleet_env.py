@@ -131,6 +131,7 @@ class FleetParallelEnv(ParallelEnv[str, Observation, np.int64]):
     """
 
     metadata: dict[str, Any] = {"render_modes": [], "name": "dronerange_fleet_v0"}  # noqa: RUF012
+    render_mode: str | None = None  # nothing to render; SuperSuit's vector envs read it
 
     def __init__(self, map_spec: str | World = "random:seed=1", *, drones: int = 2,
                  max_steps: int = 100, **options: Unpack[EnvOptions]) -> None:
