@@ -10,9 +10,8 @@ import importlib
 import json
 import os
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
-import numpy as np
 import typer
 
 from dronerange import cli_options as opt
@@ -21,7 +20,8 @@ from dronerange import fleet_cli as fleet_opt
 from dronerange.cli_paths import check_output, prepare_output
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError, ParameterError
-from dronerange.physics.options import DroneOption, PhysicsOption, spec_with_physics
+from dronerange.layout import layout
+from dronerange.physics.options import spec_with_physics
 from dronerange.progress import progress_bar
 
 app = typer.Typer(
@@ -33,7 +33,7 @@ app = typer.Typer(
 
 # Subsystems add their commands through ``register(app)`` in these modules.
 COMMAND_MODULES = (
-    "dronerange.mapview",
+    "dronerange.cli_map",
     "dronerange.experiments.commands",
     "dronerange.service.commands",
     "dronerange.calibration.commands",
@@ -49,9 +49,9 @@ MapOption = Annotated[str, typer.Option("--map", help="Map spec, e.g. random:n=2
 
 def _show_version(value: bool) -> None:
     if value:
-        from dronerange import __version__
+        from dronerange.about import version_line
 
-        typer.echo(f"dronerange {__version__}")
+        typer.echo(version_line())
         raise typer.Exit()
 
 
@@ -76,8 +76,8 @@ def config_from_options(payload_kg: float, wind_speed: float, wind_dir_deg: floa
 @app.command()
 def simulate(
     map_spec: MapOption = "random:seed=1",
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     strategy: opt.StrategyOption = "frontier",
     belief: opt.BeliefOption = "paper",
     requests: Annotated[int, typer.Option(help="Number of delivery requests.")] = 1000,
@@ -106,12 +106,21 @@ def simulate(
     live_telemetry: fleet_opt.LiveTelemetryOption = False,
     bases: fleet_opt.BasesOption = None,
     bases_at: fleet_opt.BasesAtOption = None,
+    prior_from_fit: Annotated[bool, typer.Option(
+        "--prior-from-fit", help="With --physics FIT.json (calibrate --out): widen the "
+                                 "belief prior's sigma by the fit's predictive spread.")
+                              ] = False,
 ) -> None:
     """Run one seeded simulation and print its summary (a fleet with --drones etc.).
 
     The summary's recall, precision and edge coverage are those of the last evaluation:
     at the last request's configuration (--eval-every 0) or on the panel (--eval-every N).
     """
+    if prior_from_fit:
+        if physics is None or not physics.lower().endswith(".json"):
+            raise ParameterError("--prior-from-fit needs --physics FIT.json (a model file "
+                                 "written by `dronerange calibrate --out`)")
+        physics += "+prior"  # physics/fitprior.py
     map_spec = spec_with_physics(map_spec, physics, drone)
     from dronerange.belief import save_belief as write_belief
     from dronerange.fleet_cli import run_simulation
@@ -177,44 +186,21 @@ def simulate(
             typer.echo(f"wrote {path}")
 
 
-def layout(world: Any, config: Configuration) -> dict[str, Any]:
-    """The node/edge layout shared by ``reachable --json`` and the service's ``/map``."""
-    from dronerange.planning import truly_reachable
-
-    g = world.graph
-    loaded = world.true_energy(config)
-    empty = world.true_energy(config.empty())
-    mask, _, _ = truly_reachable(world.kernel, loaded, empty, world.budget_for(config))
-    nodes = [{"id": i, "x": float(g.x[i]), "y": float(g.y[i])} for i in range(g.n_nodes)]
-    if g.osm_id is not None:
-        for node, osm in zip(nodes, g.osm_id, strict=True):
-            node["osm_id"] = int(osm)
-    edges = [
-        {"id": e, "u": int(g.tail[e]), "v": int(g.head[e]), "length_m": float(g.length_m[e]),
-         "heading_deg": float(g.heading_deg[e]), "energy_loaded_j": float(loaded[e]),
-         "energy_empty_j": float(empty[e])}
-        for e in range(g.n_edges)
-    ]
-    return {"map": world.spec, "budget_j": world.budget_j, "base": g.base,
-            "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
-            "wind_direction_deg": config.wind_direction_deg, "nodes": nodes, "edges": edges,
-            "reachable": [int(v) for v in np.flatnonzero(mask)]}
-
-
 @app.command()
 def reachable(
     map_spec: MapOption = "random:seed=1",
-    physics: PhysicsOption = None,
-    drone: DroneOption = None,
+    physics: opt.PhysicsOption = None,
+    drone: opt.DroneOption = None,
     payload_kg: opt.PayloadOption = 0.0,
     wind_speed: opt.WindSpeedOption = 0.0,
     wind_dir_deg: opt.WindDirectionOption = 0.0,
     data_dir: opt.DataDirOption = None,
     budget_j: opt.BudgetOption = None,
     geojson: opt.GeoJsonOption = None,
+    gpkg: opt.GpkgOption = None,
     load_belief: Annotated[Path | None, typer.Option(
         "--load-belief", help="A belief saved by `simulate --save-belief FILE` on the same map: "
-                               "--geojson then carries the learned set and P.")] = None,
+                               "--geojson and --gpkg then carry the learned set and P.")] = None,
     phi: Annotated[float, typer.Option(help="Success-probability threshold of the learned "
                                             "set (with --load-belief).")] = k.PHI,
     as_json: Annotated[bool, typer.Option("--json", help="Print the full layout as JSON.")
@@ -229,6 +215,8 @@ def reachable(
         raise ParameterError(f"--phi must be in [0, 1], got {phi}")
     if geojson is not None:
         geojson = check_output(geojson, "--geojson", suffixes=opt.GEOJSON_SUFFIXES)
+    if gpkg is not None:
+        gpkg = check_output(gpkg, "--gpkg", suffixes=opt.GPKG_SUFFIXES)
     opt.apply_data_dir(data_dir)
     world = load_world(spec_with_budget(map_spec, budget_j))
     data = layout(world, config)
@@ -237,11 +225,12 @@ def reachable(
         from dronerange.belief import load_belief as read_belief
 
         belief = read_belief(load_belief, world.graph, map_fingerprint=world.fingerprint)
-    if geojson is not None:
-        from dronerange.geo import reachability_geojson, write_geojson
+    written = []
+    if geojson is not None or gpkg is not None:
+        from dronerange.geo import write_exports
 
-        write_geojson(reachability_geojson(world, config, belief=belief, phi=phi,
-                                           label=map_spec), geojson)
+        written = write_exports(world, config, geojson=geojson, gpkg=gpkg, belief=belief,
+                                phi=phi, label=map_spec)
     if as_json:
         typer.echo(json.dumps(data))
         return
@@ -251,8 +240,8 @@ def reachable(
     typer.echo(f"truly reachable at payload {config.payload_kg} kg, wind {config.wind_speed} "
                f"m/s from {config.wind_direction_deg} deg: {len(data['reachable'])} of "
                f"{n_dest} destinations")
-    if geojson is not None:
-        typer.echo(f"wrote {geojson}")
+    for path in written:
+        typer.echo(f"wrote {path}")
 
 
 def _register_subsystems() -> None:

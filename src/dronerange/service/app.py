@@ -29,13 +29,14 @@ from fastapi.staticfiles import StaticFiles
 from starlette.requests import Request
 
 from dronerange import constants as k
-from dronerange.cli import layout
 from dronerange.configuration import Configuration
 from dronerange.errors import DroneRangeError, NotFoundError, ServiceError
+from dronerange.layout import layout
 from dronerange.service.fleet import router as fleet_router
 from dronerange.service.http import PUBLIC_PATHS, Guard
 from dronerange.service.http import error as _error
 from dronerange.service.operator import router as operator_router
+from dronerange.service.quarantine import router as quarantine_router
 from dronerange.service.schemas import (
     CONFLICT,
     INVALID,
@@ -134,6 +135,7 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
     app.state.service = state
     app.include_router(operator_router)  # the operator's map: /view, /history
     app.include_router(fleet_router)  # GET /fleet: deliveries in flight, by drone
+    app.include_router(quarantine_router)  # GET /quarantine, POST its release and discard
 
     base_layout = layout(state.world, Configuration(0.0, 0.0, 0.0))
     lonlat = node_lonlat(state.graph)  # the graph is immutable: convert once
@@ -153,7 +155,8 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
     @app.exception_handler(DroneRangeError)
     async def _domain_error(_request: Request, exc: DroneRangeError) -> JSONResponse:
         status = exc.status_code if isinstance(exc, ServiceError) else 422
-        return _error(status, str(exc), {"Retry-After": "5"} if status == 503 else None)
+        retry = str(getattr(exc, "retry_after_s", 5))
+        return _error(status, str(exc), {"Retry-After": retry} if status in (429, 503) else None)
 
     @app.exception_handler(sqlite3.Error)
     async def _log_error(_request: Request, exc: sqlite3.Error) -> JSONResponse:
@@ -225,6 +228,13 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
             body.delivered, body.energy_used_j)
         return state.report(delivery_id, report)
 
+    @app.post("/deliveries/{delivery_id}/abort",
+              responses=responses(NOT_FOUND, CONFLICT, INVALID, UNAVAILABLE))
+    def post_abort(request: Request, delivery_id: DeliveryId, _auth: Auth = None
+                   ) -> dict[str, Any]:
+        """End a flight without telemetry (lost, crashed, refused): the drone is free."""
+        return state.abort(_canonical(request, delivery_id))
+
     @app.get("/coverage", responses=responses(INVALID))
     def coverage(payload_kg: Annotated[float, Query(ge=0.0, le=k.PAYLOAD_MAX_KG)] = 0.0,
                  wind_speed: Annotated[float, Query(ge=0.0, le=k.WIND_SPEED_MAX)] = 0.0,
@@ -260,8 +270,15 @@ def create_app(state: ServiceState | ServiceSettings, *, token: str,  # noqa: C9
 
         app.mount("/docs/assets", StaticFiles(directory=assets), name="docs-assets")
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
-    app.add_middleware(Guard, token=token, private_reads=settings.private_reads,  # type: ignore[arg-type]
-                       max_bytes=settings.max_body_bytes, allowed_hosts=allowed_hosts)
+    # The Guard wraps the whole stack, Starlette's error middleware included, so even an
+    # unexpected 500 carries the security headers.
+    build = app.build_middleware_stack
+
+    def guarded() -> Any:
+        return Guard(build(), token=token, private_reads=settings.private_reads,
+                     max_bytes=settings.max_body_bytes, allowed_hosts=allowed_hosts)
+
+    app.build_middleware_stack = guarded  # type: ignore[method-assign]
     _truthful_openapi(app, private_reads=settings.private_reads)
     return app
 
