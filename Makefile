@@ -1,10 +1,15 @@
 # Two entry points on a fresh machine: `make run` and `make test`.
 # Both install the pinned, hashed requirements.lock into .venv (created if missing) and
 # reinstall whenever the lock or pyproject.toml changes. `make lock` refreshes the lock.
+# Where cargo is on the PATH they also build the native engine (native/, Rust) from
+# native/Cargo.lock with the locked maturin; without cargo dronerange runs on the Python engine.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+NATIVE := $(VENV)/.native
+NATIVE_SRC := native/Cargo.toml native/Cargo.lock native/pyproject.toml $(wildcard native/src/*.rs)
+CARGO := $(shell command -v cargo 2>/dev/null)
 LOCK := requirements.lock
 LOCK_PYTHON ?= 3.11
 # The rl extra (Stable-Baselines3, sb3-contrib, torch: gigabytes) has a lock of its own, installed
@@ -34,17 +39,37 @@ $(RL_STAMP): $(STAMP) $(RL_LOCK)
 		--no-deps -r $(RL_LOCK)
 	touch $(RL_STAMP)
 
+# The optional native engine, a separate package (dronerange-native) that dronerange imports
+# when it is installed. Built in release mode from the lock (--locked); ~2.5 min cold.
+$(NATIVE): $(STAMP) $(NATIVE_SRC)
+ifdef CARGO
+	PATH="$(abspath $(BIN)):$$PATH" MATURIN_PEP517_ARGS="--locked" $(BIN)/python -m pip install \
+		--quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall \
+		./native
+	touch $(NATIVE)
+else
+	@echo "cargo not found: the native engine is not built; dronerange uses the Python engine"
+endif
+
 ## Frontier on the built-in default map: progress bar, summary table, plot in out/.
-run: $(STAMP)
+run: $(STAMP) $(NATIVE)
 	mkdir -p out
 	$(BIN)/dronerange simulate --map random:seed=1 --strategy frontier --requests 2000 \
 		--plot out/frontier.png --out out/frontier.csv
 
-## Ruff, mypy, the import contracts (pyproject: DESIGN §7 layers), then the whole pytest suite (doctests, the API fuzz test, browser tests).
-test: $(STAMP)
+## Ruff, mypy, the import contracts (pyproject: DESIGN §7 layers), the native crate's tests
+## and clippy (with cargo), then the whole pytest suite (doctests, the API fuzz test, browser
+## tests).
+test: $(STAMP) $(NATIVE)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
 	$(BIN)/lint-imports --no-cache
+ifdef CARGO
+	cd native && cargo test --locked --quiet
+	cd native && cargo clippy --locked --all-targets -- -D warnings
+	cd native && PYO3_PYTHON="$(abspath $(BIN)/python)" cargo clippy --locked --features python \
+		-- -D warnings
+endif
 	$(BIN)/pytest -q
 
 ## The RL clients (the rl extra): SB3's check_env, MaskablePPO on a tiny map, behaviour cloning.
@@ -52,7 +77,7 @@ test-rl: $(RL_STAMP)
 	$(BIN)/python -c "import torch, stable_baselines3, sb3_contrib"  # no silent skips
 	$(BIN)/pytest -q -m rl tests/test_gym_rl.py
 
-bench: $(STAMP)
+bench: $(STAMP) $(NATIVE)
 	$(BIN)/python benchmarks/bench_requests.py
 
 ## Re-resolve every dependency (pyproject ranges, all extras, requirements.in, constraints.txt)
@@ -69,4 +94,4 @@ lock: $(STAMP)
 	$(MAKE) $(STAMP)
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache native/target

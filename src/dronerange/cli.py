@@ -50,8 +50,9 @@ MapOption = Annotated[str, typer.Option("--map", help="Map spec, e.g. random:n=2
 def _show_version(value: bool) -> None:
     if value:
         from dronerange.about import version_line
+        from dronerange.engines import describe
 
-        typer.echo(version_line())
+        typer.echo(f"{version_line()} ({describe()})")
         raise typer.Exit()
 
 
@@ -110,6 +111,7 @@ def simulate(
         "--prior-from-fit", help="With --physics FIT.json (calibrate --out): widen the "
                                  "belief prior's sigma by the fit's predictive spread.")
                               ] = False,
+    engine: opt.EngineOption = None,
 ) -> None:
     """Run one seeded simulation and print its summary (a fleet with --drones etc.).
 
@@ -152,7 +154,7 @@ def simulate(
 
     chosen = make_strategy(strategy)
     opt.apply_data_dir(data_dir)
-    world = load_world(spec_with_budget(map_spec, budget_j))
+    world = load_world(spec_with_budget(map_spec, budget_j), engine=opt.apply_engine(engine))
     with progress_bar(requests, f"{strategy} on {map_spec}", unit="requests") as advance:
         result = run_simulation(world, settings, fleet, strategy=chosen, progress=advance)
     if out is not None:
