@@ -17,6 +17,7 @@ from supersuit import concat_vec_envs_v1, pettingzoo_env_to_vec_env_v1
 
 from dronerange.gym.fleet_env import FleetParallelEnv
 from dronerange.gym.fleet_wrappers import FlatFleet
+from dronerange.maps import World, load_world
 
 SMALL = "grid:n=6,seed=3"
 AGENTS = ("drone_0", "drone_1", "drone_2")
@@ -62,10 +63,16 @@ def test_the_vector_env_is_the_fleet_stacked_per_drone(flat: bool) -> None:
     vec.step(actions_at(0))  # the next episode runs
 
 
+def picklable_world() -> World:
+    """concat_vec_envs_v1 copies the env by pickling it; the native engine's kernel does not
+    pickle (yet), so these copies use the Python engine (the same rows, bit for bit)."""
+    return load_world(SMALL, engine="python")
+
+
 def test_concatenated_copies_step_together() -> None:
     vec = concat_vec_envs_v1(
         pettingzoo_env_to_vec_env_v1(
-            FlatFleet(FleetParallelEnv(SMALL, drones=3, max_steps=4))), 2)
+            FlatFleet(FleetParallelEnv(picklable_world(), drones=3, max_steps=4))), 2)
     obs, _ = vec.reset(seed=0)
     assert obs.shape[0] == 6
     for t in range(5):

@@ -31,6 +31,7 @@ from dronerange.gym.fleet_env import FleetParallelEnv
 from dronerange.gym.fleet_wrappers import FlatFleet
 from dronerange.gym.imitation import behaviour_clone, policy_of
 from dronerange.gym.rollouts import demonstrations, evaluate, expert
+from dronerange.maps import load_world
 
 pytestmark = pytest.mark.rl
 SMALL = "grid:n=6,seed=3"
@@ -101,7 +102,9 @@ def test_maskable_ppo_learns_a_few_hundred_steps_within_the_masks() -> None:
 
 
 def test_sb3_trains_on_supersuits_fleet_vector_env() -> None:
-    fleet = FlatFleet(FleetParallelEnv(SMALL, drones=2, max_steps=20))
+    # (the Python engine: concat_vec_envs_v1 pickles the env; the native kernel does not pickle)
+    fleet = FlatFleet(FleetParallelEnv(load_world(SMALL, engine="python"), drones=2,
+                                       max_steps=20))
     vec = concat_vec_envs_v1(pettingzoo_env_to_vec_env_v1(fleet), 2,
                              base_class="stable_baselines3")
     assert vec.num_envs == 4
