@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from dronerange import constants as k
 from dronerange.belief import BELIEF_REGISTRY, register_belief
@@ -35,6 +34,8 @@ from dronerange.experiments.table import PAPER_TABLE, alpha_label
 from dronerange.maps import normalise_spec, parse_spec
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from dronerange.experiments.report._claims import Claim
 
 ALPHAS = (0.0, 0.3)
@@ -417,6 +418,8 @@ def run_study(profile: StudyProfile, settings: Sequence[Setting], out: Path, *,
     The wall time is the study's: every sensitivity sweep in ``out`` that ran jobs,
     resumed runs summed (a rerun that reuses every job adds nothing).
     """
+    import pandas as pd
+
     from dronerange.experiments.sweep import Executor, ResultStore, run_sweep
 
     jobs = study_jobs(profile, settings)

@@ -23,8 +23,6 @@ import numpy as np
 from gymnasium import Env, ObservationWrapper, spaces
 from gymnasium.utils import RecordConstructorArgs
 
-FLAT_ENV_ID = "dronerange/DroneRangeFlat-v0"
-
 
 class FlatObservation(ObservationWrapper[np.ndarray, Any, Any], RecordConstructorArgs):
     """The ``Dict`` observation as one float32 ``Box``; ``action_masks()`` forwarded.
