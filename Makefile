@@ -9,7 +9,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 NATIVE := $(VENV)/.native
 NATIVE_SRC := native/Cargo.toml native/Cargo.lock native/pyproject.toml $(wildcard native/src/*.rs)
-CARGO := $(shell command -v cargo 2>/dev/null)
+# cargo from the PATH, else rustup's default place (a login shell's PATH may be all that has it).
+CARGO := $(shell command -v cargo 2>/dev/null || { test -x "$$HOME/.cargo/bin/cargo" && echo "$$HOME/.cargo/bin/cargo"; })
+CARGO_PATH := $(abspath $(BIN)):$(dir $(CARGO)):$(PATH)
 LOCK := requirements.lock
 LOCK_PYTHON ?= 3.11
 
@@ -27,7 +29,7 @@ $(STAMP): $(LOCK) pyproject.toml
 # when it is installed. Built in release mode from the lock (--locked); ~2.5 min cold.
 $(NATIVE): $(STAMP) $(NATIVE_SRC)
 ifdef CARGO
-	PATH="$(abspath $(BIN)):$$PATH" MATURIN_PEP517_ARGS="--locked" $(BIN)/python -m pip install \
+	PATH="$(CARGO_PATH)" MATURIN_PEP517_ARGS="--locked" $(BIN)/python -m pip install \
 		--quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall \
 		./native
 	touch $(NATIVE)
@@ -49,10 +51,10 @@ test: $(STAMP) $(NATIVE)
 	$(BIN)/mypy
 	$(BIN)/lint-imports --no-cache
 ifdef CARGO
-	cd native && cargo test --locked --quiet
-	cd native && cargo clippy --locked --all-targets -- -D warnings
-	cd native && PYO3_PYTHON="$(abspath $(BIN)/python)" cargo clippy --locked --features python \
-		-- -D warnings
+	cd native && PATH="$(CARGO_PATH)" cargo test --locked --quiet
+	cd native && PATH="$(CARGO_PATH)" cargo clippy --locked --all-targets -- -D warnings
+	cd native && PATH="$(CARGO_PATH)" PYO3_PYTHON="$(abspath $(BIN)/python)" cargo clippy \
+		--locked --features python -- -D warnings
 endif
 	$(BIN)/pytest -q
 
