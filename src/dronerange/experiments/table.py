@@ -13,13 +13,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from dronerange.errors import ParameterError
 from dronerange.experiments.aggregate import RATE_COLUMNS, summarise, with_rates
 from dronerange.experiments.figure import label
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TABLE_COLUMNS = (*RATE_COLUMNS, "recall", "precision")
 HEADERS = {"acceptance_rate": "Accept", "success_rate": "Success", "delivery_rate": "Delivery",
