@@ -145,6 +145,7 @@ class Coverage(Answer):
     reachable: list[int]
     frontier: list[int]
     geojson: dict[str, Any] | None = None
+    base_name: str | None = None  # with ?base=NAME: the base whose coverage this is
 
 
 class Stats(Answer):
@@ -162,11 +163,33 @@ class Stats(Answer):
 
 
 class BeliefDigest(Answer):
-    """``GET /belief``: equal digests, equal beliefs."""
+    """``GET /belief``: equal digests, equal beliefs; ``seq``: the last report applied."""
 
     belief: str
     measurements: int
     digest: str
+    seq: int
+
+
+class BaseDoc(Answer):
+    """One base of the log: where it stands, when it was last seen, how far it has applied."""
+
+    name: str
+    node: int
+    this: bool
+    started_at: str
+    last_seen: str
+    last_seen_s: float
+    alive: bool
+    applied_seq: int
+
+
+class Bases(Answer):
+    """``GET /bases``: the bases sharing this log (one with SQLite)."""
+
+    base: str
+    log_seq: int
+    bases: list[BaseDoc]
 
 
 class FlightDoc(Answer):
