@@ -242,7 +242,7 @@ class ServiceState:
         self.belief = make_belief(s.belief, self.graph, prior_rng(s.seed), **self.prior_kwargs)
         self.write_lock = threading.Lock()
         self.belief_lock = threading.Lock()
-        self._kernel = TreeKernel(self.graph)  # the writer's own kernel
+        self._kernel = TreeKernel(self.graph, engine=self.world.engine)  # the writer's own kernel
         self._coverage = CoverageReader(self.world, self.belief, self.belief_lock,
                                         self.budget_j)
         view = cast(Belief, LockedBelief(self.belief, self.belief_lock))
