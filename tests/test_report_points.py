@@ -225,7 +225,8 @@ def test_reproduce_report_from_points_cli(tmp_path: Path) -> None:
     assert (tmp_path / "fig" / "differences.png").exists()
     bad = subprocess.run([*cmd[:6], str(tmp_path / "missing.parquet")], capture_output=True,
                          text=True, timeout=120)
-    assert bad.returncode == 2 and bad.stderr.strip().startswith("error: --points")
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1].startswith(
+        "error: --points")  # one line (a note on the engine may come before it)
     assert "Traceback" not in bad.stderr
 
 

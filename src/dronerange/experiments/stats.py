@@ -25,11 +25,12 @@ non-zero, or ``< 0.0005``.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 CONFIDENCE = 0.95
 RESAMPLES = 2000
@@ -55,7 +56,7 @@ class Effect:
         """Half the width of the two-sided ``confidence`` interval."""
         if not (np.isfinite(self.se) and np.isfinite(self.df)):
             return float("nan")
-        return float(stats.t.ppf(0.5 + confidence / 2, self.df) * self.se)
+        return float(special.stdtrit(self.df, 0.5 + confidence / 2) * self.se)
 
     def interval(self, confidence: float = CONFIDENCE) -> tuple[float, float]:
         """The two-sided ``confidence`` interval (NaN bounds without one)."""
@@ -71,7 +72,7 @@ class Effect:
             return float("nan")
         if self.se == 0.0:
             return 0.0 if self.mean > bound else 1.0
-        return float(stats.t.sf((self.mean - bound) / self.se, self.df))
+        return float(special.stdtr(self.df, -(self.mean - bound) / self.se))
 
     def p_below(self, bound: float = 0.0) -> float:
         """One-sided p-value of ``mean < bound``."""
@@ -194,28 +195,34 @@ def bootstrap_columns(values: np.ndarray, maps: Sequence[object] | np.ndarray,
 
     The columns share the resampled maps and seeds (one draw serves every metric of a
     run); NaN values are left out of their column only. Returns the means, the lower and
-    the upper bounds, one per column.
+    the upper bounds, one per column. A resample is a matrix of counts (how often each run
+    was drawn), so the draws of one layout of runs (``maps``, ``families``) are made once
+    and reused by every group with that layout when ``rng`` is the default.
     """
     y = np.asarray(values, dtype=float)
-    m = np.asarray(maps, dtype=object).astype(str)
-    fam = (np.zeros(len(y), dtype=object) if families is None
-           else np.asarray(families, dtype=object)).astype(str)
+    m = tuple(np.asarray(maps, dtype=object).astype(str))
+    fam = tuple((np.zeros(len(y), dtype=object) if families is None
+                 else np.asarray(families, dtype=object)).astype(str))
     k = y.shape[1]
     nan = np.full(k, np.nan)
     if len(y) == 0:
         return nan, nan.copy(), nan.copy()
-    rng = rng if rng is not None else np.random.default_rng(SEED)
     names = list(dict.fromkeys(fam))
+    fam_arr = np.asarray(fam, dtype=object)
+    finite = np.isfinite(y)
+    filled = np.where(finite, y, 0.0)
+    counts = (_layout_counts(m, fam, resamples) if rng is None
+              else _draw_counts(m, fam, resamples, rng))
     with np.errstate(invalid="ignore", divide="ignore"):
-        finite = np.isfinite(y)
-        fam_means = np.array([np.where(finite[fam == f], y[fam == f], 0.0).sum(axis=0)
-                              / finite[fam == f].sum(axis=0) for f in names])
-        point = np.nanmean(np.where(np.isfinite(fam_means), fam_means, np.nan), axis=0) \
-            if np.isfinite(fam_means).any() else nan.copy()
-        enough = np.all([finite[fam == f].sum(axis=0) >= 2 for f in names], axis=0)
+        fam_means = np.array([filled[fam_arr == f].sum(axis=0) / finite[fam_arr == f].sum(axis=0)
+                              for f in names])
+        point = (np.nanmean(np.where(np.isfinite(fam_means), fam_means, np.nan), axis=0)
+                 if np.isfinite(fam_means).any() else nan.copy())
+        enough = np.all([finite[fam_arr == f].sum(axis=0) >= 2 for f in names], axis=0)
         draws = np.zeros((resamples, k))
-        for name in names:
-            draws += _family_draws(y[fam == name], m[fam == name], resamples, rng)
+        for name, c in zip(names, counts, strict=True):
+            rows = fam_arr == name
+            draws += (c @ filled[rows]) / (c @ finite[rows].astype(float))
         draws /= len(names)
     low = np.full(k, np.nan)
     high = np.full(k, np.nan)
@@ -225,26 +232,53 @@ def bootstrap_columns(values: np.ndarray, maps: Sequence[object] | np.ndarray,
     return point, low, high
 
 
-def _family_draws(y: np.ndarray, maps: np.ndarray, resamples: int,
-                  rng: np.random.Generator) -> np.ndarray:
-    """One family's resampled means (resamples x columns): maps, then seeds within each."""
-    y = y.reshape(len(y), -1)
-    _, index = np.unique(maps, return_inverse=True)
+@functools.lru_cache(maxsize=8)
+def _layout_counts(maps: tuple[str, ...], families: tuple[str, ...], resamples: int
+                   ) -> tuple[np.ndarray, ...]:
+    """The default generator's draws for one layout of runs (cached: groups share it)."""
+    counts = _draw_counts(maps, families, resamples, np.random.default_rng(SEED))
+    for c in counts:
+        c.setflags(write=False)
+    return counts
+
+
+def _draw_counts(maps: tuple[str, ...], families: tuple[str, ...], resamples: int,
+                 rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """Per family (in order of appearance): resamples x runs counts of the two-stage draw."""
+    m = np.asarray(maps, dtype=object)
+    fam = np.asarray(families, dtype=object)
+    return tuple(_family_counts(m[fam == f], resamples, rng)
+                 for f in dict.fromkeys(families))
+
+
+def _family_counts(maps: np.ndarray, resamples: int, rng: np.random.Generator) -> np.ndarray:
+    """How often each run of one family is drawn in each resample (resamples x runs).
+
+    Stage 1 draws the family's maps with replacement; stage 2, within each drawn map, as
+    many of its runs (seeds) as it has, with replacement.
+    """
+    _, index = np.unique(maps.astype(str), return_inverse=True)
     order = np.argsort(index, kind="stable")
     sizes = np.bincount(index)
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    ordered = y[order]
-    n_maps = len(sizes)
+    n, n_maps, width = len(maps), len(sizes), int(sizes.max())
     chosen = rng.integers(0, n_maps, size=(resamples, n_maps))  # stage 1: maps
-    width = int(sizes.max())
-    # stage 2: within each drawn map, as many seeds as it has, drawn with replacement
-    u = rng.random((resamples, n_maps, width))
+    u = rng.random((resamples, n_maps, width))  # stage 2: seeds within each drawn map
     pick = np.floor(u * sizes[chosen][..., None]).astype(np.int64)
     valid = np.arange(width)[None, None, :] < sizes[chosen][..., None]
-    drawn = ordered[starts[chosen][..., None] + np.where(valid, pick, 0)]  # (R, G, W, K)
-    ok = valid[..., None] & np.isfinite(drawn)
-    total = np.where(ok, drawn, 0.0).sum(axis=(1, 2))
-    return np.asarray(total / ok.sum(axis=(1, 2)))
+    position = starts[chosen][..., None] + pick  # in the map-sorted order
+    run = order[np.where(valid, position, 0)]
+    flat = (np.arange(resamples)[:, None, None] * n + run)[valid]
+    return np.bincount(flat, minlength=resamples * n).reshape(resamples, n).astype(float)
+
+
+def _family_draws(y: np.ndarray, maps: np.ndarray, resamples: int,
+                  rng: np.random.Generator) -> np.ndarray:
+    """One family's resampled means of ``y`` (resamples x columns; tests and checks)."""
+    y = np.asarray(y, dtype=float).reshape(len(y), -1)
+    c = _family_counts(np.asarray(maps, dtype=object), resamples, rng)
+    finite = np.isfinite(y)
+    return np.asarray((c @ np.where(finite, y, 0.0)) / (c @ finite.astype(float)))
 
 
 def holm(p_values: Sequence[float] | np.ndarray) -> np.ndarray:

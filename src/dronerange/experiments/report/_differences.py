@@ -34,6 +34,7 @@ def difference_curves(points: pd.DataFrame, *, baseline: str = BASELINE,
     ``M_high`` and ``M_runs``.
     """
     records: dict[tuple[str, str, int], dict[str, Any]] = {}
+    family_of = {m: map_family_of(m) for m in points["map"].astype(str).unique()}
     for metric in metrics:
         wide = points.pivot_table(index=["map", "seed", "requests_done"], columns="strategy",
                                   values=metric, aggfunc="first")
@@ -44,11 +45,11 @@ def difference_curves(points: pd.DataFrame, *, baseline: str = BASELINE,
                 continue
             diff = (wide[strategy] - wide[baseline]).dropna()
             frame = diff.reset_index(name="d")
+            frame["family"] = frame["map"].astype(str).map(family_of)
             for done_key, group in frame.groupby("requests_done"):
                 done = int(str(done_key))
-                maps = group["map"].astype(str).to_numpy()
-                effects = by_family(group["d"].to_numpy(), maps,
-                                    [map_family_of(m) for m in maps])
+                effects = by_family(group["d"].to_numpy(), group["map"].to_numpy(),
+                                    group["family"].to_numpy())
                 for family, e in effects.items():
                     lo, hi = e.interval()
                     rec = records.setdefault((family, str(strategy), done),
