@@ -152,18 +152,31 @@ def summarise(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
 
 def _summarise_clustered(per_run: pd.DataFrame, by: Sequence[str], values: Sequence[str],
                          confidence: float) -> pd.DataFrame:
-    """:func:`summarise` with the two-stage cluster bootstrap (one draw for every value)."""
-    from dronerange.experiments.stats import bootstrap_columns
+    """:func:`summarise` with the two-stage cluster bootstrap (one draw for every value).
 
+    Groups with the same runs in the same order (each evaluated request count of the same
+    runs, say) share one draw and are resampled together.
+    """
+    from dronerange.experiments.stats import bootstrap_groups
+
+    groups = [(key if isinstance(key, tuple) else (key,), group)
+              for key, group in per_run.groupby(list(by), sort=True, dropna=False)]
+    layouts: dict[tuple[str, ...], list[int]] = {}
+    for i, (_, group) in enumerate(groups):
+        layouts.setdefault(tuple(group["map"].astype(str)), []).append(i)
+    results: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for maps, members in layouts.items():
+        stacked = np.stack([groups[i][1][list(values)].to_numpy(dtype=float)
+                            for i in members])
+        means, lows, highs = bootstrap_groups(stacked, maps, [m.split(":", 1)[0] for m in maps],
+                                              confidence=confidence)
+        for j, i in enumerate(members):
+            results[i] = (means[j], lows[j], highs[j])
     records = []
-    for key, group in per_run.groupby(list(by), sort=True, dropna=False):
-        keys = key if isinstance(key, tuple) else (key,)
+    for i, (keys, group) in enumerate(groups):
         record: dict[str, object] = dict(zip(by, keys, strict=True))
         record["runs"] = len(group)
-        maps = group["map"].astype(str).to_numpy()
-        families = [m.split(":", 1)[0] for m in maps]
-        means, lows, highs = bootstrap_columns(group[list(values)].to_numpy(dtype=float),
-                                               maps, families, confidence=confidence)
+        means, lows, highs = results[i]
         for j, name in enumerate(values):
             record[name] = float(means[j])
             record[f"{name}_ci"] = float((highs[j] - lows[j]) / 2)

@@ -26,6 +26,7 @@ non-zero, or ``< 0.0005``.
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -200,36 +201,52 @@ def bootstrap_columns(values: np.ndarray, maps: Sequence[object] | np.ndarray,
     and reused by every group with that layout when ``rng`` is the default.
     """
     y = np.asarray(values, dtype=float)
+    means, lows, highs = bootstrap_groups(y[None], maps, families, confidence=confidence,
+                                          resamples=resamples, rng=rng)
+    return means[0], lows[0], highs[0]
+
+
+def bootstrap_groups(values: np.ndarray, maps: Sequence[object] | np.ndarray,
+                     families: Sequence[object] | np.ndarray | None = None, *,
+                     confidence: float = CONFIDENCE, resamples: int = RESAMPLES,
+                     rng: np.random.Generator | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`bootstrap_columns` of many groups of one layout (groups x runs x columns).
+
+    Every group has the same runs in the same order (e.g. the points of each evaluated
+    request count), so one draw serves them all. Returns ``(means, lows, highs)``, each
+    groups x columns.
+    """
+    y = np.asarray(values, dtype=float)
+    n_groups, n_runs, k = y.shape
     m = tuple(np.asarray(maps, dtype=object).astype(str))
-    fam = tuple((np.zeros(len(y), dtype=object) if families is None
+    fam = tuple((np.zeros(n_runs, dtype=object) if families is None
                  else np.asarray(families, dtype=object)).astype(str))
-    k = y.shape[1]
-    nan = np.full(k, np.nan)
-    if len(y) == 0:
+    nan = np.full((n_groups, k), np.nan)
+    if n_runs == 0:
         return nan, nan.copy(), nan.copy()
     names = list(dict.fromkeys(fam))
     fam_arr = np.asarray(fam, dtype=object)
+    rows = [fam_arr == f for f in names]
     finite = np.isfinite(y)
     filled = np.where(finite, y, 0.0)
     counts = (_layout_counts(m, fam, resamples) if rng is None
               else _draw_counts(m, fam, resamples, rng))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        fam_means = np.array([filled[fam_arr == f].sum(axis=0) / finite[fam_arr == f].sum(axis=0)
-                              for f in names])
-        point = (np.nanmean(np.where(np.isfinite(fam_means), fam_means, np.nan), axis=0)
-                 if np.isfinite(fam_means).any() else nan.copy())
-        enough = np.all([finite[fam_arr == f].sum(axis=0) >= 2 for f in names], axis=0)
-        draws = np.zeros((resamples, k))
-        for name, c in zip(names, counts, strict=True):
-            rows = fam_arr == name
-            draws += (c @ filled[rows]) / (c @ finite[rows].astype(float))
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a column with no finite value
+        fam_means = np.stack([filled[:, r].sum(axis=1) / finite[:, r].sum(axis=1)
+                              for r in rows])  # families x groups x columns
+        point = np.nanmean(fam_means, axis=0) if np.isfinite(fam_means).any() else nan
+        enough = np.all(np.stack([finite[:, r].sum(axis=1) >= 2 for r in rows]), axis=0)
+        draws = np.zeros((n_groups, resamples, k))
+        for r, c in zip(rows, counts, strict=True):
+            draws += (np.einsum("sn,gnk->gsk", c, filled[:, r])
+                      / np.einsum("sn,gnk->gsk", c, finite[:, r].astype(float)))
         draws /= len(names)
-    low = np.full(k, np.nan)
-    high = np.full(k, np.nan)
-    for j in np.flatnonzero(enough):
-        low[j], high[j] = np.quantile(draws[:, j], [0.5 - confidence / 2,
-                                                    0.5 + confidence / 2])
-    return point, low, high
+        q = np.quantile(draws, [0.5 - confidence / 2, 0.5 + confidence / 2], axis=1)
+    low = np.where(enough, q[0], np.nan)
+    high = np.where(enough, q[1], np.nan)
+    return np.asarray(point, dtype=float), low, high
 
 
 @functools.lru_cache(maxsize=8)
@@ -371,6 +388,7 @@ def format_effect(mean: float, half: float, *, signed: bool = True) -> str:
 
 
 __all__ = ["CONFIDENCE", "CORRECTIONS", "RESAMPLES", "SEED", "Effect", "bootstrap_columns",
+           "bootstrap_groups",
            "by_family",
            "cluster_t", "fdr_bh", "format_effect", "format_half", "format_level", "holm", "pool",
            "two_stage_bootstrap"]
