@@ -11,14 +11,15 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import threading
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, TypedDict, Unpack
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from dronerange import constants as k
 from dronerange.configuration import Configuration, random_configurations
@@ -32,6 +33,9 @@ from dronerange.physics.paper import DEFAULT as PAPER_MODEL
 from dronerange.physics.structures import with_structures
 from dronerange.planning import TreeKernel
 from dronerange.registry import Registry
+
+if TYPE_CHECKING:
+    pass
 
 
 @dataclass(frozen=True)
@@ -72,7 +76,7 @@ def register_map_kind(name: str, kind: MapKind, *, version: str = "1",
     replace
         Replace an existing kind instead of raising ``DuplicateNameError``.
     """
-    MAP_KINDS.register(name, kind, version=version, summary=kind.help, replace=replace)
+    MAP_KINDS.plugin(kind, id=name, version=version, summary=kind.help, replace=replace)
 
 
 def map_kinds() -> dict[str, MapKind]:
@@ -267,6 +271,7 @@ def _positive(kind: str, params: dict[str, Any], *keys: str) -> None:
 
 def build_random(params: dict[str, Any], rng: np.random.Generator) -> Graph:
     """``n`` uniform points in a ``size`` square, each joined both ways to its ``k`` nearest."""
+    from scipy.spatial import cKDTree
     _positive("random", params, "n", "k", "size")
     n, nearest, size = params["n"], params["k"], params["size"]
     _not_too_large("random", n)
@@ -527,9 +532,41 @@ def _load(normal: str, engine: str) -> World:
                             budget_j=params.get("budget_j") or None, engine=engine)
 
 
+_PER_THREAD = threading.local()
+_CLAIMED: set[int] = set()  # ids of built worlds whose own kernel a thread has taken
+_CLAIM = threading.Lock()
+PER_THREAD_WORLDS = 16
+
+
+def _thread_world(normal: str, engine: str) -> World:
+    """The calling thread's world: the built one, or a copy with a kernel of its own.
+
+    A :class:`~dronerange.planning.TreeKernel` overwrites its buffers on every solve and is
+    not thread-safe, so no two threads share one: the first thread to ask takes the built
+    world, every other thread a copy sharing its graph, shelter and budget (all read-only)
+    with a fresh kernel. Each thread keeps its last ``PER_THREAD_WORLDS`` worlds.
+    """
+    cache: OrderedDict[tuple[str, str], World] = _PER_THREAD.__dict__.setdefault(
+        "worlds", OrderedDict())
+    world = cache.get((normal, engine))
+    if world is None:
+        built = _load(normal, engine)
+        with _CLAIM:
+            first = id(built) not in _CLAIMED
+            _CLAIMED.add(id(built))
+        world = built if first else dataclasses.replace(
+            built, kernel=TreeKernel(built.graph, engine=engine))
+        cache[normal, engine] = world
+        if len(cache) > PER_THREAD_WORLDS:
+            cache.popitem(last=False)
+    else:
+        cache.move_to_end((normal, engine))
+    return world
+
+
 def load_world(spec: str, *, budget_j: float | str | None = None, engine: str | None = None
                ) -> World:
-    """Build (or reuse, within a process) the world a spec names.
+    """Build (or reuse, within a thread) the world a spec names.
 
     Parameters
     ----------
@@ -546,7 +583,8 @@ def load_world(spec: str, *, budget_j: float | str | None = None, engine: str | 
     Returns
     -------
     World
-        The same object for the same normalised spec and engine within a process.
+        The same object for the same normalised spec and engine within a thread; another
+        thread gets a world with the same graph, shelter and budget and a kernel of its own.
 
     Examples
     --------
@@ -556,4 +594,5 @@ def load_world(spec: str, *, budget_j: float | str | None = None, engine: str | 
     """
     from dronerange.engines import resolve_engine
 
-    return _load(normalise_spec(spec_with_budget(spec, budget_j)), resolve_engine(engine))
+    return _thread_world(normalise_spec(spec_with_budget(spec, budget_j)),
+                         resolve_engine(engine))

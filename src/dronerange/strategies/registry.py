@@ -12,7 +12,7 @@ import inspect
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any, overload
 
-from dronerange.errors import ParameterError
+from dronerange.errors import DroneRangeError, ParameterError
 from dronerange.registry import PluginSpec, Registry
 from dronerange.strategies.base import Strategy
 from dronerange.strategies.frontier import Frontier
@@ -21,11 +21,6 @@ from dronerange.strategies.random_trip import RandomTrip
 from dronerange.strategies.shortest_path import ShortestPath
 
 STRATEGY_REGISTRY: Registry[Strategy] = Registry("strategy")
-
-
-def _summary(cls: type) -> str:
-    doc = inspect.getdoc(cls) or ""
-    return doc.strip().splitlines()[0] if doc.strip() else ""
 
 
 @overload
@@ -62,13 +57,8 @@ def register_strategy(cls: type[Strategy] | None = None, /, *, id: str | None = 
     type[Strategy] or callable
         ``cls`` itself, or a decorator when called with options only.
     """
-    def add(strategy: type[Strategy]) -> type[Strategy]:
-        STRATEGY_REGISTRY.register(
-            id or strategy.name, strategy, kwargs=kwargs,
-            version=version if version is not None else getattr(strategy, "version", "1"),
-            summary=summary if summary is not None else _summary(strategy), replace=replace)
-        return strategy
-
+    add = STRATEGY_REGISTRY.plugin(id=id, kwargs=kwargs, version=version, summary=summary,
+                                   replace=replace)
     return add if cls is None else add(cls)
 
 
@@ -78,7 +68,8 @@ def make_strategy(id: str, /, **kwargs: Any) -> Strategy:
     Parameters
     ----------
     id
-        A registered id (``shortest-path``, ``frontier``, ``optimal``, ``random``, ...).
+        A registered id (``shortest-path``, ``frontier``, ``optimal``, ``random``, ...), or
+        a spec with options in the map specs' syntax (``safe-gp:beta=2``).
     **kwargs
         Constructor options: ``phi``, ``alpha``, ``beta`` (override the run's
         :class:`~dronerange.strategies.base.StrategyParams`) and the strategy's own.
@@ -101,18 +92,25 @@ def make_strategy(id: str, /, **kwargs: Any) -> Strategy:
     {'beta': 0.5}
     >>> make_strategy("random", low=0.1).low
     0.1
+    >>> make_strategy("safe-gp:beta=3").get_params()["beta"]
+    3.0
     """
+    id, options = STRATEGY_REGISTRY.parse(id)  # "safe-gp:beta=2": the spec's options
     spec = STRATEGY_REGISTRY.spec(id)
     factory = spec.load()
-    merged = {**spec.kwargs, **kwargs}
+    merged = {**spec.kwargs, **options, **kwargs}
     try:
         inspect.signature(factory).bind(**merged)
         return factory(**merged)
+    except DroneRangeError:
+        raise
     except TypeError as exc:
         # An option the strategy does not take, found by the signature or (for a strategy
         # that passes **params on) by the base constructor: a bad input, not a bug.
         if "argument" not in str(exc):
             raise
+        raise ParameterError(f"strategy {id!r}: {exc}") from None
+    except ValueError as exc:  # an option's value the constructor cannot read ("beta=x")
         raise ParameterError(f"strategy {id!r}: {exc}") from None
 
 

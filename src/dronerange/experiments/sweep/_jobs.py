@@ -12,18 +12,21 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, TypedDict, Unpack
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
-import pandas as pd
 
 from dronerange import constants as k
+from dronerange.belief import BELIEF_REGISTRY
 from dronerange.errors import DroneRangeError, ParameterError
 from dronerange.experiments.provenance import package_version
 from dronerange.maps import load_world, normalise_spec, parse_spec
 from dronerange.registry import Registry
 from dronerange.sim import SimulationSettings, simulate
-from dronerange.strategies import make_strategy
+from dronerange.strategies import STRATEGY_REGISTRY, make_strategy
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 JOB_COLUMNS = ("job", "map", "map_seed", "seed", "strategy", "belief", "alpha", "beta", "phi",
                "requests", "eval_every", "panel_size", "dronerange_version", "engine")
@@ -55,8 +58,11 @@ class Job:
         if self.eval_every < 1:
             raise ParameterError(f"a sweep evaluates on a panel: eval_every must be >= 1, "
                                  f"got {self.eval_every}")
+        # Options in the map specs' syntax ("safe-gp:beta=2"), canonical: part of the key.
+        object.__setattr__(self, "strategy", STRATEGY_REGISTRY.normalise(self.strategy))
+        object.__setattr__(self, "belief", BELIEF_REGISTRY.normalise(self.belief))
         self.settings()  # validates the belief name and the ranges
-        make_strategy(self.strategy)  # validates the strategy name
+        make_strategy(self.strategy)  # validates the strategy and its options
 
     def settings(self) -> SimulationSettings:
         return SimulationSettings(strategy=self.strategy, belief=self.belief,
@@ -89,7 +95,8 @@ class Job:
         kind, params = parse_spec(self.map_spec)
         registries = plugin_registries()
         found = {"dronerange": package_version()}
-        wanted = {"strategy": self.strategy, "belief": self.belief, "map kind": kind,
+        wanted = {"strategy": self.strategy.partition(":")[0],
+                  "belief": self.belief.partition(":")[0], "map kind": kind,
                   "energy model": params.get("physics") or "paper"}
         for name, id in wanted.items():
             registry = registries.get(name)
@@ -140,7 +147,7 @@ def data_files(kind: str, params: dict[str, Any]) -> list[Path]:
             files.append(city_file(str(params["name"]).strip().lower(),
                                    params.get("data_dir") or None))
         elif kind == "osm" and params.get("path"):
-            from dronerange.osm import _resolve_path
+            from dronerange.osm._kinds import _resolve_path
 
             files.append(_resolve_path(str(params["path"])))
     except DroneRangeError:  # a missing file: loading the map reports it
@@ -223,6 +230,7 @@ class JobOutput:
 def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float,
               cpu_time_s: float = float("nan"), engine: str = "python") -> pd.DataFrame:
     """The evaluated requests of one run with cumulative counts, plus the job's columns."""
+    import pandas as pd
     accepted = rows["accepted"].astype("int64").cumsum()
     delivered = rows["success"].fillna(False).astype(bool).astype("int64").cumsum()
     ev = rows["recall"].notna().to_numpy()
@@ -243,6 +251,7 @@ def points_of(job: Job, rows: pd.DataFrame, budget_j: float, run_time_s: float,
 
 def _with_job_columns(job: Job, frame: pd.DataFrame, budget_j: float | None = None, *,
                       engine: str) -> pd.DataFrame:
+    import pandas as pd
     _, params = parse_spec(job.map_spec)
     values: dict[str, Any] = {
         "job": job.key, "map": job.map_spec, "map_seed": int(params["seed"]), "seed": job.seed,
