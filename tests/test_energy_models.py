@@ -157,7 +157,7 @@ def test_the_drones_payload_box_holds_under_the_paper_model_too() -> None:
     ({"max_payload_kg": 1.5}, "max_payload_kg must be in"),
     ({"reserve": 1.0}, "reserve must be in"),
     ({"battery_wh": "lots"}, "battery_wh must be a finite number"),
-    ({"battery_wh": float("nan")}, r"mine\.json: not a drone profile \(NaN is not a JSON number\)"),
+    ({"battery_wh": float("nan")}, r"mine\.json: drone mine: battery_wh must be a finite number"),
     ({"colour": "red"}, "unknown drone profile keys colour"),
 ])
 def test_a_profile_that_cannot_fly_is_one_line(tmp_path: Path, patch: dict[str, object],
