@@ -48,7 +48,7 @@ from dronerange.graph import Graph
 from dronerange.maps import World, load_world
 from dronerange.planning import TreeKernel, within_budget
 from dronerange.service.coverage import COVERAGE_CACHE_SIZE, CoverageReader
-from dronerange.service.fleet import Flight, board_from_log, planned_seconds
+from dronerange.service.fleet import FleetBoard, Flight, board_from_log, planned_seconds
 from dronerange.service.locking import LockedBelief
 from dronerange.service.quarantine import (
     ACTIONS,
@@ -58,6 +58,7 @@ from dronerange.service.quarantine import (
     replay,
     residual_z,
 )
+from dronerange.service.replication import Follower
 from dronerange.service.settings import (
     STATE_DIR_ENV,
     TOKEN_ENV,
@@ -66,7 +67,19 @@ from dronerange.service.settings import (
     check_log_path,
     resolve_token,
 )
-from dronerange.service.store import ABORTED, Action, DeliveryRow, LoggedReport, Measurement, Store
+from dronerange.service.store import (
+    ABORTED,
+    DEFAULT_BASE,
+    Action,
+    Counts,
+    DeliveryRow,
+    LoggedReport,
+    LogStore,
+    LogUrl,
+    Measurement,
+    log_url,
+    open_store,
+)
 from dronerange.strategies import PlanningContext, Request, StrategyParams, make_strategy
 
 __all__ = [  # the settings, locking and coverage names stay importable from here
@@ -88,6 +101,15 @@ def prior_rng(seed: int) -> np.random.Generator:
 def delivery_rng(seed: int, delivery_id: int) -> np.random.Generator:
     """Every random choice of one delivery's decision."""
     return np.random.default_rng(np.random.SeedSequence([seed, delivery_id]))
+
+
+def rooted(world: World, node: int) -> World:
+    """``world`` seen from a base at ``node`` (the world itself at the map's own base)."""
+    if node == world.graph.base:
+        return world
+    from dronerange.sim.bases import base_world  # the fleet engine's imports only when needed
+
+    return base_world(world, node)
 
 
 def _prior_kwargs(world: World) -> dict[str, float]:
@@ -164,7 +186,7 @@ class ServiceState:
 
     settings: ServiceSettings
     world: World = field(init=False)
-    store: Store = field(init=False)
+    store: LogStore = field(init=False)
     belief: Belief = field(init=False)
 
     def __post_init__(self) -> None:
@@ -175,25 +197,37 @@ class ServiceState:
                 f"strategy {s.strategy!r} needs the true energies, which a real base does not "
                 "have; choose shortest-path, frontier or random")
         self.strategy = strategy
-        self.world = load_world(s.map_spec, engine=s.engine)
+        self.map_world = load_world(s.map_spec, engine=s.engine)  # rooted at the map's base
+        node = self.map_world.graph.base if s.base_node is None else s.base_node
+        if not 0 <= node < self.map_world.graph.n_nodes:
+            raise ParameterError(f"--base-node {node} is not a node of {self.map_world.spec} "
+                                 f"(node ids are 0..{self.map_world.graph.n_nodes - 1})")
+        self.world = rooted(self.map_world, node)  # this base's trips start at node
         self.graph = self.world.graph
+        self.base_name = s.base or DEFAULT_BASE
         self.budget_j = float(s.budget_j) if s.budget_j is not None else self.world.budget_j
         self.budget_source = "option" if s.budget_j is not None else "demo"
         self.params = StrategyParams(phi=s.phi, alpha=s.alpha, beta=s.beta)
-        self.db_path = s.resolved_db()
-        check_db_location(self.db_path, s.map_spec)
-        check_log_path(self.db_path)
+        if s.db_url is None:
+            self.db_path = s.resolved_db()
+            check_db_location(self.db_path, s.map_spec)
+            check_log_path(self.db_path)
+            log = LogUrl("sqlite", path=self.db_path)
+        else:
+            log = log_url(s.db_url)
         self.prior_kwargs = _prior_kwargs(self.world)
         # The least and the most energy a flight can plausibly use on each edge; a report
         # outside is refused (issue 8: 1e300 J poisoned the belief; issue 24: 0 J did).
         self.min_edge_energy_j, self.max_edge_energy_j = edge_bounds(self.world,
                                                                      s.max_energy_factor)
         self.clock = time.time  # seconds since the epoch; tests replace it
-        self.store = Store(self.db_path)
+        self.store = open_store(log, base=self.base_name)
+        self.db_path = s.log_anchor()  # SQLite: the log; the token goes beside it
+        self.follower: Follower | None = None
         try:
             self._open()
         except BaseException:
-            self.store.close()
+            self.close()
             raise
 
     def _open(self) -> None:
@@ -202,34 +236,78 @@ class ServiceState:
             "map": self.world.spec, "fingerprint": self.world.fingerprint,
             "seed": str(s.seed), "strategy": s.strategy, "belief": s.belief,
             "phi": repr(s.phi), "alpha": repr(s.alpha), "beta": repr(s.beta),
-            "budget_j": repr(self.budget_j), "graph": graph_digest(self.graph),
+            "budget_j": repr(self.budget_j), "graph": graph_digest(self.map_world.graph),
         })
+        self.store.register_base(self.base_name, self.graph.base)
         self.belief = make_belief(s.belief, self.graph, prior_rng(s.seed), **self.prior_kwargs)
         self.write_lock = threading.Lock()
         self.belief_lock = threading.Lock()
-        self._kernel = TreeKernel(self.graph)  # the writer's own kernel
+        self._kernel = TreeKernel(self.graph, engine=self.world.engine)  # the writer's own kernel
         self._coverage = CoverageReader(self.world, self.belief, self.belief_lock,
                                         self.budget_j)
         view = cast(Belief, LockedBelief(self.belief, self.belief_lock))
         self.ctx = PlanningContext(self.graph, self._kernel, view, self.budget_j, self.params)
         self.quarantine = QuarantineBoard()
-        for _ in replay(self.belief, self.quarantine, self.store.replay(),
-                        self.store.actions()):
-            pass
+        self.applied_seq = 0  # the last report applied (commit order, telemetry.seq)
+        self.applied_actions = 0  # the quarantine actions applied
+        self._apply(list(self.store.reports_after(0)), self.store.actions_after(0))
         self._quarantine_doc = self.quarantine.snapshot()
         c = self.store.counts()
-        self._last_id = c.last_delivery_id
         self._counters = _Counters(c.deliveries, c.accepted, c.reported, c.successes,
                                    c.delivered, c.measurements, c.aborted)
         self.replayed_reports = c.reported
+        self._readers: dict[int, CoverageReader] = {self.graph.base: self._coverage}
         # deliveries in flight (docs/fleet.md)
         self.fleet = board_from_log(self.graph.base, self.store.in_flight(),
                                     clock=lambda: self.clock())
         self._publish()
+        self.store.heartbeat(self.applied_seq)
+        if self.store.shared:  # other bases commit too: follow them (replication.py)
+            self.follower = Follower(self)
+            self.follower.start()
 
     def close(self) -> None:
-        """Close the log."""
+        """Stop following the log, then close it."""
+        if self.follower is not None:
+            self.follower.stop()
         self.store.close()
+
+    # --- the reports of every base, in commit order (replication.py) ---------------------
+
+    def _apply(self, reports: list[LoggedReport], actions: list[Action]) -> None:
+        """Apply committed reports and actions in commit order (under the write lock).
+
+        Each report is judged as the base that took it judged it (same belief, same
+        board, same order: :func:`~dronerange.service.quarantine.replay`); an aborted
+        flight's empty report only lands its drone.
+        """
+        if not reports and not actions:
+            return
+        flown = [r for r in reports if r.outbound or r.back]
+        with self.belief_lock:
+            for _ in replay(self.belief, self.quarantine, flown, actions):
+                pass
+            if reports:
+                self.applied_seq = reports[-1].seq
+            self.applied_actions += len(actions)
+        self._quarantine_doc = self.quarantine.snapshot()
+        fleet: FleetBoard | None = getattr(self, "fleet", None)  # none yet on start
+        if fleet is not None:
+            for r in reports:
+                fleet.land(r.delivery_id)
+
+    def _apply_committed(self) -> None:
+        """Apply what other processes committed since (reports first, then actions)."""
+        if not self.store.shared:
+            return  # this process is the log's only writer: nothing is ever missed
+        reports = list(self.store.reports_after(self.applied_seq))
+        self._apply(reports, self.store.actions_after(self.applied_actions))
+
+    def catch_up(self) -> int:
+        """Apply every report committed so far; return the last ``seq`` applied."""
+        with self.writing():
+            self._apply_committed()
+            return self.applied_seq
 
     @contextmanager
     def writing(self) -> Iterator[None]:
@@ -271,11 +349,12 @@ class ServiceState:
         if drone_id is not None and drone_id < 0:
             raise ServiceError(f"drone_id must be >= 0, got {drone_id}")
         with self.writing():
+            self._apply_committed()  # a decision uses every report committed before it
             self.fleet.check_free(drone_id)
             self.ctx.in_flight = self.fleet.trips()
             # The budget left for the edges after take-off and landing (0 J under paper).
             self.ctx.budget_j = self.budget_j - self.world.trip_fixed_j(config)
-            delivery_id = self._last_id + 1
+            delivery_id = self.store.allocate_delivery_id()
             decision = self.strategy.decide(Request(destination, config), self.ctx,
                                             delivery_rng(self.settings.seed, delivery_id))
             trip = decision.trip
@@ -312,7 +391,6 @@ class ServiceState:
             self.store.insert_delivery(row, _now())
             if decision.accepted:
                 self.fleet.depart(Flight.of(row))
-            self._last_id = delivery_id
             self._counters.deliveries += 1
             self._counters.accepted += int(decision.accepted)
             self._publish()
@@ -384,13 +462,7 @@ class ServiceState:
             digest = report.sha256()
             existing = self.store.telemetry(delivery_id, writer=True)
             if existing is not None:
-                if existing.body_sha256 == digest:
-                    return existing.answer
-                if existing.answer.get("aborted"):
-                    raise ConflictError(f"delivery {delivery_id} was aborted; its flight has "
-                                        "ended and takes no telemetry")
-                raise ConflictError(f"delivery {delivery_id} already has a different "
-                                    "telemetry report; a report is final")
+                return self._resent(delivery_id, digest, existing.body_sha256, existing.answer)
             try:
                 outbound, back = self._validate(delivery, report)
             except ServiceError as exc:  # the same status, with how to end the flight
@@ -399,30 +471,41 @@ class ServiceState:
             config = Configuration(delivery.payload_kg, delivery.wind_speed,
                                    delivery.wind_direction_deg)
             drone = delivery.answer.get("drone_id")
-            with self.belief_lock:
-                z = residual_z(self.belief, config, outbound, back)
-            verdict = self.quarantine.judge(drone, z)
-            fixed_j = self.world.trip_fixed_j(config)
-            success = bool(within_budget(report.energy_used_j + fixed_j, self.budget_j))
-            answer = {
-                "delivery_id": delivery_id, "success": success, "delivered": report.delivered,
-                "energy_used_j": report.energy_used_j, "budget_j": self.budget_j,
-                "predicted_energy_j": delivery.answer.get("predicted_energy_j"),
-                "measurements": len(report.measurements),
-                "residual_z": _finite_or_none(z), "held": verdict.held,
-                "held_reason": verdict.reason,
-            }
-            seq = self.store.insert_telemetry(
-                delivery_id, received_at=_now(), body_sha256=digest,
-                delivered=report.delivered, energy_used_j=report.energy_used_j,
-                success=success, answer=answer, measurements=list(report.measurements))
+            # The verdict depends on the belief: judged on every report before this one,
+            # with no other base committing meanwhile (store.hold, replication.py).
+            with self.store.hold():
+                self._apply_committed()
+                if self.store.shared:  # another base may have taken this report since
+                    again = self.store.telemetry(delivery_id, writer=True)
+                    if again is not None:
+                        return self._resent(delivery_id, digest, again.body_sha256,
+                                            again.answer)
+                with self.belief_lock:
+                    z = residual_z(self.belief, config, outbound, back)
+                verdict = self.quarantine.judge(drone, z)
+                fixed_j = self.world.trip_fixed_j(config)
+                success = bool(within_budget(report.energy_used_j + fixed_j, self.budget_j))
+                answer = {
+                    "delivery_id": delivery_id, "success": success,
+                    "delivered": report.delivered,
+                    "energy_used_j": report.energy_used_j, "budget_j": self.budget_j,
+                    "predicted_energy_j": delivery.answer.get("predicted_energy_j"),
+                    "measurements": len(report.measurements),
+                    "residual_z": _finite_or_none(z), "held": verdict.held,
+                    "held_reason": verdict.reason,
+                }
+                seq = self.store.insert_telemetry(
+                    delivery_id, received_at=_now(), body_sha256=digest,
+                    delivered=report.delivered, energy_used_j=report.energy_used_j,
+                    success=success, answer=answer, measurements=list(report.measurements))
             changed = self.quarantine.record(
                 LoggedReport(seq, delivery_id, drone, config, outbound, back), verdict)
             if verdict.held or changed:
                 self._quarantine_doc = self.quarantine.snapshot()
-            if not verdict.held:
-                with self.belief_lock:
+            with self.belief_lock:
+                if not verdict.held:
                     apply_report(self.belief, config, outbound, back)
+                self.applied_seq = seq
             self.fleet.land(delivery_id)
             c = self._counters
             c.reported += 1
@@ -431,6 +514,18 @@ class ServiceState:
             c.measurements += len(report.measurements)
             self._publish()
         return answer
+
+    @staticmethod
+    def _resent(delivery_id: int, digest: str, logged: str, answer: dict[str, Any]
+                ) -> dict[str, Any]:
+        """The answer to a report for a delivery that has one: the same, or a 409."""
+        if logged == digest:
+            return answer
+        if answer.get("aborted"):
+            raise ConflictError(f"delivery {delivery_id} was aborted; its flight has "
+                                "ended and takes no telemetry")
+        raise ConflictError(f"delivery {delivery_id} already has a different "
+                            "telemetry report; a report is final")
 
     def abort(self, delivery_id: int) -> dict[str, Any]:
         """End a flight without telemetry: the drone is free, the belief learns nothing.
@@ -450,9 +545,13 @@ class ServiceState:
                       "delivered": False, "energy_used_j": 0.0, "budget_j": self.budget_j,
                       "predicted_energy_j": delivery.answer.get("predicted_energy_j"),
                       "measurements": 0}
-            self.store.insert_telemetry(delivery_id, received_at=_now(),
-                                        body_sha256=ABORTED, delivered=False, energy_used_j=0.0,
-                                        success=False, answer=answer, measurements=[])
+            with self.store.hold():  # its seq follows every report applied here
+                self._apply_committed()
+                seq = self.store.insert_telemetry(
+                    delivery_id, received_at=_now(), body_sha256=ABORTED, delivered=False,
+                    energy_used_j=0.0, success=False, answer=answer, measurements=[])
+            with self.belief_lock:
+                self.applied_seq = seq
             self.fleet.land(delivery_id)
             self._counters.aborted += 1
             self._publish()
@@ -463,13 +562,17 @@ class ServiceState:
         if action not in ACTIONS:
             raise ServiceError(f"action must be one of {', '.join(ACTIONS)}, got {action!r}")
         with self.writing():
-            if not self.quarantine.has_held(drone_id):
-                raise NotFoundError(f"drone {drone_id} is not quarantined and holds no reports")
-            self.store.insert_action(Action(self.store.last_seq(), drone_id, action), _now())
+            with self.store.hold() as head:  # taken after report `head`, on every base
+                self._apply_committed()
+                if not self.quarantine.has_held(drone_id):
+                    raise NotFoundError(f"drone {drone_id} is not quarantined and holds no "
+                                        "reports")
+                self.store.insert_action(Action(head, drone_id, action), _now())
             held = self.quarantine.settle(drone_id, action)
             with self.belief_lock:
                 for r in held:
                     apply_report(self.belief, r.config, r.outbound, r.back)
+                self.applied_actions += 1
             self._quarantine_doc = self.quarantine.snapshot()
         return {"drone_id": drone_id, "action": action, "learned": len(held)}
 
@@ -480,10 +583,13 @@ class ServiceState:
     # --- reads ----------------------------------------------------------------------
 
     def _publish(self) -> None:
-        c = self._counters
+        self._stats = self._stats_of(self._counters)
+
+    @staticmethod
+    def _stats_of(c: _Counters | Counts) -> dict[str, Any]:
         acceptance = c.accepted / c.deliveries if c.deliveries else 0.0
         success = c.successes / c.reported if c.reported else 0.0
-        self._stats: dict[str, Any] = {
+        return {
             "deliveries": c.deliveries, "accepted": c.accepted, "reported": c.reported,
             "measurements": c.measurements, "acceptance_rate": acceptance,
             "success_rate": success, "delivery_rate": acceptance * success,
@@ -491,7 +597,12 @@ class ServiceState:
         }
 
     def stats(self) -> dict[str, Any]:
-        """Counts of deliveries, acceptances and reports, as ``GET /stats`` answers."""
+        """Counts of deliveries, acceptances and reports, as ``GET /stats`` answers.
+
+        A shared log counts every base's deliveries, so it is read from the log.
+        """
+        if self.store.shared:
+            return self._stats_of(self.store.counts())
         return self._stats  # replaced, never mutated, under the write lock
 
     def delivery(self, delivery_id: int) -> dict[str, Any]:
@@ -511,12 +622,35 @@ class ServiceState:
         """The calling reader thread's own tree kernel."""
         return self._coverage.kernel()
 
-    def coverage(self, config: Configuration, phi: float | None = None) -> dict[str, Any]:
-        """Each node's success probability (alpha = 0), ``D^t`` and its frontier set."""
-        return self._coverage.coverage(config, self.params.phi if phi is None else phi)
+    def coverage(self, config: Configuration, phi: float | None = None,
+                 base: str | None = None) -> dict[str, Any]:
+        """Each node's success probability (alpha = 0), ``D^t`` and its frontier set.
+
+        ``base`` names another base of the log: its coverage on this base's belief
+        (the same belief once both have applied the same reports).
+        """
+        reader = self._coverage if base in (None, self.base_name) else self._reader_for(base)
+        doc = reader.coverage(config, self.params.phi if phi is None else phi)
+        return doc if base is None else {**doc, "base_name": base}
+
+    def _reader_for(self, name: str) -> CoverageReader:
+        node = next((b.node for b in self.store.bases() if b.name == name), None)
+        if node is None:
+            raise NotFoundError(f"no base {name!r} serves this log; GET /bases lists them")
+        with self.belief_lock:
+            reader = self._readers.get(node)
+            if reader is None:
+                reader = CoverageReader(rooted(self.map_world, node), self.belief,
+                                        self.belief_lock, self.budget_j)
+                self._readers[node] = reader
+        return reader
 
     def digest(self) -> dict[str, Any]:
-        """The belief's name, measurement count and content digest (replays must match)."""
+        """The belief's name, measurement count, content digest and the last report applied.
+
+        Bases (or restarts) that have applied the same reports, ``seq`` 1 to ``seq``,
+        have equal digests.
+        """
         with self.belief_lock:
             return {"belief": self.belief.name, "measurements": self.belief.n_measurements,
-                    "digest": belief_digest(self.belief)}
+                    "digest": belief_digest(self.belief), "seq": self.applied_seq}
