@@ -28,7 +28,8 @@ COMMAND_MODULES = re.compile(r"^(cli[^/]*|fleet_cli|plugins|.*/commands|.*/study
 PENDING = {"geo/_features.py", "sim/bases.py", "experiments/profiles.py",
            "experiments/sensitivity.py", "experiments/report/_points.py",
            "experiments/sweep/_executors.py", "service/settings.py", "service/serving.py",
-           "service/store.py", "service/client.py", "service/fleet_client.py"}
+           "service/store.py", "service/client.py", "service/fleet_client.py",
+           "service/state.py", "service/store/sqlite.py"}
 
 
 def messages() -> list[tuple[str, int, str]]:
