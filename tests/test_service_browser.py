@@ -192,7 +192,9 @@ def test_page_draws_the_coverage_and_follows_sliders_and_telemetry(
     stats = httpx.get(f"{server.url}/stats").json()
     page.wait_for_selector(f"#map[data-measurements='{stats['measurements']}']",
                            timeout=20_000)
-    assert page.get_attribute("#stats", "data-deliveries") == str(stats["deliveries"])
+    # A rejected last request adds a delivery but no measurement: wait for both counts.
+    page.wait_for_selector(f"#stats[data-deliveries='{stats['deliveries']}']",
+                           timeout=20_000)
     cov = coverage(server.url, 1, 10, 90)
     assert_painted(drawn(page), cov["probability"], set(cov["reachable"]),
                    set(cov["frontier"]), g.base)
@@ -451,8 +453,7 @@ def test_the_page_lists_overdue_flights(browser: Any, tmp_path: Path) -> None:
         page = browser.new_page()
         page.goto(f"{s.url}/?poll=150")
         page.wait_for_selector("#stats[data-deliveries]", timeout=20_000)
-        assert page.get_attribute("#overdue", "data-overdue") == "0"
-        assert page.is_hidden("#overdue")
+        page.wait_for_selector("#overdue[data-overdue='0']", state="hidden", timeout=20_000)
         state.clock = lambda: 4_000_000_000.0  # long after the deadline
         page.wait_for_selector("#overdue[data-overdue='1']", timeout=20_000)
         text = page.text_content("#overdue") or ""
