@@ -453,7 +453,8 @@ def test_the_page_lists_overdue_flights(browser: Any, tmp_path: Path) -> None:
         page = browser.new_page()
         page.goto(f"{s.url}/?poll=150")
         page.wait_for_selector("#stats[data-deliveries]", timeout=20_000)
-        page.wait_for_selector("#overdue[data-overdue='0']", state="hidden", timeout=20_000)
+        page.wait_for_selector("#overdue[data-overdue='0']", state="attached", timeout=20_000)
+        page.wait_for_selector("#overdue", state="hidden", timeout=20_000)
         state.clock = lambda: 4_000_000_000.0  # long after the deadline
         page.wait_for_selector("#overdue[data-overdue='1']", timeout=20_000)
         text = page.text_content("#overdue") or ""
