@@ -10,6 +10,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::dijkstra::{self, Csr, OptimalInput};
+use crate::evaluate::{self, Rooted, Rule, TripMoments};
 use crate::jumping;
 
 fn value_error(message: String) -> PyErr {
@@ -60,6 +61,98 @@ impl Kernel {
         dijkstra::check_weights(w).map_err(|m| value_error(format!("{name}: {m}")))?;
         Ok(w)
     }
+}
+
+/// Two boolean arrays (a node mask and an edge mask) as they go back to Python.
+type MaskPair<'py> = (Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>);
+
+/// The four arrays of a trip's moments as Python passes them (loaded mean, variance, empty
+/// mean, variance).
+type MomentArrays<'py> = (
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray1<'py, f64>,
+);
+
+impl Kernel {
+    fn rooted(&self, base: usize) -> Rooted<'_> {
+        Rooted { forward: &self.forward, reverse: &self.reverse, tail: &self.tail, head: &self.head, base }
+    }
+
+    fn check_edges<'a, T: numpy::Element>(&self, array: &'a PyReadonlyArray1<'_, T>, name: &str) -> PyResult<&'a [T]> {
+        let s = slice(array, name)?;
+        if s.len() != self.n_edges {
+            return Err(value_error(format!("{name} has {} entries, the graph {} edges", s.len(), self.n_edges)));
+        }
+        Ok(s)
+    }
+
+    fn check_variance<'a>(&self, array: &'a PyReadonlyArray1<'_, f64>, name: &str) -> PyResult<&'a [f64]> {
+        let v = self.check_edges(array, name)?;
+        if let Some(e) = v.iter().position(|x| x.is_nan() || *x < 0.0) {
+            return Err(value_error(format!("{name}: variance of edge {e} is {} (must be >= 0, not NaN)", v[e])));
+        }
+        Ok(v)
+    }
+
+    fn check_moments<'a>(&self, m: &'a MomentArrays<'_>, name: &str) -> PyResult<TripMoments<'a>> {
+        Ok(TripMoments {
+            loaded_mean: self.check_weights(&m.0, &format!("{name} loaded mean"))?,
+            loaded_var: self.check_variance(&m.1, &format!("{name} loaded variance"))?,
+            empty_mean: self.check_weights(&m.2, &format!("{name} empty mean"))?,
+            empty_var: self.check_variance(&m.3, &format!("{name} empty variance"))?,
+        })
+    }
+
+    /// The learned mask of a trip's moments, `Phi` of the asked nodes from `ndtr`.
+    #[allow(clippy::too_many_arguments)]
+    fn learned_of(&self, py: Python<'_>, m: &TripMoments, base: usize, budget: f64, phi: f64,
+                  rule: Rule, limit: f64, ndtr: &Bound<'_, PyAny>) -> PyResult<Vec<bool>> {
+        let g = self.rooted(base);
+        let pending = py.detach(|| {
+            let [(out, out_var), (back, back_var)] = evaluate::belief_trees(&g, m, limit);
+            evaluate::learned_mask(&out.dist, &out_var, &back.dist, &back_var, budget, phi, rule)
+        });
+        let passes = if pending.ask.is_empty() {
+            Vec::new()
+        } else {
+            let p = ndtr.call1((pending.z.clone().into_pyarray(py),))?;
+            let p: PyReadonlyArray1<'_, f64> = p.extract()?;
+            let p = slice(&p, "ndtr's result")?;
+            if p.len() != pending.ask.len() {
+                return Err(value_error(format!("ndtr returned {} values for {}", p.len(), pending.ask.len())));
+            }
+            p.iter().map(|&x| x >= phi).collect()
+        };
+        Ok(evaluate::settle(pending, &passes))
+    }
+}
+
+fn check_budget(budget: f64) -> PyResult<f64> {
+    if budget.is_nan() {
+        return Err(value_error("budget_j must be a number, got NaN".into()));
+    }
+    Ok(budget)
+}
+
+/// The decision rule of `phi` and the shortcut's `(t, margin)` (None: every node needs Phi).
+fn check_rule(phi: f64, near: Option<(f64, f64)>) -> PyResult<Rule> {
+    if !(0.0..=1.0).contains(&phi) {
+        return Err(value_error(format!("phi must be in [0, 1], got {phi}")));
+    }
+    match near {
+        None => Ok(Rule::Full),
+        Some((t, margin)) if t.is_finite() && margin.is_finite() && margin >= 0.0 => Ok(Rule::Near { t, margin }),
+        Some((t, margin)) => Err(value_error(format!("near must be a finite t and margin >= 0, got ({t}, {margin})"))),
+    }
+}
+
+fn check_rtol(rtol: f64) -> PyResult<f64> {
+    if !(rtol.is_finite() && rtol >= 0.0) {
+        return Err(value_error(format!("rtol must be a finite number >= 0, got {rtol}")));
+    }
+    Ok(rtol)
 }
 
 fn check_limit(limit: f64) -> PyResult<f64> {
@@ -204,6 +297,132 @@ impl Kernel {
         };
         let edges = py.detach(|| dijkstra::optimal_edges(&self.forward, &self.reverse, &input));
         Ok(edges.into_pyarray(py))
+    }
+
+    /// Recall, precision and edge coverage of one evaluation (`evaluation.metrics_at`): the
+    /// belief's trees of `moments` at `belief_limit`, the true trees of `loaded` and `empty`
+    /// at `truth_limit`, both reachable sets, the optimal edges, scored against `flown`.
+    ///
+    /// `near` is the shortcut's `(Phi^-1(phi), margin)` (None: `Phi` of every uncertain
+    /// node); `ndtr` computes `Phi` of the few nodes that need it (scipy's `ndtr`).
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (moments, loaded, empty, flown, base, budget_j, phi, near, belief_limit, truth_limit, rtol, ndtr))]
+    fn metrics<'py>(
+        &self,
+        py: Python<'py>,
+        moments: MomentArrays<'py>,
+        loaded: PyReadonlyArray1<'py, f64>,
+        empty: PyReadonlyArray1<'py, f64>,
+        flown: PyReadonlyArray1<'py, bool>,
+        base: i64,
+        budget_j: f64,
+        phi: f64,
+        near: Option<(f64, f64)>,
+        belief_limit: f64,
+        truth_limit: f64,
+        rtol: f64,
+        ndtr: Bound<'py, PyAny>,
+    ) -> PyResult<(f64, f64, f64)> {
+        let m = self.check_moments(&moments, "moments")?;
+        let loaded = self.check_weights(&loaded, "loaded")?;
+        let empty = self.check_weights(&empty, "empty")?;
+        let flown = self.check_edges(&flown, "flown")?;
+        let base = self.check_node(base, "base")?;
+        let budget = check_budget(budget_j)?;
+        let rule = check_rule(phi, near)?;
+        let (belief_limit, truth_limit) = (check_limit(belief_limit)?, check_limit(truth_limit)?);
+        let rtol = check_rtol(rtol)?;
+        let learned = self.learned_of(py, &m, base, budget, phi, rule, belief_limit, &ndtr)?;
+        let g = self.rooted(base);
+        let [recall, precision, coverage] = py.detach(|| {
+            let (reach, optimal) = evaluate::truth(&g, loaded, empty, budget, truth_limit, rtol);
+            evaluate::score(&reach, &optimal, &learned, flown)
+        });
+        Ok((recall, precision, coverage))
+    }
+
+    /// The learned reachable set of one trip's moments (`evaluation.learned_reachable`), as
+    /// a boolean array; the arguments as in [`Kernel::metrics`].
+    #[allow(clippy::too_many_arguments)]
+    fn learned<'py>(
+        &self,
+        py: Python<'py>,
+        moments: MomentArrays<'py>,
+        base: i64,
+        budget_j: f64,
+        phi: f64,
+        near: Option<(f64, f64)>,
+        limit: f64,
+        ndtr: Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let m = self.check_moments(&moments, "moments")?;
+        let base = self.check_node(base, "base")?;
+        let (budget, rule, limit) = (check_budget(budget_j)?, check_rule(phi, near)?, check_limit(limit)?);
+        Ok(self.learned_of(py, &m, base, budget, phi, rule, limit, &ndtr)?.into_pyarray(py))
+    }
+
+    /// The true reachable destinations and the optimal-walk edges (`evaluation.truth_at`)
+    /// from the true energies' trees at `limit`, as two boolean arrays.
+    #[allow(clippy::too_many_arguments)]
+    fn truth<'py>(
+        &self,
+        py: Python<'py>,
+        loaded: PyReadonlyArray1<'py, f64>,
+        empty: PyReadonlyArray1<'py, f64>,
+        base: i64,
+        budget_j: f64,
+        limit: f64,
+        rtol: f64,
+    ) -> PyResult<MaskPair<'py>> {
+        let loaded = self.check_weights(&loaded, "loaded")?;
+        let empty = self.check_weights(&empty, "empty")?;
+        let base = self.check_node(base, "base")?;
+        let (budget, limit, rtol) = (check_budget(budget_j)?, check_limit(limit)?, check_rtol(rtol)?);
+        let g = self.rooted(base);
+        let (reach, optimal) = py.detach(|| evaluate::truth(&g, loaded, empty, budget, limit, rtol));
+        Ok((reach.into_pyarray(py), optimal.into_pyarray(py)))
+    }
+
+    /// The metrics of each panel configuration (`RunState.evaluate_panel`): configuration
+    /// `i`'s trip `moments[i]`, budget and tree limit, scored against its cached truth
+    /// (`reach[i]`, `optimal[i]`) and `flown`. Returns one `(recall, precision, coverage)`
+    /// per configuration; the caller averages them as the reference does.
+    #[allow(clippy::too_many_arguments)]
+    fn panel_metrics<'py>(
+        &self,
+        py: Python<'py>,
+        moments: Vec<MomentArrays<'py>>,
+        budgets: Vec<f64>,
+        limits: Vec<f64>,
+        reach: Vec<PyReadonlyArray1<'py, bool>>,
+        optimal: Vec<PyReadonlyArray1<'py, bool>>,
+        flown: PyReadonlyArray1<'py, bool>,
+        base: i64,
+        phi: f64,
+        near: Option<(f64, f64)>,
+        ndtr: Bound<'py, PyAny>,
+    ) -> PyResult<Vec<(f64, f64, f64)>> {
+        let count = moments.len();
+        if [budgets.len(), limits.len(), reach.len(), optimal.len()].iter().any(|&l| l != count) {
+            return Err(value_error("panel_metrics needs as many moments, budgets, limits and truths".into()));
+        }
+        let flown = self.check_edges(&flown, "flown")?;
+        let base = self.check_node(base, "base")?;
+        let rule = check_rule(phi, near)?;
+        let mut scores = Vec::with_capacity(count);
+        for i in 0..count {
+            let m = self.check_moments(&moments[i], &format!("configuration {i}:"))?;
+            let (budget, limit) = (check_budget(budgets[i])?, check_limit(limits[i])?);
+            let r = slice(&reach[i], "reach")?;
+            if r.len() != self.n_nodes {
+                return Err(value_error(format!("reach {i} has {} entries, the graph {} nodes", r.len(), self.n_nodes)));
+            }
+            let o = self.check_edges(&optimal[i], "optimal")?;
+            let learned = self.learned_of(py, &m, base, budget, phi, rule, limit, &ndtr)?;
+            let [a, b, c] = evaluate::score(r, o, &learned, flown);
+            scores.push((a, b, c));
+        }
+        Ok(scores)
     }
 
     /// Seconds per tree of `reps` trees from `source`, cycling through `weights` (fresh weights

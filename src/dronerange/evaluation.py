@@ -1,4 +1,10 @@
-"""Metrics at a configuration: recall, precision and edge coverage (DESIGN §6)."""
+"""Metrics at a configuration: recall, precision and edge coverage (DESIGN §6).
+
+On the native engine each function here is one compiled call (trees, reachable sets,
+optimal edges and the score; ``planning/_native.py``) on the arrays Python already holds:
+the belief's trip moments, the true energies, the flown mask. The Python path below is the
+reference; both give the same masks and metrics bit for bit (tests/test_native_engine.py).
+"""
 
 from __future__ import annotations
 
@@ -15,6 +21,7 @@ from dronerange.planning import (
     Tree,
     TreeJob,
     decision_limit,
+    near_threshold,
     optimal_edges,
     probabilistic_reachable,
     reachable_mask,
@@ -44,8 +51,19 @@ def truth_at(world: World, config: Configuration, *,
     """The truth at ``config``; ``energies`` (loaded, empty) if already computed."""
     loaded, empty = world.true_energies(config) if energies is None else energies
     budget_j = world.budget_for(config)
+    native = world.kernel.native
+    if native is not None:
+        return Truth(*native.truth((loaded, empty), budget_j, _limits(world, budget_j, 1.0)[1],
+                                   k.TIE_RTOL))
     out, back = world.kernel.trees(_truth_jobs(loaded, empty, budget_j))
     return _truth(world, loaded, empty, out, back, budget_j)
+
+
+def _limits(world: World, budget_j: float, phi: float) -> tuple[float, float]:
+    """The belief's and the true trees' limits as the kernel applies them (native calls)."""
+    if not world.kernel.bounded:
+        return np.inf, np.inf
+    return decision_limit(budget_j, phi), max(budget_j, 0.0)
 
 
 def _truth_jobs(loaded: FloatArray, empty: FloatArray, budget_j: float) -> list[TreeJob]:
@@ -72,9 +90,31 @@ def learned_reachable(world: World, belief: Belief, config: Configuration, phi: 
                       ) -> np.ndarray:
     """The probabilistic reachable set ``D^t`` (alpha = 0) as a node mask."""
     budget_j = world.budget_for(config)
+    native = world.kernel.native
+    if native is not None:
+        return native.learned(belief.trip_moments(config), budget_j, phi, near_threshold(phi),
+                              _limits(world, budget_j, phi)[0])
     out, back = world.kernel.trees(trip_jobs(belief, config,
                                              limit=decision_limit(budget_j, phi)))
     return probabilistic_reachable(out, back, budget_j, phi)
+
+
+def panel_metrics(world: World, belief: Belief, configs: list[Configuration],
+                  truths: list[Truth], phi: float) -> list[Metrics]:
+    """The metrics at each configuration against its truth (``truth_at``), one per config.
+
+    On the native engine one compiled call for the whole panel.
+    """
+    native = world.kernel.native
+    if native is None:
+        return [score(t, learned_reachable(world, belief, c, phi), belief.flown)
+                for c, t in zip(configs, truths, strict=True)]
+    budgets = [world.budget_for(c) for c in configs]
+    return [Metrics(*m) for m in native.panel_metrics(
+        [belief.trip_moments(c) for c in configs], budgets,
+        [_limits(world, b, phi)[0] for b in budgets],
+        [(t.reachable, t.optimal_edges) for t in truths], belief.flown, phi,
+        near_threshold(phi))]
 
 
 def metrics_at(world: World, belief: Belief, config: Configuration, phi: float, *,
@@ -93,6 +133,11 @@ def metrics_at(world: World, belief: Belief, config: Configuration, phi: float, 
     """
     loaded, empty = world.true_energies(config) if energies is None else energies
     budget_j = world.budget_for(config)  # less take-off and landing (physics/)
+    native = world.kernel.native
+    if native is not None:  # one call; the planner solves its own trees (a few us each)
+        return Metrics(*native.metrics(belief.trip_moments(config), (loaded, empty),
+                                       belief.flown, budget_j, phi, near_threshold(phi),
+                                       _limits(world, budget_j, phi), k.TIE_RTOL))
     jobs = [*trip_jobs(belief, config, limit=decision_limit(budget_j, phi)),
             *_truth_jobs(loaded, empty, budget_j)]
     ahead = [] if plan_next is None else trip_jobs(belief, plan_next, variance=False,

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dronerange.planning.cache import TreeCache
 from dronerange.planning.probability import (
+    near_threshold,
     probabilistic_reachable,
     probability_at_least,
     success_probability,
@@ -52,6 +53,7 @@ __all__ = [
     "TreeJob",
     "TreeKernel",
     "decision_limit",
+    "near_threshold",
     "optimal_edges",
     "probabilistic_reachable",
     "probability_at_least",

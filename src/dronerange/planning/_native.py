@@ -36,6 +36,7 @@ class NativeTrees:
             raise RuntimeError("the native engine is not installed")
         self._kernel = module.Kernel(graph.n_nodes, np.ascontiguousarray(graph.tail),
                                      np.ascontiguousarray(graph.head))
+        self._base = int(graph.base)
 
     def solve(self, jobs: Sequence[tuple[FloatArray, bool]], source: int,
               limits: Sequence[float], *, alone: bool = False) -> list[CachedTree]:
@@ -76,3 +77,62 @@ class NativeTrees:
         return np.asarray(self._kernel.reachable(
             np.ascontiguousarray(mask, dtype=bool),
             np.ascontiguousarray(sources, dtype=np.int64), bool(forward)))
+
+    # --- the evaluation in one call each (dronerange.evaluation) --------------------------
+
+    def metrics(self, moments: Moments4, energies: tuple[FloatArray, FloatArray],
+                flown: np.ndarray, budget_j: float, phi: float, near: Near,
+                limits: tuple[float, float], rtol: float) -> tuple[float, float, float]:
+        """Recall, precision and edge coverage of one evaluation (``metrics_at``).
+
+        ``limits`` bound the belief's and the true trees; ``near`` is
+        :func:`~dronerange.planning.probability.near_threshold` of ``phi``.
+        """
+        from scipy.special import ndtr
+        loaded, empty = energies
+        return self._kernel.metrics(  # type: ignore[no-any-return]
+            _moments(moments), _f64(loaded), _f64(empty), _bool(flown), self._base,
+            float(budget_j), float(phi), near, float(limits[0]), float(limits[1]),
+            float(rtol), ndtr)
+
+    def learned(self, moments: Moments4, budget_j: float, phi: float, near: Near,
+                limit: float) -> np.ndarray:
+        """The learned reachable set of one trip's moments (``learned_reachable``)."""
+        from scipy.special import ndtr
+        return np.asarray(self._kernel.learned(_moments(moments), self._base, float(budget_j),
+                                               float(phi), near, float(limit), ndtr))
+
+    def truth(self, energies: tuple[FloatArray, FloatArray], budget_j: float, limit: float,
+              rtol: float) -> tuple[np.ndarray, np.ndarray]:
+        """The true reachable set and the optimal-walk edges (``truth_at``)."""
+        loaded, empty = energies
+        return self._kernel.truth(  # type: ignore[no-any-return]
+            _f64(loaded), _f64(empty), self._base, float(budget_j), float(limit), float(rtol))
+
+    def panel_metrics(self, moments: Sequence[Moments4], budgets: Sequence[float],
+                      limits: Sequence[float], truths: Sequence[tuple[np.ndarray, np.ndarray]],
+                      flown: np.ndarray, phi: float, near: Near
+                      ) -> list[tuple[float, float, float]]:
+        """``(recall, precision, coverage)`` of each panel configuration against its truth."""
+        from scipy.special import ndtr
+        return self._kernel.panel_metrics(  # type: ignore[no-any-return]
+            [_moments(m) for m in moments], [float(b) for b in budgets],
+            [float(x) for x in limits], [_bool(r) for r, _ in truths],
+            [_bool(o) for _, o in truths], _bool(flown), self._base, float(phi), near, ndtr)
+
+
+Moments4 = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+Near = tuple[float, float] | None
+
+
+def _f64(array: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(array, dtype=np.float64)
+
+
+def _bool(array: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(array, dtype=bool)
+
+
+def _moments(moments: Moments4) -> Moments4:
+    lm, lv, em, ev = moments
+    return _f64(lm), _f64(lv), _f64(em), _f64(ev)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import TYPE_CHECKING
 
@@ -67,6 +68,20 @@ def probabilistic_reachable(outbound: Tree, back: Tree, budget_j: float, phi: fl
     return mask
 
 
+@functools.cache
+def near_threshold(phi: float) -> tuple[float, float] | None:
+    """``(t, margin)`` of :func:`probability_at_least`'s shortcut: ``t = Phi^-1(phi)``.
+
+    ``None`` where the shortcut does not apply (``phi`` within about 1e-10 of 1, subnormal,
+    0 or 1): there every node needs ``Phi``. The native engine decides with the same pair.
+    """
+    from scipy.special import ndtri
+    if not 1e-300 < phi < 1.0 - 1e-10:
+        return None
+    t = float(ndtri(phi))
+    return t, 1e-6 * max(1.0, abs(t))
+
+
 def probability_at_least(mean: FloatArray, variance: FloatArray, budget_j: float,
                          phi: float) -> np.ndarray:
     """``success_probability(mean, variance, budget_j) >= phi`` for ``0 < phi < 1``.
@@ -76,14 +91,14 @@ def probability_at_least(mean: FloatArray, variance: FloatArray, budget_j: float
     Within about 1e-10 of 1 (or for subnormal ``phi``) one double ``phi`` is ``Phi`` of
     a band of ``z`` wider than the margin, so there every node gets ``Phi``.
     """
-    from scipy.special import ndtr, ndtri
-    if not 1e-300 < phi < 1.0 - 1e-10:
+    from scipy.special import ndtr
+    threshold = near_threshold(phi)
+    if threshold is None:
         return success_probability(mean, variance, budget_j) >= phi
     positive = variance > 0
     with np.errstate(divide="ignore", invalid="ignore"):
         z = (budget_j - mean) / np.sqrt(variance)
-    t = float(ndtri(phi))
-    margin = 1e-6 * max(1.0, abs(t))
+    t, margin = threshold
     mask = z > t + margin
     near = np.flatnonzero(np.abs(z - t) <= margin)
     if len(near):

@@ -29,7 +29,15 @@ import numpy as np
 from dronerange import constants as k
 from dronerange.belief import Belief, make_belief
 from dronerange.configuration import Configuration, random_configurations
-from dronerange.evaluation import Metrics, Truth, learned_reachable, metrics_at, score, truth_at
+from dronerange.evaluation import (
+    Metrics,
+    Truth,
+    learned_reachable,
+    metrics_at,
+    panel_metrics,
+    score,
+    truth_at,
+)
 from dronerange.graph import FloatArray, IntArray
 from dronerange.maps import World
 from dronerange.physics.noise import flight_factor, noise_stream, prior_scale
@@ -267,13 +275,13 @@ class RunState:
             self._panel_truth.extend(
                 truth_at(self.world, c) if worlds is None
                 else union_truth(worlds, c, self.world.true_energies(c)) for c in panel)
-        if worlds is None:
-            learned = [learned_reachable(self.world, belief, c, phi) for c in panel]
-        elif len(worlds) == 1:
-            learned = [learned_reachable(worlds[0], belief, c, phi) for c in panel]
+        if worlds is None:  # one native call on the native engine
+            scores = panel_metrics(self.world, belief, panel, self._panel_truth, phi)
         else:
-            learned = [union_learned(worlds, belief, c, phi) for c in panel]
-        scores = [score(t, m, belief.flown)
-                  for t, m in zip(self._panel_truth, learned, strict=True)]
+            learned = ([learned_reachable(worlds[0], belief, c, phi) for c in panel]
+                       if len(worlds) == 1 else
+                       [union_learned(worlds, belief, c, phi) for c in panel])
+            scores = [score(t, m, belief.flown)
+                      for t, m in zip(self._panel_truth, learned, strict=True)]
         return Metrics(*(float(np.mean([getattr(s, f) for s in scores]))
                          for f in ("recall", "precision", "edge_coverage")))
