@@ -20,10 +20,15 @@ from hypothesis import strategies as st
 
 from dronerange import constants as k
 from dronerange.configuration import Configuration, random_configurations
-from dronerange.evaluation import learned_reachable, metrics_at, panel_metrics, truth_at
+from dronerange.evaluation import Metrics, learned_reachable, metrics_at, panel_metrics, truth_at
 from dronerange.graph import Graph
 from dronerange.maps import World, load_world, map_streams, world_from_graph
-from dronerange.planning import TreeKernel, near_threshold, probabilistic_reachable
+from dronerange.planning import (
+    TreeKernel,
+    decision_limit,
+    near_threshold,
+    probabilistic_reachable,
+)
 from dronerange.sim import SimulationSettings, simulate
 from dronerange.sim.step import RunState
 
@@ -76,7 +81,15 @@ def test_metrics_masks_and_truths_equal_the_reference(name, belief, requests, bo
         for phi in PHIS:
             assert np.array_equal(learned_reachable(py, b, config, phi),
                                   learned_reachable(nat, b, config, phi)), phi
-            assert metrics_at(py, b, config, phi) == metrics_at(nat, b, config, phi), phi
+            expected = metrics_at(py, b, config, phi)
+            assert expected == metrics_at(nat, b, config, phi), phi
+            # Bounded kernels evaluate through their cached trees; the one call, bounded:
+            budget = py.budget_for(config)
+            limits = (decision_limit(budget, phi) if bounded else np.inf,
+                      max(budget, 0.0) if bounded else np.inf)
+            assert expected == Metrics(*nat.kernel.native.metrics(
+                b.trip_moments(config), py.true_energies(config), b.flown, budget, phi,
+                near_threshold(phi), limits, k.TIE_RTOL)), phi
     truths = [truth_at(py, c) for c in configs]
     for phi in (0.5, k.PHI, 1.0):
         assert (panel_metrics(py, b, configs, truths, phi)

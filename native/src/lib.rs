@@ -1,13 +1,16 @@
 //! The native request engine of dronerange: the Python reference's kernels, bit for bit.
 //!
-//! The pure-Rust core ([`dijkstra`], [`evaluate`], [`jumping`]) is tested by `cargo test` without Python;
+//! The pure-Rust core ([`belief`], [`dijkstra`], [`evaluate`], [`jumping`]) is tested by `cargo test` without Python;
 //! the `python` feature adds the PyO3 module `dronerange_native` that `dronerange.engines`
 //! loads when it is installed. No `unsafe` code anywhere in the crate.
 #![forbid(unsafe_code)]
 
+pub mod belief;
 pub mod dijkstra;
 pub mod evaluate;
 pub mod jumping;
 
+#[cfg(feature = "python")]
+mod pybelief;
 #[cfg(feature = "python")]
 mod python;

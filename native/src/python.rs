@@ -481,6 +481,7 @@ impl Kernel {
 #[pymodule]
 fn dronerange_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Kernel>()?;
+    m.add_function(wrap_pyfunction!(crate::pybelief::bucket_rows, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -134,7 +134,9 @@ def metrics_at(world: World, belief: Belief, config: Configuration, phi: float, 
     loaded, empty = world.true_energies(config) if energies is None else energies
     budget_j = world.budget_for(config)  # less take-off and landing (physics/)
     native = world.kernel.native
-    if native is not None:  # one call; the planner solves its own trees (a few us each)
+    if native is not None and not world.kernel.bounded:
+        # One call; the planner solves its own trees (microseconds on a small map). Big maps
+        # keep the kernel's cached, prefetched trees (below; a tree there costs milliseconds).
         return Metrics(*native.metrics(belief.trip_moments(config), (loaded, empty),
                                        belief.flown, budget_j, phi, near_threshold(phi),
                                        _limits(world, budget_j, phi), k.TIE_RTOL))

@@ -397,18 +397,58 @@ class Belief(ABC):
         self._trips[config] = (self.version, result)
         return result
 
+    # The run sets this on the native engine (sim/step.py): a class that gives its bucket
+    # terms (:meth:`_native_terms`) then fills its buckets in one compiled call, bit for bit
+    # the numpy fill below (``native/src/belief.rs``).
+    native_fill = False
+
+    def _native_terms(self, buckets: list[int]
+                      ) -> tuple[list[Any], FloatArray, FloatArray] | None:
+        """The native fill's inputs: terms per bucket, the prior's scale, the shared variance.
+
+        ``None`` (the default): this class fills with numpy. The terms are ``None`` (the
+        prior alone), ``(wl, wl_cos, a, b)`` (the paper fold) or ``(1 - w, w, model mean)``.
+        """
+        return None
+
+    def _prior_terms(self, buckets: list[int]) -> tuple[list[Any], FloatArray, FloatArray]:
+        """The native fill's inputs before the regression (as :meth:`_moments_rows`)."""
+        return [None] * len(buckets), self.prior_scale, self.prior_sigma * self.prior_sigma
+
+    def _known_means(self, bucket: int) -> tuple[IntArray, FloatArray]:
+        """The bucket's measured edges and mean energies, cached until it is updated."""
+        known = self._known.get(bucket)
+        if known is None:
+            known = self._stats.means(bucket)
+            self._known[bucket] = known
+        return known
+
+    def _native_rows(self, buckets: list[int]) -> tuple[FloatArray, FloatArray] | None:
+        from dronerange.engines import native_module
+        module = native_module()
+        inputs = None if module is None else self._native_terms(buckets)
+        if inputs is None:
+            return None
+        terms, scale, shared = inputs
+        known = [self._known_means(b) for b in buckets]
+        return module.bucket_rows(  # type: ignore[no-any-return, union-attr]
+            [np.ascontiguousarray(self._prior.row(b), dtype=np.float64) for b in buckets],
+            terms, [kn[0] for kn in known], [kn[1] for kn in known], scale, shared,
+            self._min_mu)
+
     def _fill(self, buckets: list[int]) -> None:
         """Compute and cache the moments of several buckets together."""
-        mu, var = self._moments_rows(buckets)
-        for row, bucket in enumerate(buckets):
-            known = self._known.get(bucket)
-            if known is None:
-                known = self._stats.means(bucket)
-                self._known[bucket] = known
-            if len(known[0]):  # mu and var are this call's own arrays: overwrite in place
-                mu[row, known[0]] = known[1]
-                var[row, known[0]] = 0.0
-        np.maximum(mu, self._min_mu, out=mu)
+        rows = self._native_rows(buckets) if self.native_fill else None
+        if rows is not None:
+            mu, var = rows
+        else:
+            mu, var = self._moments_rows(buckets)
+            for row, bucket in enumerate(buckets):
+                known = self._known_means(bucket)
+                if len(known[0]):  # mu and var are this call's own arrays: overwrite in place
+                    mu[row, known[0]] = known[1]
+                    var[row, known[0]] = 0.0
+            np.maximum(mu, self._min_mu, out=mu)
         mu.setflags(write=False)
         var.setflags(write=False)
         for row, bucket in enumerate(buckets):

@@ -75,6 +75,13 @@ class PaperBelief(Belief):
                 part += wl_zone * a
                 part += self._wl_cos_zone(CENTRES[bucket][2]) * b
                 mu[row, zone] = part
+        var = np.empty_like(mu)
+        var[:] = self._shared_variance(zone, sigma_per_m, sigma_part, wl)
+        return mu, var
+
+    def _shared_variance(self, zone: IntArray | None, sigma_per_m: float,
+                         sigma_part: FloatArray, wl: FloatArray) -> FloatArray:
+        """Every bucket's variance before its measured edges, cached per update."""
         if self._shared_var[0] != self.version:
             if zone is None:
                 sigma = np.multiply(wl, sigma_per_m)
@@ -86,9 +93,22 @@ class PaperBelief(Belief):
                 near += sigma_part[zone]
                 shared[zone] = near * near
             self._shared_var = (self.version, shared)
-        var = np.empty_like(mu)
-        var[:] = self._shared_var[1]
-        return mu, var
+        return self._shared_var[1]
+
+    def _native_terms(self, buckets: list[int]
+                      ) -> tuple[list[Any], FloatArray, FloatArray] | None:
+        """The fold's terms of each bucket (whole-map arrays; big maps keep numpy's zone)."""
+        if self._prior.lazy or type(self)._moments_rows is not PaperBelief._moments_rows:
+            return None
+        if not self.regression_active:
+            return self._prior_terms(buckets)
+        if not self._folds_model:
+            return None
+        _, sigma_per_m = self.fit()
+        prior_part, sigma_part, wl = self._folded()
+        terms = [(wl, self._wl_cos(CENTRES[b][2]), *regression_line(self._coef_list, b))
+                 for b in buckets]
+        return terms, prior_part, self._shared_variance(None, sigma_per_m, sigma_part, wl)
 
     # The zone path pays while the learning zone is a small part of the map.
     ZONE_MAX_SHARE = 0.25

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -88,6 +88,22 @@ class ResidualBelief(Belief):
         _, sigma_per_m = self.fit()
         length = self.graph.length_m
         return (per_m + self.residual_field()) * length, sigma_per_m * length
+
+    def _native_terms(self, buckets: list[int]
+                      ) -> tuple[list[Any], FloatArray, FloatArray] | None:
+        """The plain blend's terms of each bucket (``Belief.blended``), its model in numpy."""
+        cls = type(self)
+        if (self._prior.lazy or cls.model is not ResidualBelief.model
+                or cls._moments_rows is not Belief._moments_rows
+                or cls.blended is not Belief.blended):
+            return None
+        if not self.regression_active:
+            return self._prior_terms(buckets)
+        w, one_minus_w = self.blend_weights()
+        models = [self.model(b) for b in buckets]
+        sigma = one_minus_w * self.prior_sigma + w * models[0][1]
+        return ([(one_minus_w, w, mean) for mean, _ in models], self.prior_scale,
+                sigma * sigma)
 
     def state(self) -> dict[str, np.ndarray]:
         """The base arrays plus the per-edge residual sums."""

@@ -173,6 +173,8 @@ class RunState:
         self.streams = run_streams(world.seed, seed)
         self.belief: Belief = make_belief(belief, world.graph, self.streams.prior,
                                           **prior_scale(world))
+        # The native engine fills the built-in beliefs' bucket vectors too (same bits).
+        self.belief.native_fill = world.kernel.engine == "native"
         self.noise_rng = noise_stream(world.seed, seed)
         self.truth = RequestTruth(world)
         self.accepted = self.successes = 0

@@ -1,0 +1,94 @@
+//! The Python function `dronerange_native.bucket_rows`: a belief's bucket vectors.
+//!
+//! Every input is checked before it is used (lengths, NaN, negative variances, measured
+//! edge ids); a bad one raises `ValueError`, a wrong dtype `TypeError`.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::belief::{self, Bucket, Terms};
+
+/// A bucket's terms as Python passes them: `(wl, wl_cos, a, b)` (the paper fold) or
+/// `(one_minus_w, w, model_mean)` (the plain blend); `None` is the prior alone.
+#[derive(FromPyObject)]
+pub(crate) enum TermArrays<'py> {
+    Fold(PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, f64, f64),
+    Blend(PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>),
+}
+
+type Rows<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+fn err(message: String) -> PyErr {
+    PyValueError::new_err(message)
+}
+
+/// The slice of `array` with `e` entries and no NaN, else why not.
+fn numbers<'a>(array: &'a PyReadonlyArray1<'_, f64>, e: usize, name: &str) -> PyResult<&'a [f64]> {
+    let s = array.as_slice().map_err(|_| err(format!("{name} must be a contiguous 1-d array")))?;
+    if s.len() != e {
+        return Err(err(format!("{name} has {} entries, the map {e} edges", s.len())));
+    }
+    if let Some(i) = s.iter().position(|x| x.is_nan()) {
+        return Err(err(format!("{name}: entry {i} is NaN")));
+    }
+    Ok(s)
+}
+
+/// Means and variances of a belief's buckets, one row each, as `Belief._fill` computes them
+/// (`native/src/belief.rs`): `priors[i]` the prior's ratios of bucket `i`, `terms[i]` its
+/// model terms, `known_edges[i]` and `known_means[i]` its measured edges; `scale`,
+/// `shared_var` and `min_mu` per edge.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn bucket_rows<'py>(
+    py: Python<'py>,
+    priors: Vec<PyReadonlyArray1<'py, f64>>,
+    terms: Vec<Option<TermArrays<'py>>>,
+    known_edges: Vec<PyReadonlyArray1<'py, i64>>,
+    known_means: Vec<PyReadonlyArray1<'py, f64>>,
+    scale: PyReadonlyArray1<'py, f64>,
+    shared_var: PyReadonlyArray1<'py, f64>,
+    min_mu: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Rows<'py>> {
+    let k = priors.len();
+    if terms.len() != k || known_edges.len() != k || known_means.len() != k {
+        return Err(err("bucket_rows needs as many priors, terms, known edges and means".into()));
+    }
+    let e = scale.as_slice().map_err(|_| err("scale must be a contiguous 1-d array".into()))?.len();
+    let scale = numbers(&scale, e, "scale")?;
+    let shared_var = numbers(&shared_var, e, "shared_var")?;
+    if let Some(i) = shared_var.iter().position(|&v| v < 0.0) {
+        return Err(err(format!("shared_var: entry {i} is negative")));
+    }
+    let min_mu = numbers(&min_mu, e, "min_mu")?;
+    let mut buckets = Vec::with_capacity(k);
+    for i in 0..k {
+        let prior = numbers(&priors[i], e, &format!("prior of bucket {i}"))?;
+        let terms = match &terms[i] {
+            None => Terms::Prior,
+            Some(TermArrays::Fold(wl, wl_cos, a, b)) => {
+                if a.is_nan() || b.is_nan() {
+                    return Err(err(format!("bucket {i}: the line's a and b must not be NaN")));
+                }
+                Terms::Fold { wl: numbers(wl, e, "wl")?, wl_cos: numbers(wl_cos, e, "wl_cos")?, a: *a, b: *b }
+            }
+            Some(TermArrays::Blend(one_minus_w, w, model)) => Terms::Blend {
+                one_minus_w: numbers(one_minus_w, e, "one_minus_w")?,
+                w: numbers(w, e, "w")?,
+                model: numbers(model, e, "model")?,
+            },
+        };
+        let edges = known_edges[i].as_slice().map_err(|_| err("known edges must be a contiguous 1-d array".into()))?;
+        let means = numbers(&known_means[i], edges.len(), &format!("known means of bucket {i}"))?;
+        if let Some(&bad) = edges.iter().find(|&&x| x < 0 || x as usize >= e) {
+            return Err(err(format!("bucket {i}: known edge {bad} is not an edge id in 0..{e}")));
+        }
+        buckets.push(Bucket { prior, terms, known_edges: edges, known_means: means });
+    }
+    let (mu, var) = py.detach(|| belief::bucket_rows(&buckets, scale, shared_var, min_mu));
+    let shape = (k, e);
+    let as_array = |v: Vec<f64>| Array2::from_shape_vec(shape, v).map_err(|x| err(x.to_string()));
+    Ok((as_array(mu)?.into_pyarray(py), as_array(var)?.into_pyarray(py)))
+}

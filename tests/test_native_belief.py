@@ -1,0 +1,135 @@
+"""The native bucket fill (``dronerange_native.bucket_rows``) against the numpy reference.
+
+On the native engine the ``paper`` and ``residual`` beliefs fill their bucket vectors in one
+compiled call; here every bucket of learned beliefs (before the regression, after it, with
+measured edges) equals the numpy fill bit for bit, a subclass that changes the model keeps
+numpy, and the boundary refuses bad input with ``ValueError`` (hypothesis fuzz: never a crash).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dronerange import constants as k
+from dronerange.belief import make_belief
+from dronerange.belief.paper import PaperBelief
+from dronerange.configuration import Configuration
+from dronerange.maps import load_world
+from dronerange.sim import SimulationSettings, simulate
+
+native = pytest.importorskip("dronerange_native")
+
+
+def both_fills(belief):
+    """Every bucket's (mean, variance) by numpy and by the native fill, on copies."""
+    out = []
+    for flag in (False, True):
+        b = copy.deepcopy(belief)
+        b.native_fill = flag
+        b.version += 1  # every bucket is filled afresh
+        out.append([b.moments(bucket) for bucket in range(k.N_BUCKETS)])
+    return out
+
+
+@pytest.mark.parametrize("spec", ["random:n=150,seed=2", "grid:n=7,seed=2",
+                                  "grid:n=6,seed=3,physics=liu,noise=0.1"])
+@pytest.mark.parametrize("belief", ["paper", "residual", "paper:sigma_scale=0.5"])
+@pytest.mark.parametrize("requests", [0, 2, 60])
+def test_every_bucket_equals_the_numpy_fill(spec, belief, requests):
+    world = load_world(spec, engine="python")
+    if requests:
+        b = simulate(world, SimulationSettings(strategy="frontier", belief=belief,
+                                               requests=requests, seed=4,
+                                               eval_every=requests)).belief
+    else:
+        b = make_belief(belief, world.graph, np.random.default_rng(1))
+    assert b.regression_active is (requests == 60)
+    numpy_rows, native_rows = both_fills(b)
+    for (m0, v0), (m1, v1) in zip(numpy_rows, native_rows, strict=True):
+        assert m0.tobytes() == m1.tobytes() and v0.tobytes() == v1.tobytes()
+        assert not m1.flags.writeable and not v1.flags.writeable
+
+
+def test_the_native_fill_runs_and_a_changed_model_keeps_numpy(monkeypatch):
+    world = load_world("random:n=100,seed=3", engine="python")
+    b = simulate(world, SimulationSettings(requests=40, seed=1, eval_every=40)).belief
+    calls = []
+    real = native.bucket_rows
+    monkeypatch.setattr(native, "bucket_rows", lambda *a: calls.append(1) or real(*a))
+    b.native_fill = True
+    b.version += 1
+    b.moments(37)
+    assert calls == [1]
+
+    class Doubled(PaperBelief):
+        name = "doubled-test"
+
+        def model(self, bucket):
+            mean, sigma = super().model(bucket)
+            return 2 * mean, sigma
+
+    d = Doubled(world.graph, np.random.default_rng(0))
+    d.update(Configuration(0.5, 2.0, 10.0), list(range(60)), np.full(60, 500.0))
+    d.native_fill = True
+    d.moments(37)
+    assert calls == [1]
+
+
+# --- the boundary ------------------------------------------------------------------------
+
+E = np.ones(3)
+NO_EDGES, NO_MEANS = np.zeros(0, dtype=np.int64), np.zeros(0)
+
+
+def rows(priors=(E,), terms=(None,), edges=(NO_EDGES,), means=(NO_MEANS,), scale=E, var=E,
+         floor=E):
+    return native.bucket_rows(list(priors), list(terms), list(edges), list(means), scale,
+                              var, floor)
+
+
+def test_a_fold_and_a_blend_by_hand():
+    mu, var = rows(priors=(E, E), terms=((E, -E, 2.0, 0.5), (0.5 * E, 0.5 * E, 4 * E)),
+                   edges=(np.array([1]), np.zeros(0, dtype=np.int64)),
+                   means=(np.array([0.25]), np.zeros(0)), scale=3 * E, var=2 * E,
+                   floor=0.5 * E)
+    # Fold: 1 * 3 + 1 * 2 - 0.5 = 4.5, edge 1 known at 0.25, floored to 0.5.
+    # Blend: 0.5 * (1 * 3) + 0.5 * 4 = 3.5.
+    assert mu.tolist() == [[4.5, 0.5, 4.5], [3.5, 3.5, 3.5]]
+    assert var.tolist() == [[2.0, 0.0, 2.0], [2.0, 2.0, 2.0]]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"priors": (E[:2],)}, "2 entries"),
+    ({"priors": (np.array([1.0, np.nan, 1.0]),)}, "NaN"),
+    ({"terms": ((E, E, np.nan, 1.0),)}, "NaN"),
+    ({"edges": (np.array([3]),), "means": (np.ones(1),)}, "not an edge id"),
+    ({"edges": (np.array([0, 1]),), "means": (np.ones(1),)}, "1 entries"),
+    ({"var": -E}, "negative"),
+    ({"terms": ()}, "as many"),
+])
+def test_bad_bucket_input_raises_value_error(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        rows(**kwargs)
+
+
+arrays = st.one_of(
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=4).map(np.array),
+    st.lists(st.integers(-2, 4), max_size=4).map(lambda v: np.array(v, dtype=np.int64)),
+    st.just(np.zeros((2, 2))),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(p=arrays, a=arrays, b=arrays, e=arrays, m=arrays, x=st.floats(allow_nan=True),
+       kind=st.sampled_from(["prior", "fold", "blend"]))
+def test_fuzzed_bucket_boundary_raises_or_answers(p, a, b, e, m, x, kind):
+    terms = {"prior": None, "fold": (a, b, x, 1.0), "blend": (a, b, p)}[kind]
+    with contextlib.suppress(ValueError, TypeError, OverflowError):
+        mu, var = native.bucket_rows([p], [terms], [e], [m], a, b, p)
+        assert mu.shape == var.shape == (1, len(a))
