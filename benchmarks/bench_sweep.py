@@ -57,7 +57,7 @@ def report_jobs(profile: str, beliefs: str) -> tuple[list[Job], list[Job], str]:
 
 
 def unique_requests(jobs: list[Job]) -> int:
-    return sum(j.requests for j in {j.key: j for j in jobs}.values())
+    return sum(j.settings.requests for j in {j.key: j for j in jobs}.values())
 
 
 def main() -> None:

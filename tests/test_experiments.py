@@ -98,7 +98,7 @@ def test_rates_from_cumulative_counts() -> None:
 
 
 def test_points_of_hand_built_rows() -> None:
-    job = Job(map_spec=TINY, seed=1, requests=4, eval_every=2)
+    job = Job.of(TINY, 1, requests=4, eval_every=2)
     rows = pd.DataFrame({
         "request": [0, 1, 2, 3], "accepted": [True, False, True, True],
         "success": pd.array([True, None, False, True], dtype="boolean"),
@@ -112,17 +112,17 @@ def test_points_of_hand_built_rows() -> None:
     assert pts["recall"].tolist() == [0.5, 0.75]
     assert (pts["job"] == job.key).all() and (pts["map_seed"] == 3).all()
     assert job.evaluated() == [2, 4]
-    assert Job(map_spec=TINY, seed=1, requests=5, eval_every=2).evaluated() == [2, 4, 5]
+    assert Job.of(TINY, 1, requests=5, eval_every=2).evaluated() == [2, 4, 5]
 
 
 # --- jobs, grid, errors -------------------------------------------------------------------
 
 
 def test_job_key_is_stable_and_rounds_floats() -> None:
-    a = Job(map_spec=TINY, seed=1, alpha=0.1 * 3)
-    b = Job(map_spec=TINY, seed=1, alpha=0.3)
+    a = Job.of(TINY, 1, alpha=0.1 * 3)
+    b = Job.of(TINY, 1, alpha=0.3)
     assert a.key == b.key
-    assert a.key != Job(map_spec=TINY, seed=2, alpha=0.3).key
+    assert a.key != Job.of(TINY, 2, alpha=0.3).key
 
 
 def test_job_grid_cross_product_and_errors() -> None:
@@ -132,11 +132,11 @@ def test_job_grid_cross_product_and_errors() -> None:
     assert len(jobs) == 2 * 3 * 2 * 2
     assert len({j.key for j in jobs}) == len(jobs)
     with pytest.raises(UnknownNameError):
-        Job(map_spec=TINY, seed=1, strategy="teleport")
+        Job.of(TINY, 1, strategy="teleport")
     with pytest.raises(ParameterError, match="eval_every"):
-        Job(map_spec=TINY, seed=1, eval_every=0)
+        Job.of(TINY, 1, eval_every=0)
     with pytest.raises(ParameterError, match="alpha"):
-        Job(map_spec=TINY, seed=1, alpha=-0.1)
+        Job.of(TINY, 1, alpha=-0.1)
     with pytest.raises(ParameterError, match="not both"):
         Executor(scheduler="tcp://127.0.0.1:1", dask_local=2)
     for address in ("nosuch", "tcp://host", "tcp://host:0", "tcp://host:70000",
@@ -164,7 +164,7 @@ def test_a_runs_first_requests_are_a_shorter_run() -> None:
 
 
 def test_store_ignores_and_cleans_partial_files(tmp_path: Path) -> None:
-    job = Job(map_spec=TINY, seed=1, strategy="shortest-path", requests=20, eval_every=10)
+    job = Job.of(TINY, 1, strategy="shortest-path", requests=20, eval_every=10)
     store = ResultStore(tmp_path)
     store.jobs_dir.mkdir(parents=True)
     dead = store.jobs_dir / f".{job.key}.parquet.999999999.tmp"  # no such pid
@@ -183,8 +183,8 @@ def test_store_ignores_and_cleans_partial_files(tmp_path: Path) -> None:
 
 
 def test_failed_job_is_reported_and_the_others_kept(tmp_path: Path) -> None:
-    good = Job(map_spec=TINY, seed=1, requests=10, eval_every=5)
-    bad = Job(map_spec="random:n=3,k=2,seed=1", seed=1, requests=10, eval_every=5)
+    good = Job.of(TINY, 1, requests=10, eval_every=5)
+    bad = Job.of("random:n=3,k=2,seed=1", seed=1, requests=10, eval_every=5)
     with pytest.raises(DroneRangeError, match=r"1 of 2 jobs failed.*rerun"):
         run_sweep([good, bad], tmp_path, executor=Executor(workers=1), progress=False)
     assert ResultStore(tmp_path).done(good) and not ResultStore(tmp_path).done(bad)
@@ -221,10 +221,10 @@ def test_profiles_and_map_sets() -> None:
     assert set(PROFILES) == {"smoke", "quick", "paper"}
     # the table's alpha 0 jobs are the figure's own jobs when reused
     fig = {j.key for j in plan.figure_jobs()}
-    reused = [j for j in plan.table_jobs(reuse_figure=True) if j.alpha == 0.0]
+    reused = [j for j in plan.table_jobs(reuse_figure=True) if j.settings.alpha == 0.0]
     assert reused and all(j.key in fig for j in reused)
-    fresh = [j for j in plan.table_jobs(reuse_figure=False) if j.alpha == 0.0]
-    assert all(j.requests == plan.table_requests for j in fresh)
+    fresh = [j for j in plan.table_jobs(reuse_figure=False) if j.settings.alpha == 0.0]
+    assert all(j.settings.requests == plan.table_requests for j in fresh)
     assert parse_seeds("4") == (1, 2, 3, 4)
     with pytest.raises(ParameterError, match="--seeds"):
         parse_seeds("x")

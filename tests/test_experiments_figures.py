@@ -123,7 +123,7 @@ def test_early_runs_continue_the_main_runs_exactly(tmp_path: Path) -> None:
                      early="10:100")
     main, early = plan.figure_jobs(), plan.early_jobs()
     assert len(early) == len(main)
-    assert all(j.requests == 100 and j.eval_every == 10 for j in early)
+    assert all(j.settings.requests == 100 and j.settings.eval_every == 10 for j in early)
     points = run_sweep(main + early, tmp_path, executor=Executor(workers=1),
                        progress=False).points
     is_early = points["job"].isin({j.key for j in early})

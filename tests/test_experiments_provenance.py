@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from dronerange.errors import ParameterError
 from dronerange.experiments.sweep import Executor, Job, ResultStore, _jobs, run_sweep
 from dronerange.strategies import STRATEGY_REGISTRY
 
@@ -29,8 +30,8 @@ def strategy_version(name: str, version: str) -> Iterator[None]:
 
 def test_job_key_covers_the_plugin_and_package_versions(monkeypatch: pytest.MonkeyPatch
                                                         ) -> None:
-    job = Job(map_spec=TINY, seed=1, strategy="frontier")
-    other = Job(map_spec=TINY, seed=1, strategy="shortest-path")
+    job = Job.of(TINY, 1, strategy="frontier")
+    other = Job.of(TINY, 1, strategy="shortest-path")
     before, other_before = job.key, other.key
     versions = job.versions()
     assert versions["strategy"] == STRATEGY_REGISTRY.spec("frontier").version
@@ -45,7 +46,7 @@ def test_job_key_covers_the_plugin_and_package_versions(monkeypatch: pytest.Monk
 
 
 def test_a_resumed_sweep_reruns_a_job_whose_strategy_changed_version(tmp_path: Path) -> None:
-    jobs = [Job(map_spec=TINY, seed=1, strategy="frontier", requests=20, eval_every=10,
+    jobs = [Job.of(TINY, 1, strategy="frontier", requests=20, eval_every=10,
                 panel_size=2)]
     first = run_sweep(jobs, tmp_path, executor=Executor(workers=1), progress=False)
     assert (first.ran, first.skipped) == (1, 0)
@@ -115,7 +116,7 @@ def test_sweep_files_carry_versions_as_columns_and_metadata(tmp_path: Path) -> N
 
     from dronerange.experiments.provenance import read_metadata
 
-    job = Job(map_spec=TINY, seed=3, strategy="frontier", requests=20, eval_every=10,
+    job = Job.of(TINY, 3, strategy="frontier", requests=20, eval_every=10,
               panel_size=2, alpha=0.2)
     result = run_sweep([job], tmp_path, executor=Executor(workers=1), keep_rows=True,
                        progress=False)
@@ -137,10 +138,85 @@ def test_job_key_covers_the_content_of_the_files_a_spec_reads(tmp_path: Path) ->
     town = Path(__file__).parent / "fixtures" / "osm" / "town.osm"
     copy = tmp_path / "town.osm"
     copy.write_bytes(town.read_bytes())
-    job = Job(map_spec=f"osm:path={copy}", seed=1)
+    job = Job.of(f"osm:path={copy}", 1)
     first = job.versions()
     assert first["map kind"] == "2" and len(first["data"]) == 16
     before = job.key
     copy.write_text(copy.read_text().replace("residential", "tertiary", 1))
     assert job.versions()["data"] != first["data"] and job.key != before
-    assert "data" not in Job(map_spec=TINY, seed=1).versions()  # generated maps read no file
+    assert "data" not in Job.of(TINY, 1).versions()  # generated maps read no file
+
+
+# --- the Job holds settings and a fleet: what its key covers --------------------------------
+
+
+def test_a_one_drone_jobs_key_is_the_key_of_before_settings_and_fleets() -> None:
+    """The key hashed the flat fields before Job held a SimulationSettings: stores resume."""
+    import hashlib
+    import json
+
+    job = Job.of(TINY, 4, strategy="safe-gp:beta=2", belief="paper", requests=30, alpha=0.1,
+                 beta=0.1, phi=0.95, eval_every=10, panel_size=2)
+    flat = {"map_spec": TINY, "seed": 4, "strategy": "safe-gp:beta=2.0", "belief": "paper",
+            "requests": 30, "alpha": 0.1, "beta": 0.1, "phi": 0.95, "eval_every": 10,
+            "panel_size": 2}
+    text = json.dumps({"params": flat, "versions": job.versions()}, sort_keys=True)
+    assert job.key == hashlib.sha256(text.encode()).hexdigest()[:20]
+    assert job.settings.seed == 4  # the job's seed is its settings' seed
+
+
+def test_every_setting_option_and_fleet_setting_changes_the_key() -> None:
+    from dataclasses import replace
+
+    from dronerange.sim import FleetSettings, SimulationSettings
+
+    base = Job(TINY, 1, SimulationSettings(requests=20, eval_every=10))
+    fleet = replace(base, fleet=FleetSettings(drones=2, rate_per_h=30.0))
+    keys = {base.key, fleet.key,
+            replace(base, fleet=FleetSettings(drones=3, rate_per_h=30.0)).key,
+            replace(base, fleet=FleetSettings(drones=2, rate_per_h=31.0)).key,
+            replace(base, fleet=FleetSettings(drones=2, rate_per_h=30.0,
+                                              live_telemetry=True)).key,
+            replace(base, fleet=FleetSettings(drones=2, rate_per_h=30.0, bases=2)).key,
+            replace(base, settings=replace(base.settings, strategy="frontier:"
+                                           "avoid_in_flight=false")).key,
+            replace(base, settings=replace(base.settings, belief="paper:sigma_scale=0.5")).key,
+            replace(base, settings=replace(base.settings, panel_size=3)).key}
+    assert len(keys) == 9
+    # The same options in another order, or a rate that differs in the 14th digit: one job.
+    assert (Job.of(TINY, 1, strategy="safe-gp:beta=2").key
+            == Job.of(TINY, 1, strategy=" safe-gp:beta=2.0").key)
+    assert (replace(base, fleet=FleetSettings(drones=2, rate_per_h=30.0 + 1e-14)).key
+            == fleet.key)
+    with pytest.raises(ParameterError, match="avoid"):
+        Job.of(TINY, 1, strategy="frontier:avoid=1")
+
+
+def test_a_fleet_job_runs_through_the_store_and_resumes(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    from dronerange.sim import FleetSettings
+
+    fleet = FleetSettings(drones=2, rate_per_h=40.0)
+    jobs = [Job.of(TINY, s, requests=20, eval_every=5, panel_size=2, fleet=fleet)
+            for s in (1, 2)]
+    first = run_sweep(jobs, tmp_path, executor=Executor(workers=1), progress=False)
+    assert (first.ran, first.skipped) == (2, 0)
+    pts = first.points
+    assert (pts["drones"] == 2).all() and (pts["rate_per_h"] == 40.0).all()
+    assert pts.groupby("seed")["requests_done"].apply(list).tolist() == [[5, 10, 15, 20]] * 2
+    for _, run in pts.groupby("seed"):  # simulated time and landed flights never go back
+        assert (run["sim_time_s"].diff().dropna() >= 0).all()
+        assert (run["flights"].diff().dropna() >= 0).all()
+        assert (run["flights"] <= run["accepted"]).all()
+    manifest = ResultStore(tmp_path).manifest()["jobs"][jobs[0].key]
+    assert manifest["fleet"]["drones"] == 2 and manifest["seed"] == 1
+
+    def boom(*_a: object, **_k: object) -> None:
+        raise AssertionError("a finished job was recomputed")
+
+    monkeypatch.setattr(_jobs, "simulate_fleet_run", boom)
+    again = run_sweep(jobs, tmp_path, executor=Executor(workers=1), progress=False)
+    assert (again.ran, again.skipped) == (0, 2)
+    assert again.points.drop(columns=["run_time_s", "cpu_time_s"]).equals(
+        pts.drop(columns=["run_time_s", "cpu_time_s"]))

@@ -50,7 +50,7 @@ def test_one_and_two_workers_give_identical_rows(tmp_path: Path) -> None:
         a = pd.read_parquet(tmp_path / "one" / "rows" / f"{job.key}.parquet")
         b = pd.read_parquet(tmp_path / "two" / "rows" / f"{job.key}.parquet")
         pd.testing.assert_frame_equal(a, b)
-        assert len(a) == job.requests
+        assert len(a) == job.settings.requests
 
 
 def test_dask_on_a_real_local_cluster(tmp_path: Path) -> None:
@@ -72,7 +72,7 @@ def test_dask_on_a_real_local_cluster(tmp_path: Path) -> None:
 def test_dask_local_option_starts_its_own_cluster_and_reports_failures(tmp_path: Path
                                                                       ) -> None:
     good = small_jobs()[0]
-    bad = Job(map_spec="random:n=3,k=2,seed=1", seed=1, requests=10, eval_every=5)
+    bad = Job.of("random:n=3,k=2,seed=1", seed=1, requests=10, eval_every=5)
     with pytest.raises(SweepError, match=r"1 of 2 jobs failed.*MapDataError"):
         run_sweep([good, bad], tmp_path, executor=Executor(dask_local=1), progress=False)
     assert ResultStore(tmp_path).done(good) and not ResultStore(tmp_path).done(bad)

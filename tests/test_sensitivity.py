@@ -88,7 +88,7 @@ def test_study_jobs_survive_pickling(variants: object) -> None:
                           sens.select_settings("sigma-x0.5"))["sigma-x0.5"][0]
     back = pickle.loads(pickle.dumps(job))
     assert type(back) is sens.StudyJob and back == job and back.key == job.key
-    assert back.belief == "paper-sigma0.5"
+    assert back.settings.belief == "paper-sigma0.5"
 
 
 def test_study_jobs_cover_settings_and_drop_random_maps_for_small_grids(

@@ -29,7 +29,7 @@ from dronerange.maps import normalise_spec
 if TYPE_CHECKING:
     import pandas as pd
 
-# Parameter names (Mesa's ``parameters``) and the Job field each sets.
+# Parameter names (Mesa's ``parameters``) and the Job's or its settings' field each sets.
 PARAMETERS = {"map": "map_spec", "strategy": "strategy", "belief": "belief", "alpha": "alpha",
               "beta": "beta", "phi": "phi", "requests": "requests",
               "eval_every": "eval_every", "panel_size": "panel_size"}
@@ -61,7 +61,8 @@ def batch_jobs(parameters: Mapping[str, Any], *, seeds: Iterable[int], requests:
     jobs: list[Job] = []
     for combo in itertools.product(*(grid[n] for n in names)):
         fields = {**fixed, **{PARAMETERS[n]: v for n, v in zip(names, combo, strict=True)}}
-        jobs.extend(Job(seed=int(s), **fields) for s in seeds)
+        spec = fields.pop("map_spec")
+        jobs.extend(Job.of(spec, int(s), **fields) for s in seeds)
     return unique_jobs(jobs)
 
 
@@ -106,15 +107,15 @@ def batch_run(parameters: Mapping[str, Any], *, seeds: Iterable[int] = (1,),
     executor = Executor(workers=workers)
     outputs: dict[str, JobOutput] = {}
     failures: list[str] = []
-    bar = Progress(sum(j.requests for j in jobs), "batch", enabled=progress)
+    bar = Progress(sum(j.settings.requests for j in jobs), "batch", enabled=progress)
     try:
         for job, output in executor.run(jobs, keep_rows=data == "rows"):
             if isinstance(output, BaseException):
-                failures.append(f"{job.strategy} on {job.map_spec} seed {job.seed}: "
+                failures.append(f"{job.describe()}: "
                                 f"{type(output).__name__}: {output}")
             else:
                 outputs[job.key] = output
-            bar.advance(job.requests)
+            bar.advance(job.settings.requests)
     finally:
         bar.close()
     if failures:

@@ -208,7 +208,7 @@ def table(
     store = ResultStore(folder)
     # Reuse the figure's alpha = 0 runs when they are already on disk.
     reuse = plan.can_reuse_figure and all(
-        store.done(j) for j in reusable if j.alpha == 0.0)
+        store.done(j) for j in reusable if j.settings.alpha == 0.0)
     jobs = reusable if reuse else plan.table_jobs(reuse_figure=False)
     typer.echo(plan.describe() + ("; alpha 0 read from the figure's runs" if reuse else ""),
                err=True)

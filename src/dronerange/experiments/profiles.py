@@ -159,9 +159,9 @@ class Plan:
     def _job(self, spec: str, seed: int, strategy: str, belief: str, requests: int,
              alpha: float) -> Job:
         from dronerange.experiments.sweep import Job
-        return Job(map_spec=spec, seed=seed, strategy=strategy, belief=belief,
-                   requests=requests, alpha=alpha, beta=self.beta, phi=self.phi,
-                   eval_every=self.eval_every, panel_size=self.panel_size)
+        return Job.of(spec, seed, strategy=strategy, belief=belief, requests=requests,
+                      alpha=alpha, beta=self.beta, phi=self.phi, eval_every=self.eval_every,
+                      panel_size=self.panel_size)
 
     def figure_jobs(self) -> list[Job]:
         """Experiment 1: every strategy and belief at alpha 0, ``figure_requests`` each."""
@@ -182,9 +182,9 @@ class Plan:
             return []
         from dronerange.maps import normalise_spec
 
-        return [Job(map_spec=normalise_spec(m), seed=s, strategy=st, belief=b,
-                    requests=self.early_until, alpha=0.0, beta=self.beta, phi=self.phi,
-                    eval_every=self.early_every, panel_size=self.panel_size)
+        return [Job.of(normalise_spec(m), s, strategy=st, belief=b,
+                       requests=self.early_until, alpha=0.0, beta=self.beta, phi=self.phi,
+                       eval_every=self.early_every, panel_size=self.panel_size)
                 for b in self.beliefs for st in self.figure_strategies
                 for m in self.maps for s in self.seeds]
 

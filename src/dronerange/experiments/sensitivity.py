@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
 
@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from dronerange.experiments.report._claims import Claim
+    from dronerange.sim import FleetSettings
 
 ALPHAS = (0.0, 0.3)
 STRATEGIES = ("shortest-path", "frontier")
@@ -82,6 +83,13 @@ class StudyJob(Job):
         """Register the variants, then validate as a :class:`Job` does."""
         ensure_variants()
         super().__post_init__()
+
+    @classmethod
+    def of(cls, map_spec: str, seed: int, *, fleet: FleetSettings | None = None,
+           **settings: Any) -> Self:
+        """Register the variants (the settings check the belief), then as :meth:`Job.of`."""
+        ensure_variants()
+        return super().of(map_spec, seed, fleet=fleet, **settings)
 
     def __reduce__(self) -> tuple[type[StudyJob], tuple[object, ...]]:
         """Rebuilt through ``__init__`` in a worker, so the variants are registered there."""
@@ -212,9 +220,9 @@ def study_jobs(profile: StudyProfile, settings: Sequence[Setting]
     for setting in settings:
         specs = [s for s in (setting.spec(m) for m in profile.maps()) if s is not None]
         jobs[setting.id] = [
-            StudyJob(map_spec=spec, seed=seed, strategy=st, belief=setting.belief,
-                requests=profile.requests, alpha=a, eval_every=profile.eval_every,
-                panel_size=profile.panel_size)
+            StudyJob.of(spec, seed, strategy=st, belief=setting.belief,
+                        requests=profile.requests, alpha=a, eval_every=profile.eval_every,
+                        panel_size=profile.panel_size)
             for spec in specs for seed in profile.seeds for st in STRATEGIES for a in ALPHAS]
     return jobs
 

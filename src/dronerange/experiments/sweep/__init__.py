@@ -1,9 +1,12 @@
 """The sweep engine: a grid of jobs, run anywhere, streamed to disk, resumable.
 
-A :class:`Job` is one simulated run: a map, a run seed and the simulation
-settings. Its random streams come from (map seed, run seed) only (see
-:mod:`dronerange.sim`), so jobs are independent and order-free: one worker, two
-workers or a Dask cluster give identical rows.
+A :class:`Job` is one simulated run: a map, a run seed, the run's
+:class:`~dronerange.sim.SimulationSettings` (the strategy's and the belief's options in
+their spec strings, ``safe-gp:beta=2``) and, for a fleet, its
+:class:`~dronerange.sim.FleetSettings`; all of it is in the job's key. Its random
+streams come from (map seed, run seed) only (see :mod:`dronerange.sim`), so jobs are
+independent and order-free: one worker, two workers or a Dask cluster give identical
+rows. One engine runs every study: the report's sweeps, sensitivity, the fleet.
 
 Results go to a directory::
 
@@ -22,7 +25,8 @@ The *points* of a job are its evaluated requests (every ``eval_every`` and the
 last): recall, precision and edge coverage on the run's panel, and the
 cumulative numbers of accepted and delivered requests up to that point, from
 which the acceptance, success and delivery rates after any evaluated request
-follow.
+follow. A fleet job's points also carry the simulated time and the flights landed at
+each evaluation (:data:`FLEET_POINT_COLUMNS`).
 
 The package, by task: ``_jobs`` (:class:`Job`, its key, :func:`job_grid`, :func:`run_job`),
 ``_store`` (:class:`ResultStore`), ``_executors`` (:class:`Executor`), ``_progress``
@@ -44,6 +48,9 @@ from dronerange.errors import SweepError
 from dronerange.experiments.sweep._estimate import Estimate, estimate, map_family
 from dronerange.experiments.sweep._executors import Executor
 from dronerange.experiments.sweep._jobs import (
+    DEFAULT_SETTINGS,
+    FLEET_JOB_COLUMNS,
+    FLEET_POINT_COLUMNS,
     JOB_COLUMNS,
     POINT_COLUMNS,
     TIMING_COLUMNS,
@@ -52,6 +59,7 @@ from dronerange.experiments.sweep._jobs import (
     job_grid,
     points_of,
     run_job,
+    simulate_job,
     unique_jobs,
 )
 from dronerange.experiments.sweep._progress import Progress
@@ -64,9 +72,10 @@ if TYPE_CHECKING:
 Store = ResultStore  # the name before the split (it clashed with service.store.Store)
 
 __all__ = [
-    "JOB_COLUMNS", "POINT_COLUMNS", "TIMING_COLUMNS", "Estimate", "Executor", "Job",
-    "JobOutput", "Progress", "ResultStore", "Store", "SweepError", "SweepResult", "estimate",
-    "format_seconds", "job_grid", "machine", "map_family", "points_of", "run_job", "run_sweep",
+    "DEFAULT_SETTINGS", "FLEET_JOB_COLUMNS", "FLEET_POINT_COLUMNS", "JOB_COLUMNS",
+    "POINT_COLUMNS", "TIMING_COLUMNS", "Estimate", "Executor", "Job", "JobOutput", "Progress",
+    "ResultStore", "Store", "SweepError", "SweepResult", "estimate", "format_seconds",
+    "job_grid", "machine", "map_family", "points_of", "run_job", "run_sweep", "simulate_job",
     "unique_jobs",
 ]
 
@@ -98,9 +107,9 @@ def run_sweep(jobs: Sequence[Job], out: str | Path, *, executor: Executor | None
     store.prepare(jobs)
     pending = [job for job in jobs if not store.done(job)]
     # Longest jobs first: better load balance at the end of the sweep.
-    pending.sort(key=lambda j: -j.requests)
+    pending.sort(key=lambda j: -j.settings.requests)
     started = time.perf_counter()
-    bar = Progress(sum(j.requests for j in pending), description,
+    bar = Progress(sum(j.settings.requests for j in pending), description,
                    enabled=progress and bool(pending))
     failures: list[tuple[Job, str]] = []
     ran = 0
@@ -113,7 +122,7 @@ def run_sweep(jobs: Sequence[Job], out: str | Path, *, executor: Executor | None
                 ran += 1
                 if on_job is not None:
                     on_job(job, output)
-            bar.advance(job.requests)
+            bar.advance(job.settings.requests)
     finally:
         bar.close()
         wall = time.perf_counter() - started
@@ -121,14 +130,14 @@ def run_sweep(jobs: Sequence[Job], out: str | Path, *, executor: Executor | None
             store.log({"finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                        "description": description, "wall_s": round(wall, 3), "ran": ran,
                        "failed": len(failures), "skipped": len(jobs) - len(pending),
-                       "requests": sum(j.requests for j in pending),
+                       "requests": sum(j.settings.requests for j in pending),
                        "executor": executor.kind, "workers": executor.n_workers,
                        "host": socket.gethostname(), "machine": machine(),
                        "load_avg": round(os.getloadavg()[0], 2)})
     if failures:
         job, message = failures[0]
-        raise SweepError(f"{len(failures)} of {len(pending)} jobs failed (first: {job.strategy}"
-                         f" on {job.map_spec} seed {job.seed}: {message}); finished jobs are "
+        raise SweepError(f"{len(failures)} of {len(pending)} jobs failed (first: "
+                         f"{job.describe()}: {message}); finished jobs are "
                          f"saved in {store.root}, rerun the same command to retry the rest")
     return SweepResult(store.read(jobs), ran, len(jobs) - len(pending), wall, executor.kind,
                        failures)

@@ -5,13 +5,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-from dronerange.experiments.sweep._jobs import Job, unique_jobs
+from dronerange.experiments.sweep._jobs import Job, simulate_job, unique_jobs
 from dronerange.maps import load_world, parse_spec
 from dronerange.progress import format_seconds, progress_bar
-from dronerange.sim import simulate
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -46,7 +45,7 @@ def estimate(jobs: Sequence[Job], *, workers: int, sample_requests: int = 400,
              done: Callable[[Job], bool] | None = None, progress: bool = False) -> Estimate:
     """Estimate the wall time of ``jobs`` from short measured samples.
 
-    For every (map family, strategy, belief, evaluation settings) in the jobs
+    For every (map family, strategy, belief, evaluation settings, fleet) in the jobs
     one sample job of ``sample_requests`` requests runs here, and its CPU seconds
     per request (evaluation included) scale to the requests of the jobs in that
     group; the wall time assumes ``workers`` otherwise idle cores. Jobs for which
@@ -57,16 +56,17 @@ def estimate(jobs: Sequence[Job], *, workers: int, sample_requests: int = 400,
     jobs = [j for j in unique_jobs(jobs) if done is None or not done(j)]
     groups: dict[tuple[Any, ...], list[Job]] = {}
     for job in jobs:
-        group = (map_family(job.map_spec), job.strategy, job.belief, job.eval_every,
-                 job.panel_size)
+        s = job.settings
+        group = (map_family(job.map_spec), s.strategy, s.belief, s.eval_every, s.panel_size,
+                 job.fleet)
         groups.setdefault(group, []).append(job)
     records: list[dict[str, Any]] = []
-    sizes = [min(sample_requests, max(j.requests for j in m)) for m in groups.values()]
+    sizes = [min(sample_requests, max(j.settings.requests for j in m)) for m in groups.values()]
     bar = progress_bar(sum(sizes), "estimating", unit="sample requests") if progress \
         else nullcontext(lambda _n: None)
     with bar as advance:
         core = _measure(groups, sample_requests, records, advance)
-    total = sum(j.requests for j in jobs)
+    total = sum(j.settings.requests for j in jobs)
     return Estimate(total, core, core / max(workers, 1), workers, pd.DataFrame(records))
 
 
@@ -76,16 +76,14 @@ def _measure(groups: dict[tuple[Any, ...], list[Job]], sample_requests: int,
     core = 0.0
     for group, members in groups.items():
         first = members[0]
-        n = min(sample_requests, max(j.requests for j in members))
-        sample = Job(map_spec=first.map_spec, seed=first.seed, strategy=first.strategy,
-                     belief=first.belief, requests=n, alpha=first.alpha, beta=first.beta,
-                     phi=first.phi, eval_every=min(first.eval_every, n),
-                     panel_size=first.panel_size)
+        n = min(sample_requests, max(j.settings.requests for j in members))
+        sample = replace(first, settings=replace(
+            first.settings, requests=n, eval_every=min(first.settings.eval_every, n)))
         load_world(sample.map_spec)  # map building is a one-off per process, not per request
         t0 = time.process_time()  # CPU time: what other work on the machine does not inflate
-        simulate(load_world(sample.map_spec), sample.settings(), progress=advance)
+        simulate_job(sample, load_world(sample.map_spec), progress=advance)
         per_request = (time.process_time() - t0) / n
-        requests = sum(j.requests for j in members)
+        requests = sum(j.settings.requests for j in members)
         core += per_request * requests
         records.append({"family": group[0], "strategy": group[1], "belief": group[2],
                         "sample_requests": n, "ms_per_request": 1e3 * per_request,

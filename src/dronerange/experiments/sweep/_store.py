@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -69,7 +68,7 @@ class ResultStore:
                     tmp.unlink(missing_ok=True)
         manifest = self.manifest()
         known = manifest.setdefault("jobs", {})
-        added = {job.key: {**asdict(job), "versions": job.versions()}
+        added = {job.key: {**job.params(), "versions": job.versions()}
                  for job in jobs if job.key not in known}
         if added or not self.manifest_path.exists():
             known.update(added)
@@ -99,7 +98,7 @@ class ResultStore:
 
     def write(self, job: Job, output: JobOutput) -> None:
         """Save a finished job's points (and rows), with the job and its versions as metadata."""
-        meta = {"job": job.key, "params": asdict(job), "versions": job.versions()}
+        meta = {"job": job.key, "params": job.params(), "versions": job.versions()}
         if output.rows is not None:
             self.rows_dir.mkdir(parents=True, exist_ok=True)
             _atomic_parquet(output.rows, self.rows_dir / f"{job.key}.parquet", meta)
