@@ -109,6 +109,14 @@ class Job:
             found["data"] = ",".join(file_digest(f) for f in files)
         return found
 
+    def run(self, keep_rows: bool = False) -> JobOutput:
+        """Run this job: :func:`simulate_job`.
+
+        A study whose runs are not a plain simulate (the theorem's fixed configuration)
+        subclasses :class:`Job` and overrides this.
+        """
+        return simulate_job(self, keep_rows)
+
     def evaluated(self) -> list[int]:
         """The request counts after which this job evaluates (``requests_done``)."""
         marks = list(range(self.eval_every, self.requests + 1, self.eval_every))
@@ -271,7 +279,12 @@ def _with_job_columns(job: Job, frame: pd.DataFrame, budget_j: float | None = No
 
 
 def run_job(job: Job, keep_rows: bool = False) -> JobOutput:
-    """Simulate one job (a top-level function, so process pools and Dask can ship it).
+    """Run one job: :meth:`Job.run` (a top-level function, so pools and Dask can ship it)."""
+    return job.run(keep_rows)
+
+
+def simulate_job(job: Job, keep_rows: bool = False) -> JobOutput:
+    """Simulate one job (what :meth:`Job.run` does unless a subclass says otherwise).
 
     On the default engine (:func:`dronerange.engines.default_engine`: a worker inherits
     ``DRONERANGE_ENGINE`` from the process that started it); the points record it.
