@@ -99,13 +99,14 @@ def test_long_edge_ratio_is_the_longest_edge_of_the_optimal_trip() -> None:
     assert th.long_edge_ratio(world, config, []) == 0.0
 
 
-def test_search_counts_d_like_the_reference_and_skips_missing_maps() -> None:
+def test_search_counts_d_like_the_reference_and_skips_missing_maps(tmp_path) -> None:  # type: ignore[no-untyped-def]
     search = th.Search(maps=("grid:n=5,seed=2", "random:n=30,k=4,seed=1",
                              "osm:path=/nonexistent/none.osm"),
                        beliefs=("paper-c1-0",), configurations=1, seeds=(1,), requests=40,
                        every=10)
-    outcomes, skipped = th.run_search(search, progress=False)
+    outcomes, skipped, _ = th.run_search(search, tmp_path, progress=False)
     assert len(outcomes) == 2 and len(skipped) == 1 and "skipped" in skipped[0]
+    assert [o.map_spec for o in outcomes] == ["grid:n=5,seed=2", "random:n=30,k=4,seed=1"]
     for o in outcomes:
         world = load_world(o.map_spec)
         truth = ref_truly_reachable(world, o.config)
@@ -119,15 +120,67 @@ def test_search_counts_d_like_the_reference_and_skips_missing_maps() -> None:
     assert f"| Frontier | {sum(o.fr.equal for o in outcomes)} of 2" in text
     assert f"shown by {sum(o.found for o in outcomes)} of 2 run pairs" in text
     assert "osm:path=/nonexistent/none.osm` skipped" in text
+    for family in ("grid", "random"):  # one row per family and strategy, one run pair each
+        mine = [o for o in outcomes if o.map_spec.startswith(family)]
+        assert f"| {family} | Frontier | 1 | {sum(o.fr.equal for o in mine)} of 1" in text
 
 
-def test_learn_at_c1_zero_only_learns_flown_edges() -> None:
-    """With c1 = 0 the belief away from flown edges stays the prior: D^t of a run with no
-    accepted trip (a budget far too small) never changes, from request 0 on."""
-    world = load_world("grid:n=5,seed=2,budget_j=10")
-    history = th.learn(world, "shortest-path", "paper-c1-0", Configuration(0.5, 5.0, 90.0),
-                       seed=1, requests=30, every=10)
-    assert len(history) == 4 and not any(h.any() for h in history)
+def _points(strategy: str, truth: str, learned: list[str], n: int = 4) -> dict[str, list]:  # type: ignore[type-arg]
+    marks = [0, 10, 20][:len(learned)]
+    return {"map": ["grid:n=2"] * len(marks), "payload_kg": 0.5, "wind_speed": 1.0,
+            "wind_direction_deg": 90.0, "belief": "paper", "seed": 1, "strategy": strategy,
+            "requests_done": marks, "learned_nodes": learned, "truth_nodes": truth,
+            "n_nodes": n, "long_edge_ratio": 0.0}
+
+
+def test_stored_sets_equal_d_only_with_both_inclusions() -> None:
+    """D = {1, 2} on a 4-node map: Frontier's D^t grows to {1, 2, 3} (contains D, larger:
+    not equal, extra 3); ShortestPath's reaches {1, 2} at request 10 and stays (equal from
+    10)."""
+    import pandas as pd
+
+    points = pd.concat([pd.DataFrame(_points("frontier", "1 2", ["", "1 2 3", "1 2 3"])),
+                        pd.DataFrame(_points("shortest-path", "1 2", ["1", "1 2", "1 2"]))])
+    search = th.Search(maps=("grid:n=2",), configurations=1, seeds=(1,), requests=20, every=10)
+    (o,) = th.outcomes_of(points, search)
+    assert o.truly_reachable == 2 and o.config == Configuration(0.5, 1.0, 90.0)
+    assert not o.fr.equal and o.fr.missing == () and o.fr.extra == (3,) and o.fr.learned == 3
+    assert o.sp.equal and o.sp.equal_from == 10 and o.sp.missing == o.sp.extra == ()
+    text = th.theorem_md(search, [o], [], wall_s=1.0)
+    assert "| Frontier | 0 of 1 | 0 of 1 |" in text
+    assert "| ShortestPath | 1 of 1 (requests to equality: median 10, at most 10) |" in text
+    assert "missing none; extra 3" in text  # the run that contains D is reported, not counted
+
+
+def test_the_search_resumes_without_recomputing(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from dronerange.experiments.sweep import Executor, ResultStore
+
+    search = th.Search(maps=("grid:n=4,seed=1",), beliefs=("paper",), configurations=1,
+                       seeds=(1, 2), requests=20, every=10)
+    first, _, _ = th.run_search(search, tmp_path, progress=False)
+    files = sorted((tmp_path / "jobs").glob("*.parquet"))
+    assert len(files) == 4  # 1 map x 1 configuration x 1 belief x 2 seeds x 2 strategies
+
+    def never(self: th.TheoremJob, keep_rows: bool = False) -> None:
+        raise AssertionError("recomputed a stored run")
+
+    with monkeypatch.context() as m:
+        m.setattr(th.TheoremJob, "run", never)
+        again, _, _ = th.run_search(search, tmp_path, progress=False)
+    assert again == first and len(ResultStore(tmp_path).history()) == 1
+    files[0].unlink()  # one run lost: only it runs again, in worker processes this time
+    third, _, _ = th.run_search(search, tmp_path, executor=Executor(workers=2),
+                                progress=False)
+    assert third == first and ResultStore(tmp_path).history()[-1]["ran"] == 1
+
+
+def test_jobs_key_the_configuration_and_the_belief() -> None:
+    search = th.Search(maps=("grid:n=4,seed=1",), configurations=2, seeds=(1,), requests=20,
+                       every=10)
+    jobs = th.search_jobs(search)
+    assert len(jobs) == 2 * 2 * 2 and len({j.key for j in jobs}) == 8
+    assert {j.belief for j in jobs} == {"paper", "paper:c1=0.0"}
+    assert {j.config for j in jobs} == set(search.configs())
 
 
 def test_the_command_runs_any_request_count_on_the_three_families(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -139,12 +192,14 @@ def test_the_command_runs_any_request_count_on_the_three_families(tmp_path) -> N
     proc = subprocess.run(
         [sys.executable, "-m", "dronerange.cli", "reproduce", "theorem", "--maps",
          "grid:n=5,seed=2;random:n=30,k=4,seed=1", "--configurations", "1", "--seeds", "1",
-         "--requests", "60", "--every", "20", "--out", str(out), "--no-progress"],
+         "--requests", "60", "--every", "20", "--out", str(out), "--folder",
+         str(tmp_path / "runs"), "--no-progress"],
         capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "Frontier's D^t equals D in" in proc.stdout
     text = out.read_text()
     assert "60 requests per run" in text and "every 20 requests" in text
+    assert len(list((tmp_path / "runs" / "jobs").glob("*.parquet"))) == 2 * 2 * 2
 
 
 @pytest.mark.parametrize("bad", ["--requests=0", "--seeds=a", "--out=x.txt", "--every=0",

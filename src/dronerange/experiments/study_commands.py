@@ -20,10 +20,14 @@ import typer
 from dronerange import cli_options as opt
 from dronerange.cli_paths import check_output, check_output_dir
 from dronerange.errors import ParameterError
-from dronerange.experiments.explorers import MAPS
 from dronerange.experiments.fleet import PROFILES
 from dronerange.experiments.sensitivity import SETTINGS
-from dronerange.experiments.theorem import CITY, GRID, RANDOM
+from dronerange.experiments.theorem import CITIES, GRID, RANDOM
+
+SchedulerOpt = Annotated[str | None, typer.Option(
+    help="Run on an existing Dask cluster: tcp://HOST:PORT.")]
+DaskLocalOpt = Annotated[int | None, typer.Option(
+    help="Start a local Dask cluster with N worker processes.")]
 
 
 def _command_line() -> str:
@@ -32,48 +36,69 @@ def _command_line() -> str:
 
 
 def explorers_command(
-    maps: Annotated[str, typer.Option("--maps", help="Map specs separated by ';'.")
-                    ] = ";".join(MAPS),
-    seeds: Annotated[str, typer.Option(help="Run seeds, comma-separated.")] = "1,2",
-    alphas: Annotated[str, typer.Option(
-        "--alpha", "--alphas", help="Alphas, comma-separated.")] = "0,0.1,0.2,0.3",
-    requests: Annotated[int, typer.Option(help="Requests per run.")] = 2000,
-    eval_every: Annotated[int, typer.Option(help="Evaluate on the panel every N.")] = 500,
-    workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
-    out: Annotated[Path, typer.Option(help="Folder for the data, figure and section.")
-                   ] = Path("out/experiments/explorers"),
+    profile: Annotated[str, typer.Option(
+        help="smoke (tests), medium (about 30 min on 2 cores) or full (20 runs a cell and "
+             "family).")] = "medium",
+    maps: Annotated[str | None, typer.Option(
+        "--maps", help="Map specs separated by ';' instead of the profile's.")] = None,
+    out: Annotated[Path | None, typer.Option(
+        help="Results folder (resumable); default out/experiments/explorers-PROFILE.")
+                   ] = None,
+    section: Annotated[Path | None, typer.Option(
+        help="The Markdown section; default OUT/explorers.md (docs/report/explorers.md for "
+             "the repository's), the figure beside it.")] = None,
+    workers: Annotated[int | None, typer.Option(
+        help="Local worker processes (default: every core).")] = None,
+    scheduler: SchedulerOpt = None,
+    dask_local: DaskLocalOpt = None,
     data_dir: opt.DataDirOption = None,
-    diagnostic: Annotated[bool, typer.Option("--diagnostic/--no-diagnostic",
-                                             help="Also the belief diagnostic.")] = True,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress",
+                                           help="Show a progress bar with an ETA.")] = True,
+    estimate_only: Annotated[bool, typer.Option(
+        "--estimate", help="Print the expected wall time of the jobs not yet done, then stop.")
+                             ] = False,
 ) -> None:
-    """Every exploration rule on one Pareto plot (success rate vs recall, 95% CIs)."""
-    from dronerange.experiments.explorers import known_edge_error, run_explorers, write_explorers
+    """Every exploration rule, per map family: success rate against recall, paired runs."""
+    from dronerange.experiments.explorers import explorer_jobs, explorer_profile, run_explorers
+    from dronerange.experiments.explorers_md import write_explorers
+    from dronerange.experiments.sweep import Executor, format_seconds, machine
 
     opt.apply_data_dir(data_dir)
-    try:
-        seed_list = [int(s) for s in seeds.split(",") if s.strip()]
-        alpha_list = [float(a) for a in alphas.split(",") if a.strip()]
-    except ValueError:
-        raise ParameterError(f"--seeds and --alpha are comma-separated numbers, got "
-                             f"{seeds!r} and {alphas!r}") from None
-    if requests < 1 or eval_every < 1 or workers < 1 or not seed_list or not alpha_list:
-        raise ParameterError("--requests, --eval-every and --workers must be >= 1, and "
-                             "--seeds and --alpha non-empty")
-    check_output_dir(out, "--out")  # before the runs: a file in the way is one line now
+    prof = explorer_profile(profile)
+    executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
+    folder = check_output_dir(out or Path("out") / "experiments" / f"explorers-{profile}",
+                              "--out")  # before the runs: a file in the way is one line now
+    target = check_output(section or folder / "explorers.md", "--section", suffixes=(".md",))
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # worker processes: one BLAS thread
-    map_list = [m for m in maps.split(";") if m.strip()]
-    final = run_explorers(map_list, seeds=seed_list, alphas=alpha_list, requests=requests,
-                          eval_every=eval_every, workers=workers, progress=True)
-    diag = known_edge_error(map_list[0], seeds=seed_list, requests=requests) if diagnostic \
-        else None
-    note = (f"Made by `dronerange reproduce explorers --maps '{maps}' --seeds {seeds} "
-            f"--alphas {alphas} --requests {requests} --eval-every {eval_every}`: "
-            f"{len(map_list)} map(s) x {len(seed_list)} seed(s) per point, panel of 16 "
-            f"configurations at the last request.")
-    text = write_explorers(out, final, diagnostic=diag, note=note)
-    typer.echo(text)
-    typer.echo(f"wrote {out / 'explorers.md'}, {out / 'explorers.png'}, "
-               f"{out / 'explorers_summary.csv'}")
+    if maps is not None:
+        map_list = [m.strip() for m in maps.split(";") if m.strip()]
+        if not map_list:
+            raise ParameterError(f"--maps {maps!r}: give map specs separated by ';'")
+        skipped = ""
+    else:
+        map_list = prof.maps()
+        absent = [c for c in prof.cities if c not in map_list]
+        skipped = (f"Cities of the profile without a data file here, left out: "
+                   f"{', '.join(absent)}." if absent else "")
+    if estimate_only:
+        from dronerange.experiments.sweep import ResultStore, estimate
+
+        store = ResultStore(folder)
+        todo = [j for j in explorer_jobs(map_list, prof.seeds, prof.alphas, prof.requests)
+                if not store.done(j)]
+        est = estimate(todo, workers=executor.n_workers, progress=progress)
+        typer.echo(f"{len(todo)} jobs to run; expected: {est.describe()}")
+        return
+    final, wall_s = run_explorers(prof, folder, maps=map_list, executor=executor,
+                                  progress=progress)
+    notes = [f"Wall time {format_seconds(wall_s)} (the study's sweeps, resumed runs summed) "
+             f"on {machine()}, {executor.kind}, load average {os.getloadavg()[0]:.1f} at the "
+             "end." if wall_s else "", skipped]
+    write_explorers(folder, target, final, prof, command=_command_line() or
+                    f"dronerange reproduce explorers --profile {profile}", maps=map_list,
+                    notes=[n for n in notes if n])
+    typer.echo(f"wrote {target}, {target.parent / 'explorers.png'}, "
+               f"{folder / 'explorers_summary.csv'} ({len(final)} runs)")
 
 
 def fleet_command(
@@ -150,9 +175,9 @@ def sensitivity_command(
 
 def theorem_command(
     maps: Annotated[str | None, typer.Option(
-        "--maps", help=f"Map specs separated by ';' (default: {GRID};{RANDOM};{CITY}; a "
-                       "city needs its data file and is skipped with a reason otherwise).")
-                    ] = None,
+        "--maps", help=f"Map specs separated by ';' (default: {GRID};{RANDOM};"
+                       f"{';'.join(CITIES)}; a city needs its data file and is skipped with "
+                       "a reason otherwise).")] = None,
     configurations: Annotated[int, typer.Option(help="Fixed configurations to try.")] = 4,
     seeds: Annotated[str, typer.Option(help="Request seeds, comma-separated.")] = "1,2",
     requests: Annotated[int, typer.Option(
@@ -161,14 +186,25 @@ def theorem_command(
         help="Record D^t every this many requests (default: requests / 20).")] = None,
     out: Annotated[Path, typer.Option(help="The Markdown result.")
                    ] = Path("out/experiments/theorem.md"),
+    folder: Annotated[Path | None, typer.Option(
+        "--folder", help="The runs' folder (resumable); default out/experiments/theorem-runs.")
+                      ] = None,
+    workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+    scheduler: SchedulerOpt = None,
+    dask_local: DaskLocalOpt = None,
     progress: Annotated[bool, typer.Option("--progress/--no-progress",
                                            help="Show a progress bar with an ETA.")] = True,
+    estimate_only: Annotated[bool, typer.Option(
+        "--estimate", help="Print the expected wall time of the runs not yet done, then stop.")
+                             ] = False,
 ) -> None:
-    """Test Theorem 1 on a grid, a random map and a city: does D^t reach D, both inclusions."""
-    from dronerange.experiments.theorem import Search, write_theorem
+    """Test Theorem 1 on grids, random maps and cities: does D^t reach D, both inclusions."""
+    from dronerange.experiments.sweep import Executor
+    from dronerange.experiments.theorem import Search, estimate_search, write_theorem
     from dronerange.maps import parse_spec
 
     target = check_output(out, "--out", suffixes=(".md",))
+    runs = check_output_dir(folder or Path("out") / "experiments" / "theorem-runs", "--folder")
     try:
         seed_list = tuple(int(s) for s in seeds.split(",") if s.strip())
     except ValueError:
@@ -177,13 +213,18 @@ def theorem_command(
                                                                and every < 1):
         raise ParameterError("--configurations, --requests, --every and --seeds must be "
                              "positive")
+    executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
     search = Search(maps=tuple(m.strip() for m in maps.split(";") if m.strip())
-                    if maps else (GRID, RANDOM, CITY), configurations=configurations,
+                    if maps else (GRID, RANDOM, *CITIES), configurations=configurations,
                     seeds=seed_list, requests=requests,
                     every=every if every is not None else max(1, requests // 20))
     for spec in search.maps:  # a typo is an error; only a missing data file is skipped
         parse_spec(spec)
-    outcomes = write_theorem(target, search, progress=progress, command=_command_line())
+    if estimate_only:
+        typer.echo(estimate_search(search, runs, workers=executor.n_workers))
+        return
+    outcomes = write_theorem(target, search, runs, executor=executor, progress=progress,
+                             command=_command_line())
     typer.echo(f"Frontier's D^t equals D in {sum(o.fr.equal for o in outcomes)} of "
                f"{len(outcomes)} runs (ShortestPath's in {sum(o.sp.equal for o in outcomes)}); "
                f"the remark shown by {sum(o.found for o in outcomes)}; wrote {target}")

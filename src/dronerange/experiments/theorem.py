@@ -16,34 +16,51 @@ and the remark is **shown** by a run pair where ShortestPath stalls and Frontier
 Degenerate cases are flagged, not counted as evidence: a learned set that never changes
 from request 0 (the prior's set decides the run), and missed destinations whose optimal
 trip has an edge far longer than the map's median edge (:data:`LONG_EDGE` times or more).
+
+Every run is a :class:`TheoremJob` of the sweep engine (store, keys, resume, Dask): one
+file per finished run under the study's folder, so a 20,000-request search killed half
+way resumes where it stopped, and a rerun with the same search recomputes nothing.
 """
 
 from __future__ import annotations
 
+import socket
 import time
 from collections.abc import Sequence
-from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dronerange import constants as k
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.errors import DroneRangeError
+from dronerange.experiments.sweep import Job, JobOutput, format_seconds
+from dronerange.strategies import StrategyParams
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from dronerange.experiments.sweep import Executor
+    from dronerange.maps import World
 
 GRID = "grid:n=15,seed=1"
 RANDOM = "random:seed=1"
 CITY = "city:sydney"
+CITIES = (CITY, "city:berlin")  # Sydney's long edges are flagged; Berlin's are not
 LONG_EDGE = 10.0  # an edge this many map medians long on a missed trip: degenerate
-BELIEFS = {"paper": {}, "paper-c1-0": {"c1": 0.0}}  # c1 = 0: no generalisation (the proof's)
+# The beliefs searched: label -> belief spec (c1 = 0: no generalisation, the proof's).
+BELIEFS = {"paper": "paper", "paper-c1-0": "paper:c1=0.0"}
+STRATEGIES = ("shortest-path", "frontier")
+CONFIG_SEED = 14  # the generator the fixed configurations are drawn from
 
 
 @dataclass(frozen=True)
 class Search:
     """What is searched: maps x beliefs x configurations x seeds, requests per run."""
 
-    maps: tuple[str, ...] = (GRID, RANDOM, CITY)
+    maps: tuple[str, ...] = (GRID, RANDOM, *CITIES)
     beliefs: tuple[str, ...] = tuple(BELIEFS)
     configurations: int = 4
     seeds: tuple[int, ...] = (1, 2)
@@ -55,12 +72,93 @@ class Search:
         """One line saying what was searched."""
         return (f"maps {', '.join(self.maps)}; beliefs {', '.join(self.beliefs)} (c1 = 0: a "
                 f"flight teaches only the edges flown); {self.configurations} configurations "
-                f"drawn with seed 14 (payload, wind speed, direction uniform in the box); "
-                f"request seeds {', '.join(map(str, self.seeds))}; {self.requests} requests "
-                f"per run, all at the run's configuration; D^t at request 0 and every "
-                f"{self.every} requests; "
+                f"drawn with seed {CONFIG_SEED} (payload, wind speed, direction uniform in "
+                f"the box); request seeds {', '.join(map(str, self.seeds))}; "
+                f"{self.requests} requests per run, all at the run's configuration, "
+                f"destinations uniform; D^t at request 0 and every {self.every} requests; "
                 f"a stall = ShortestPath's D^t unchanged over the last {self.plateau:.0%} of "
-                f"the requests while missing part of D; phi {k.PHI}, beta {k.BETA}")
+                f"the requests while missing part of D; phi {k.PHI}, beta {k.BETA}, alpha 0")
+
+    def configs(self) -> list[Configuration]:
+        """The fixed configurations, drawn from :data:`CONFIG_SEED`."""
+        return random_configurations(np.random.default_rng(CONFIG_SEED), self.configurations)
+
+
+@dataclass(frozen=True)
+class TheoremJob(Job):
+    """One run of the search: every request at one fixed configuration, ``D^t`` recorded.
+
+    A sweep :class:`~dronerange.experiments.sweep.Job` (store, keys, resume, Dask): the
+    configuration is part of its key, ``eval_every`` is the cadence of ``D^t``, and
+    :meth:`run` runs :func:`learn` instead of the simulator's evaluated loop. Its points
+    are one row per checkpoint (:data:`POINTS`).
+    """
+
+    payload_kg: float = 0.0
+    wind_speed: float = 0.0
+    wind_direction_deg: float = 0.0
+
+    @property
+    def config(self) -> Configuration:
+        """The run's one configuration."""
+        return Configuration(self.payload_kg, self.wind_speed, self.wind_direction_deg)
+
+    def run(self, keep_rows: bool = False) -> JobOutput:
+        """Learn at the configuration; ``D^t`` and ``D`` as node ids at every checkpoint."""
+        import pandas as pd
+
+        from dronerange.evaluation import truth_at
+        from dronerange.maps import load_world
+
+        world = load_world(self.map_spec)
+        started = time.perf_counter()
+        settings = self.settings()
+        history = learn(world, self.strategy, self.belief, self.config, self.seed,
+                        self.requests, self.eval_every, settings.params)
+        truth = truth_at(world, self.config).reachable
+        missed = np.flatnonzero(truth & ~history[-1])
+        ratio = long_edge_ratio(world, self.config, [int(v) for v in missed])
+        wall = time.perf_counter() - started
+        marks = checkpoints(self.requests, self.eval_every)
+        points = pd.DataFrame({
+            "job": self.key, "map": self.map_spec, "seed": self.seed,
+            "strategy": self.strategy, "belief": self.belief, "requests": self.requests,
+            "payload_kg": self.payload_kg, "wind_speed": self.wind_speed,
+            "wind_direction_deg": self.wind_direction_deg, "requests_done": marks,
+            "learned": [int(h.sum()) for h in history], "learned_nodes": [_ids_text(h)
+                                                                           for h in history],
+            "truth_nodes": _ids_text(truth), "n_nodes": world.graph.n_nodes,
+            "long_edge_ratio": ratio, "run_time_s": wall})
+        return JobOutput(points, None, wall, socket.gethostname())
+
+
+POINTS = ("requests_done", "learned", "learned_nodes", "truth_nodes", "n_nodes",
+          "long_edge_ratio", "run_time_s")
+
+
+def _ids_text(mask: np.ndarray) -> str:
+    """A node mask as its ids, space-separated (how a job's file stores a set)."""
+    return " ".join(map(str, np.flatnonzero(mask)))
+
+
+def _mask(text: str, n: int) -> np.ndarray:
+    mask = np.zeros(n, dtype=bool)
+    if text:
+        mask[np.array(text.split(), dtype=np.int64)] = True
+    return mask
+
+
+def search_jobs(search: Search, maps: Sequence[str] | None = None) -> list[TheoremJob]:
+    """Every run of ``search`` (``maps``: the ones that load; all by default)."""
+    from dronerange.maps import normalise_spec
+
+    return [TheoremJob(map_spec=normalise_spec(spec), seed=seed, strategy=strategy,
+                       belief=BELIEFS[belief], requests=search.requests, alpha=0.0,
+                       eval_every=search.every,
+                       payload_kg=c.payload_kg, wind_speed=c.wind_speed,
+                       wind_direction_deg=c.wind_direction_deg)
+            for spec in (search.maps if maps is None else maps) for c in search.configs()
+            for belief in search.beliefs for seed in search.seeds for strategy in STRATEGIES]
 
 
 @dataclass(frozen=True)
@@ -110,31 +208,31 @@ class Outcome:
         return out
 
 
-def learn(world: object, strategy_id: str, belief_id: str, config: Configuration, seed: int,
-          requests: int, every: int) -> list[np.ndarray]:
-    """``D^t`` (node masks) at request 0, every ``every`` requests and after the last."""
-    from dronerange.belief import make_belief
-    from dronerange.evaluation import learned_reachable
-    from dronerange.maps import World
-    from dronerange.strategies import PlanningContext, Request, StrategyParams, make_strategy
+def learn(world: World, strategy_id: str, belief_id: str, config: Configuration, seed: int,
+          requests: int, every: int, params: StrategyParams | None = None) -> list[np.ndarray]:
+    """``D^t`` (node masks) at request 0, every ``every`` requests and after the last.
 
-    assert isinstance(world, World)
-    g = world.graph
-    belief = make_belief("paper", g, np.random.default_rng([seed, 0x7E0]), **BELIEFS[belief_id])
-    strategy = make_strategy(strategy_id)
-    ctx = PlanningContext(g, world.kernel, belief, world.budget_for(config), StrategyParams())
-    rng = np.random.default_rng([seed, 0x7E1])
-    loaded, empty = world.true_energies(config)
-    history = [learned_reachable(world, belief, config, k.PHI)]
-    for i, dest in enumerate(rng.choice(g.destinations, size=requests), start=1):
-        decision = strategy.decide(Request(int(dest), config), ctx, rng)
+    The run is the simulator's flight step (:class:`~dronerange.sim.RunState`: its prior,
+    strategy and noise streams from (map seed, ``seed``)), with every request at
+    ``config`` and its destination uniform over the map's, from the run's request stream.
+    ``belief_id`` is a belief spec (``paper:c1=0.0``).
+    """
+    from dronerange.evaluation import learned_reachable
+    from dronerange.sim import RunState
+    from dronerange.strategies import Request, make_strategy
+
+    params = params or StrategyParams()
+    state = RunState(world, belief=belief_id, seed=seed, strategy=make_strategy(strategy_id))
+    ctx = state.context(params)
+    destinations = world.graph.destinations
+    picks = state.streams.requests.integers(0, len(destinations), size=requests)
+    history = [learned_reachable(world, state.belief, config, params.phi)]
+    for i, pick in enumerate(picks, start=1):
+        decision = state.decide(Request(int(destinations[pick]), config), ctx)
         if decision.accepted and decision.trip is not None:
-            out = list(decision.trip.outbound_edges)
-            back = list(decision.trip.return_edges)
-            belief.update(config, out, loaded[out])
-            belief.update(config.empty(), back, empty[back])
+            state.learn(state.fly(config, decision.trip))
         if i % every == 0 or i == requests:
-            history.append(learned_reachable(world, belief, config, k.PHI))
+            history.append(learned_reachable(world, state.belief, config, params.phi))
     return history
 
 
@@ -224,45 +322,111 @@ def long_edge_ratio(world: object, config: Configuration, missed: Sequence[int])
     return worst
 
 
-def _no_bar(_n: int) -> None:
-    """The progress callback when no bar is shown."""
+def loadable(specs: Sequence[str]) -> tuple[list[str], list[str]]:
+    """The specs whose map loads here (normalised), and a reason for each one that does not.
 
+    A typo is an error; a missing data file or OSM support skips the map with its reason.
+    """
+    from dronerange.maps import load_world, normalise_spec
 
-def run_search(search: Search, *, progress: bool = True) -> tuple[list[Outcome], list[str]]:
-    """Every run pair of ``search``; maps that cannot be loaded are skipped with a reason."""
-    from dronerange.evaluation import truth_at
-    from dronerange.maps import load_world
-    from dronerange.progress import progress_bar
-
-    outcomes: list[Outcome] = []
-    skipped: list[str] = []
-    configs = random_configurations(np.random.default_rng(14), search.configurations)
-    marks = checkpoints(search.requests, search.every)
-    worlds = []
-    for spec in search.maps:
+    found, skipped = [], []
+    for spec in specs:
+        normal = normalise_spec(spec)
         try:
-            worlds.append((spec, load_world(spec)))
+            load_world(normal)
         except (DroneRangeError, ModuleNotFoundError) as exc:
             skipped.append(f"`{spec}` skipped: {exc}")
-    total = len(worlds) * len(search.beliefs) * len(configs) * len(search.seeds)
-    bar = progress_bar(total, "theorem search") if progress else nullcontext(_no_bar)
-    with bar as advance:
-        for spec, world in worlds:
-            for config in configs:
-                truth = truth_at(world, config).reachable
-                for belief in search.beliefs:
-                    for seed in search.seeds:
-                        sp, fr = (summarise_run(
-                            learn(world, strategy, belief, config, seed, search.requests,
-                                  search.every), marks, truth, search.plateau)
-                            for strategy in ("shortest-path", "frontier"))
-                        outcomes.append(Outcome(
-                            map_spec=spec, belief=belief, config=config, seed=seed,
-                            truly_reachable=int(truth.sum()), sp=sp, fr=fr,
-                            long_edge_ratio=long_edge_ratio(
-                                world, config, sorted({*sp.missing, *fr.missing}))))
-                        advance(1)
-    return outcomes, skipped
+        else:
+            found.append(normal)
+    return found, skipped
+
+
+def run_search(search: Search, out: str | Path, *, executor: Executor | None = None,
+               progress: bool = True) -> tuple[list[Outcome], list[str], float]:
+    """Every run pair of ``search`` through the sweep engine, stored (and resumed) in ``out``.
+
+    Maps that cannot be loaded are skipped with a reason. Returns the outcomes, the
+    skipped maps and the study's wall time (every theorem sweep in ``out`` that ran jobs,
+    resumed runs summed).
+    """
+    from dronerange.experiments.sweep import ResultStore, run_sweep
+    from dronerange.maps import normalise_spec
+
+    maps, skipped = loadable(search.maps)
+    jobs = search_jobs(search, maps)
+    result = run_sweep(jobs, out, executor=executor, progress=progress,
+                       description="theorem")
+    wall = sum(float(e.get("wall_s", 0.0)) for e in ResultStore(out).history()
+               if e.get("description") == "theorem" and e.get("ran"))
+    names = {normalise_spec(spec): spec for spec in search.maps}
+    return outcomes_of(result.points, search, names), skipped, wall
+
+
+def estimate_search(search: Search, out: str | Path, *, workers: int = 1,
+                    sample_requests: int = 300) -> str:
+    """The expected cost of the runs not yet in ``out``, from one short sample per group.
+
+    A group is a map, strategy and belief; its sample (``sample_requests`` requests at the
+    first configuration, the same share of checkpoints) runs here, and its CPU seconds
+    per request scale to the group's remaining requests.
+    """
+    from dronerange.experiments.sweep import ResultStore
+
+    maps, skipped = loadable(search.maps)
+    store = ResultStore(out)
+    todo = [j for j in search_jobs(search, maps) if not store.done(j)]
+    n = min(sample_requests, search.requests)
+    every = max(1, n * search.every // search.requests)
+    core = 0.0
+    groups: dict[tuple[str, str, str], list[TheoremJob]] = {}
+    for job in todo:
+        groups.setdefault((job.map_spec, job.strategy, job.belief), []).append(job)
+    for members in groups.values():
+        first = members[0]
+        sample = TheoremJob(map_spec=first.map_spec, seed=first.seed, strategy=first.strategy,
+                            belief=first.belief, requests=n, alpha=0.0, eval_every=every,
+                            payload_kg=first.payload_kg, wind_speed=first.wind_speed,
+                            wind_direction_deg=first.wind_direction_deg)
+        t0 = time.process_time()
+        sample.run()
+        core += (time.process_time() - t0) / n * sum(j.requests for j in members)
+    requests = sum(j.requests for j in todo)
+    note = "".join(f"; {s}" for s in skipped)
+    return (f"{len(todo)} runs to do ({requests:,} requests): ~ {format_seconds(core)} of one "
+            f"core, ~ {format_seconds(core / max(workers, 1))} on {workers} idle worker(s) "
+            f"({len(groups)} samples of {n} requests){note}")
+
+
+def outcomes_of(points: pd.DataFrame, search: Search,
+                names: dict[str, str] | None = None) -> list[Outcome]:
+    """The run pairs (ShortestPath, Frontier) of the stored points, in the search's order.
+
+    ``names`` maps a stored (normalised) spec to the spec as the search gave it.
+    """
+    from dronerange.belief import BELIEF_REGISTRY
+
+    labels = {BELIEF_REGISTRY.normalise(spec): label for label, spec in BELIEFS.items()}
+    marks = checkpoints(search.requests, search.every)
+    keys = ["map", "payload_kg", "wind_speed", "wind_direction_deg", "belief", "seed"]
+    outcomes = []
+    for key, pair in points.groupby(keys, sort=False):
+        map_spec, belief = str(key[0]), str(key[4])
+        payload, wind, direction, seed = (float(v) for v in (key[1], key[2], key[3], key[5]))  # type: ignore[arg-type]
+        runs = {}
+        for strategy, rows in pair.groupby("strategy"):
+            rows = rows.sort_values("requests_done")
+            n = int(rows["n_nodes"].iloc[0])
+            truth = _mask(str(rows["truth_nodes"].iloc[0]), n)
+            history = [_mask(str(t), n) for t in rows["learned_nodes"]]
+            runs[strategy] = (summarise_run(history, marks, truth, search.plateau),
+                              float(rows["long_edge_ratio"].iloc[0]), int(truth.sum()))
+        (sp, sp_ratio, size), (fr, fr_ratio, _) = (runs[s] for s in STRATEGIES)
+        label = (names or {}).get(str(map_spec), str(map_spec))
+        outcomes.append(Outcome(map_spec=label, belief=labels.get(belief, belief),
+                                config=Configuration(payload, wind, direction),
+                                seed=int(seed), truly_reachable=size, sp=sp, fr=fr,
+                                long_edge_ratio=max(sp_ratio, fr_ratio)))
+    return outcomes
 
 
 THEOREM_TITLE = "## Theorem 1 on real maps: does D^t reach D?"
@@ -290,15 +454,37 @@ def _counts(outcomes: Sequence[Outcome], pick: str) -> str:
     return text
 
 
+def _family(spec: str) -> str:
+    return spec.split(":", 1)[0]
+
+
+def families_md(outcomes: Sequence[Outcome]) -> list[str]:
+    """Per map family and strategy: runs whose ``D^t`` equals ``D`` at the end, and when."""
+    out = ["| family | strategy | runs | D^t = D at the end | runs not degenerate | "
+           "D^t = D at the end, not degenerate |", "|---|---|---:|---|---:|---|"]
+    for family in dict.fromkeys(_family(o.map_spec) for o in outcomes):
+        mine = [o for o in outcomes if _family(o.map_spec) == family]
+        sound = [o for o in mine if not o.degenerate]
+        for name, pick in (("Frontier", "fr"), ("ShortestPath", "sp")):
+            out.append(f"| {family} | {name} | {len(mine)} | {_counts(mine, pick)} | "
+                       f"{len(sound)} | {_counts(sound, pick)} |")
+    return out
+
+
 def theorem_md(search: Search, outcomes: Sequence[Outcome], skipped: Sequence[str], *,
-               wall_s: float, command: str = "") -> str:
-    """The result as a Markdown section: the theorem as stated, its remark, every run."""
+               wall_s: float, command: str = "", where: str = "") -> str:
+    """The result as a Markdown section: the theorem as stated, its remark, every run.
+
+    ``where`` says how it ran (machine, workers, load), printed after the wall time.
+    """
     sound = [o for o in outcomes if not o.degenerate]
     degenerate = [o for o in outcomes if o.degenerate]
     found = [o for o in outcomes if o.found]
     out = [THEOREM_TITLE, "",
            f"Generated by `{command or 'dronerange reproduce theorem'}` on "
-           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} ({wall_s:.0f} s wall).",
+           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; do not edit by hand. "
+           f"Wall time {format_seconds(wall_s)} (the study's sweeps, resumed runs summed)"
+           + (f" {where}" if where else "") + ".",
            "", f"Search: {search.describe()}.", ""]
     out += [f"* {s}" for s in skipped] + ([""] if skipped else [])
     out += ["**Theorem 1 as stated** (Frontier's learned set eventually *equals* D, both "
@@ -306,15 +492,17 @@ def theorem_md(search: Search, outcomes: Sequence[Outcome], skipped: Sequence[st
             "degenerate (below), the learned set equals D at the end in", "",
             "| strategy | all runs | runs not degenerate |", "|---|---|---|",
             f"| Frontier | {_counts(outcomes, 'fr')} | {_counts(sound, 'fr')} |",
-            f"| ShortestPath | {_counts(outcomes, 'sp')} | {_counts(sound, 'sp')} |", ""]
-    never = [o for o in sound if not o.fr.equal]
+            f"| ShortestPath | {_counts(outcomes, 'sp')} | {_counts(sound, 'sp')} |", "",
+            "Per map family:", "", *families_md(outcomes), ""]
+    never = [o for o in outcomes if not o.fr.equal]
     if never:
-        out += [f"Frontier runs (not degenerate) that never reach D within {search.requests} "
-                "requests, with what they miss (D - D^t) and have too many (D^t - D), "
-                "node ids:", ""]
+        out += [f"Frontier runs that never reach D within {search.requests} requests, with "
+                "what they miss (D - D^t) and have too many (D^t - D), node ids:", ""]
         out += [f"* `{o.map_spec}`, {o.belief}, seed {o.seed}, configuration "
                 f"{_config(o.config)}: missing {_ids(o.fr.missing) or 'none'}; extra "
-                f"{_ids(o.fr.extra) or 'none'}" for o in never]
+                f"{_ids(o.fr.extra) or 'none'}"
+                + (f" (degenerate: {'; '.join(o.degenerate)})" if o.degenerate else "")
+                for o in never]
         out.append("")
     out += [f"**The remark after it** (ShortestPath stalls short of D while Frontier's set "
             f"equals D): shown by {len(found)} of {len(outcomes)} run pairs"
@@ -342,17 +530,31 @@ def _config(c: Configuration) -> str:
     return f"{c.payload_kg:.2f}, {c.wind_speed:.1f}, {c.wind_direction_deg:.0f}"
 
 
-def write_theorem(target: Path, search: Search, *, progress: bool = True,
+def write_theorem(target: Path, search: Search, folder: Path, *,
+                  executor: Executor | None = None, progress: bool = True,
                   command: str = "") -> list[Outcome]:
-    """Run the search and write its Markdown result to ``target``; the outcomes."""
-    started = time.perf_counter()
-    outcomes, skipped = run_search(search, progress=progress)
+    """Run (or resume) the search in ``folder`` and write its Markdown result to ``target``.
+
+    Returns the outcomes.
+    """
+    from dronerange.experiments.sweep import Executor, ResultStore, machine
+
+    executor = executor or Executor(workers=1)
+    outcomes, skipped, wall = run_search(search, folder, executor=executor,
+                                         progress=progress)
+    loads = [float(e["load_avg"]) for e in ResultStore(folder).history()
+             if e.get("description") == "theorem" and e.get("ran") and "load_avg" in e]
+    where = (f"on {machine()}, {executor.kind}"
+             + (f", load average {min(loads):.1f}-{max(loads):.1f} when the sweeps ended"
+                if loads else ""))
     target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_text(theorem_md(search, outcomes, skipped,
-                                 wall_s=time.perf_counter() - started, command=command))
+    target.write_text(theorem_md(search, outcomes, skipped, wall_s=wall, command=command,
+                                 where=where))
     return outcomes
 
 
-__all__ = ["LONG_EDGE", "RANDOM", "THEOREM_TITLE", "Learned", "Outcome", "Search",
-           "checkpoints", "learn", "long_edge_ratio", "run_search", "stalled_from",
-           "summarise_run", "theorem_md", "write_theorem"]
+__all__ = ["BELIEFS", "CITIES", "CITY", "GRID", "LONG_EDGE", "RANDOM", "STRATEGIES",
+           "THEOREM_TITLE", "Learned", "Outcome", "Search", "TheoremJob", "checkpoints",
+           "estimate_search",
+           "families_md", "learn", "loadable", "long_edge_ratio", "outcomes_of", "run_search",
+           "search_jobs", "stalled_from", "summarise_run", "theorem_md", "write_theorem"]
