@@ -13,12 +13,11 @@ import re
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
 import dronerange
 from dronerange.errors import ParameterError, check_seed, option_message
-from dronerange.experiments import aggregate, explorers, fleet
+from dronerange.experiments import aggregate, fleet
 from dronerange.sim import FleetSettings
 
 SRC = Path(dronerange.__file__).resolve().parent
@@ -80,13 +79,14 @@ def test_one_helper_composes_the_wording() -> None:
 
 @pytest.mark.parametrize("values", [[0.7], [0.5, 0.9], [0.2, 0.4, 0.9, float("nan")]])
 def test_one_student_t_interval(values: list[float]) -> None:
-    """The explorers' and the fleet study's intervals are ``mean_ci``'s (NaN from one run)."""
+    """The fleet study's intervals are ``mean_ci``'s (NaN from one run).
+
+    The explorers' levels and differences are ``stats``' (test_explorers_experiment.py).
+    """
     ci = aggregate.mean_ci(values)
-    mean, half = explorers._interval(pd.Series(values))
     f_mean, f_half, f_n = fleet._ci(values)
-    assert (f_n, mean, f_mean) == (ci.n, ci.mean, ci.mean)
-    for h in (half, f_half):
-        assert (math.isnan(h) and math.isnan(ci.half_width)) or h == ci.half_width
+    assert (f_n, f_mean) == (ci.n, ci.mean)
+    assert (math.isnan(f_half) and math.isnan(ci.half_width)) or f_half == ci.half_width
     finite = np.array([v for v in values if math.isfinite(v)])
     if len(finite) > 1:  # by hand: t(0.975, n - 1) s / sqrt(n)
         t = {2: 12.706204736, 3: 4.302652730}[len(finite)]

@@ -1,225 +1,267 @@
-"""``dronerange reproduce explorers``: every exploration rule on one Pareto plot.
+"""``dronerange reproduce explorers``: every exploration rule on one Pareto plot, per family.
 
-A *rule* is a strategy with the belief it is meant for (safe-gp needs the covariances of the
-``gp`` belief; the others use the paper's belief; ``frontier + continuous`` shows the belief
-without buckets). Every rule runs on the same maps and seeds (a run = map x seed meets the same
-requests and prior under every rule) for 2,000 requests at each alpha, through
-:func:`dronerange.experiments.batch.batch_run`. The figure puts the success rate (of accepted
-trips) against the recall after the last request, with Student-t 95% intervals over the
-runs; the section says which rules are on the Pareto front at each alpha.
+A *cell* is a strategy on a belief. Each explorer runs on the belief it is meant for
+(safe-gp needs the covariances of the ``gp`` belief; the others the paper's), and Frontier
+also runs on ``gp`` and on ``continuous``, so that a belief's effect (Frontier on paper
+against Frontier on gp) is read apart from a rule's (Frontier against safe-gp, both on gp).
 
-:func:`known_edge_error` measures what the report's belief diagnostic measured (known edges
-off by about 10% because a bucket spans ±36°, ±1.25 m/s and ±1/6 kg) for ``paper`` and
-``continuous``.
+Every cell runs on the same maps and run seeds (a run = map x seed meets the same requests
+in every cell: its streams come from (map seed, run seed) alone), on the three map
+families (random graphs, grids, the OSM cities at hand), at each alpha, as jobs of the
+sweep engine (:func:`~dronerange.experiments.sweep.run_sweep`: store, keys, resume, Dask).
+Optimal ignores alpha (it is handed the truth), so it runs at alpha 0 only.
+
+Statistics (docs/experiments.md): a level (a cell's mean success rate or recall after the
+last request) has the two-stage bootstrap interval (maps, then seeds within a map;
+families weighted equally in the pooled figure); a difference between two cells is paired
+run by run and has the cluster-robust interval of :mod:`dronerange.experiments.stats` (maps
+as clusters). The section is rendered by :mod:`dronerange.experiments.explorers_md`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from dronerange.errors import ParameterError
+
 if TYPE_CHECKING:  # pandas is imported when a run starts, not when the CLI does
     import pandas as pd
 
-RULES: tuple[tuple[str, str, str], ...] = (
-    # (label, strategy, belief)
+    from dronerange.experiments.stats import Effect
+    from dronerange.experiments.sweep import Executor, Job
+
+# (label, strategy, belief): every explorer on its own belief, Frontier on three beliefs.
+CELLS: tuple[tuple[str, str, str], ...] = (
     ("shortest-path", "shortest-path", "paper"),
     ("frontier", "frontier", "paper"),
     ("random", "random", "paper"),
     ("optimal", "optimal", "paper"),
     ("thompson", "thompson", "paper"),
     ("risk-aware", "risk-aware", "paper"),
+    ("frontier (gp)", "frontier", "gp"),
     ("safe-gp (gp)", "safe-gp", "gp"),
     ("thompson (gp)", "thompson", "gp"),
     ("frontier (continuous)", "frontier", "continuous"),
 )
-ALPHAS = (0.0, 0.1, 0.2, 0.3)
-MAPS = ("random:n=200,seed=1", "random:n=200,seed=2")
+REFERENCE = "shortest-path"  # every cell's paired difference is taken from it
+# (what is compared, cell, against): the belief at a fixed rule, the rule at a fixed belief.
+CONTRASTS: tuple[tuple[str, str, str], ...] = (
+    ("belief, rule Frontier: gp vs paper", "frontier (gp)", "frontier"),
+    ("belief, rule Frontier: continuous vs paper", "frontier (continuous)", "frontier"),
+    ("belief, rule Thompson: gp vs paper", "thompson (gp)", "thompson"),
+    ("rule, belief gp: safe-gp vs Frontier", "safe-gp (gp)", "frontier (gp)"),
+    ("rule, belief gp: Thompson vs Frontier", "thompson (gp)", "frontier (gp)"),
+    ("rule, belief paper: Frontier vs ShortestPath", "frontier", "shortest-path"),
+)
 METRICS = ("success_rate", "recall", "acceptance_rate", "delivery_rate", "precision")
+AXES = ("success_rate", "recall")  # the Pareto plane
+FAMILIES = ("random", "grid", "city")
+POOLED = "pooled"
 
 
-def run_explorers(maps: Sequence[str] = MAPS, *, seeds: Sequence[int] = (1, 2),
-                  alphas: Sequence[float] = ALPHAS, requests: int = 2000,
-                  eval_every: int = 500, workers: int = 1, progress: bool = False
-                  ) -> pd.DataFrame:
-    """The last evaluated point of every run of every rule (one row per rule x alpha x run)."""
-    import pandas as pd
+@dataclass(frozen=True)
+class ExplorerProfile:
+    """Maps per family x seeds x alphas x requests of one study size."""
 
-    from dronerange.experiments.batch import batch_run
+    name: str
+    random_maps: tuple[str, ...]
+    grid_maps: tuple[str, ...]
+    cities: tuple[str, ...]
+    seeds: tuple[int, ...]
+    alphas: tuple[float, ...]
+    requests: int
+    about: str
 
-    frames = []
-    for belief in dict.fromkeys(b for _, _, b in RULES):
-        strategies = [s for _, s, b in RULES if b == belief]
-        frame = batch_run({"map": list(maps), "strategy": strategies, "belief": belief,
-                           "alpha": list(alphas)}, seeds=seeds, requests=requests,
-                          eval_every=eval_every, workers=workers, data="final",
-                          progress=progress)
-        frames.append(frame)
-    final = pd.concat(frames, ignore_index=True)
-    labels = {(s, b): label for label, s, b in RULES}
-    final["rule"] = [labels[(s, b)] for s, b in zip(final["strategy"], final["belief"],
-                                                     strict=True)]
-    return final
+    def maps(self, city_specs: Sequence[str] | None = None) -> list[str]:
+        """The profile's maps; its cities only where ``city_specs`` (the ones at hand) has them.
+
+        ``city_specs=None`` looks the cities up in the data folder.
+        """
+        if city_specs is None:
+            from dronerange.experiments.profiles import city_maps
+
+            city_specs, _ = city_maps()
+        present = set(city_specs)
+        return [*self.random_maps, *self.grid_maps, *(c for c in self.cities if c in present)]
+
+    def runs_per_cell(self) -> int:
+        """Runs a cell has in each family (maps x seeds)."""
+        return min(len(m) for m in (self.random_maps, self.grid_maps, self.cities)
+                   if m) * len(self.seeds)
 
 
-def _interval(values: pd.Series) -> tuple[float, float]:
-    """Mean and the half-width of the Student-t 95% interval (the one helper: ``mean_ci``).
+def _synthetic(kind: str, n: int) -> tuple[str, ...]:
+    return tuple(f"random:seed={s}" if kind == "random" else f"grid:n=15,seed={s}"
+                 for s in range(1, n + 1))
 
-    One run has no interval: the half-width is NaN, as everywhere else.
+
+SMALL_CITIES = ("city:berlin", "city:dubai", "city:astana", "city:sydney")  # small first
+PROFILES = {
+    "smoke": ExplorerProfile("smoke", ("random:n=40,k=4,seed=1", "random:n=40,k=4,seed=2"),
+                             ("grid:n=6,seed=1", "grid:n=6,seed=2"), ("city:astana",),
+                             (1, 2), (0.0, 0.3), 60, "2 tiny random graphs + 2 tiny grids "
+                             "(+ Astana when its file is at hand) x 2 seeds, 60 requests "
+                             "(tests)"),
+    "medium": ExplorerProfile("medium", _synthetic("random", 2), _synthetic("grid", 2),
+                              SMALL_CITIES[:2], (1, 2, 3), (0.0, 0.3), 1000,
+                              "2 maps a family x 3 seeds = 6 runs a cell and family, alpha "
+                              "0 and 0.3, 1000 requests"),
+    "full": ExplorerProfile("full", _synthetic("random", 4), _synthetic("grid", 4),
+                            SMALL_CITIES, (1, 2, 3, 4, 5), (0.0, 0.1, 0.2, 0.3), 2000,
+                            "4 maps a family x 5 seeds = 20 runs a cell and family, alpha "
+                            "0 to 0.3, 2000 requests"),
+}
+
+
+def explorer_profile(name: str) -> ExplorerProfile:
+    """The profile ``name``; an unknown one raises :class:`ParameterError`."""
+    try:
+        return PROFILES[name]
+    except KeyError:
+        raise ParameterError(f"unknown explorers profile {name!r}; known: "
+                             f"{', '.join(PROFILES)}") from None
+
+
+def family(spec: str) -> str:
+    """The map family of a spec: random, grid or city (an OSM file counts as a city)."""
+    kind = spec.split(":", 1)[0]
+    return kind if kind in ("random", "grid") else "city"
+
+
+def explorer_jobs(maps: Sequence[str], seeds: Sequence[int], alphas: Sequence[float],
+                  requests: int) -> list[Job]:
+    """Every cell x alpha x map x seed (Optimal at alpha 0 only), evaluated at the end."""
+    from dronerange.experiments.sweep import job_grid
+
+    jobs: list[Job] = []
+    for _, strategy, belief in CELLS:
+        cell_alphas = [0.0] if strategy == "optimal" else list(alphas)
+        jobs += job_grid(maps=maps, seeds=seeds, strategies=[strategy], beliefs=[belief],
+                         alphas=cell_alphas, requests=requests, eval_every=requests)
+    return jobs
+
+
+def final_rows(points: pd.DataFrame) -> pd.DataFrame:
+    """One row per run after its last request: rates, the cell's label, the map family."""
+    from dronerange.experiments.aggregate import with_rates
+
+    last = with_rates(points[points["requests_done"] == points["requests"]]).copy()
+    labels = {(s, b): label for label, s, b in CELLS}
+    last["cell"] = [labels[(s, b)] for s, b in zip(last["strategy"], last["belief"],
+                                                    strict=True)]
+    last["family"] = [family(m) for m in last["map"]]
+    return last.reset_index(drop=True)
+
+
+def run_explorers(profile: ExplorerProfile, out: str | Path, *,
+                  maps: Sequence[str] | None = None, executor: Executor | None = None,
+                  progress: bool = False) -> tuple[pd.DataFrame, float]:
+    """Run (or resume) the profile's jobs in ``out``; their final rows and the wall time.
+
+    The wall time is the study's: every explorers sweep in ``out`` that ran jobs, resumed
+    runs summed. ``maps`` replaces the profile's (the cities at hand by default).
     """
-    from dronerange.experiments.aggregate import mean_ci
+    from dronerange.experiments.sweep import ResultStore, run_sweep
 
-    ci = mean_ci(values)
-    return ci.mean, ci.half_width
+    chosen = list(maps) if maps is not None else profile.maps()
+    jobs = explorer_jobs(chosen, profile.seeds, profile.alphas, profile.requests)
+    result = run_sweep(jobs, out, executor=executor, progress=progress,
+                       description="explorers")
+    wall = sum(float(e.get("wall_s", 0.0)) for e in ResultStore(out).history()
+               if e.get("description") == "explorers" and e.get("ran"))
+    return final_rows(result.points), wall
 
 
-def pareto_summary(final: pd.DataFrame) -> pd.DataFrame:
-    """Per rule and alpha: runs, and mean and CI half-width of every metric."""
+def levels(final: pd.DataFrame) -> pd.DataFrame:
+    """Per family (and pooled) x cell x alpha: runs, and each metric's mean and interval.
+
+    The interval is the two-stage bootstrap (maps, then seeds; the pooled row weights
+    the families equally): ``M``, ``M_low``, ``M_high`` and ``M_ci`` (half its width).
+    """
     import pandas as pd
 
-    rows = []
-    for (rule, alpha), group in final.groupby(["rule", "alpha"], sort=False):
-        row: dict[str, object] = {"rule": rule, "alpha": alpha, "runs": len(group)}
-        for metric in METRICS:
-            row[metric], row[f"{metric}_ci"] = _interval(group[metric])
-        rows.append(row)
-    return pd.DataFrame(rows)
+    from dronerange.experiments.aggregate import summarise
+
+    per_family = summarise(final, ["family", "cell", "alpha"], METRICS, interval="cluster")
+    pooled = summarise(final, ["cell", "alpha"], METRICS, interval="cluster")
+    pooled.insert(0, "family", POOLED)
+    return pd.concat([per_family, pooled], ignore_index=True)
 
 
-def pareto_front(summary: pd.DataFrame, alpha: float) -> list[str]:
-    """Rules not dominated in (success rate, recall) at ``alpha`` (optimal excluded)."""
-    at = summary[(summary["alpha"] == alpha) & (summary["rule"] != "optimal")]
+def paired(final: pd.DataFrame, cell: str, against: str, metric: str, alpha: float
+           ) -> dict[str, Effect]:
+    """``cell - against`` run by run (same map, seed and alpha): per family and pooled.
+
+    Cluster-robust intervals, maps as clusters, families weighted equally
+    (:func:`dronerange.experiments.stats.by_family`); Optimal is read at alpha 0 whatever
+    ``alpha`` (it ignores alpha).
+    """
+    from dronerange.experiments.stats import by_family
+
+    def pick(name: str) -> pd.Series:
+        at = 0.0 if name == "optimal" else alpha
+        rows = final[(final["cell"] == name) & np.isclose(final["alpha"], at)]
+        return rows.set_index(["family", "map", "seed"])[metric]
+
+    diff = (pick(cell) - pick(against)).dropna()
+    found = by_family(diff.to_numpy(dtype=float),
+                      diff.index.get_level_values("map").to_numpy(),
+                      diff.index.get_level_values("family").to_numpy())
+    return {name: found[name] for name in [*FAMILIES, POOLED] if name in found}
+
+
+def differences(final: pd.DataFrame) -> pd.DataFrame:
+    """Every cell - :data:`REFERENCE` and every :data:`CONTRASTS` row, per family and alpha.
+
+    Columns: ``what``, ``cell``, ``against``, ``alpha``, ``family``, then for each of
+    :data:`AXES` its mean difference, half-width (``_ci``) and paired runs (``_runs``).
+    """
+    import pandas as pd
+
+    pairs = [(f"{cell} - {REFERENCE}", cell, REFERENCE) for cell, _, _ in CELLS
+             if cell != REFERENCE]
+    pairs += list(CONTRASTS)
+    present = set(final["cell"])
+    records = []
+    for alpha in sorted(final["alpha"].unique()):
+        for what, cell, against in pairs:
+            if cell not in present or against not in present:
+                continue
+            effects = {m: paired(final, cell, against, m, alpha) for m in AXES}
+            for fam in effects[AXES[0]]:
+                record: dict[str, object] = {"what": what, "cell": cell, "against": against,
+                                             "alpha": float(alpha), "family": fam}
+                for m in AXES:
+                    e = effects[m][fam]
+                    record[m], record[f"{m}_ci"], record[f"{m}_runs"] = (
+                        e.mean, e.half_width(), e.runs)
+                records.append(record)
+    return pd.DataFrame.from_records(records)
+
+
+def pareto_front(summary: pd.DataFrame, alpha: float, fam: str = POOLED) -> list[str]:
+    """Cells not dominated in (success rate, recall) at ``alpha`` in ``fam`` (no Optimal).
+
+    On the means; highest recall first. Ties keep both.
+    """
+    at = summary[np.isclose(summary["alpha"], alpha) & (summary["cell"] != "optimal")
+                 & (summary["family"] == fam)]
     front = []
     for _, a in at.iterrows():
         dominated = any((b["success_rate"] >= a["success_rate"]) and (b["recall"] >= a["recall"])
                         and ((b["success_rate"] > a["success_rate"]) or (b["recall"] > a["recall"]))
                         for _, b in at.iterrows())
         if not dominated:
-            front.append(str(a["rule"]))
-    return sorted(front, key=lambda r: -float(at[at["rule"] == r]["recall"].iloc[0]))
+            front.append(str(a["cell"]))
+    return sorted(front, key=lambda r: -float(at[at["cell"] == r]["recall"].iloc[0]))
 
 
-def plot_pareto(summary: pd.DataFrame, path: Path) -> Path:
-    """Success rate against recall, one marker per rule, one colour per alpha, 95% CIs."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    colours = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#D55E00", "#56B4E9")
-    markers = "osD^vP*Xh"
-    rules = list(dict.fromkeys(summary["rule"]))
-    alphas = sorted(summary["alpha"].unique())
-    fig, ax = plt.subplots(figsize=(8.5, 6))
-    for i, rule in enumerate(rules):
-        for j, alpha in enumerate(alphas):
-            row = summary[(summary["rule"] == rule) & (summary["alpha"] == alpha)]
-            if row.empty:
-                continue
-            r = row.iloc[0]
-            ax.errorbar(r["success_rate"], r["recall"], xerr=r["success_rate_ci"],
-                        yerr=r["recall_ci"], marker=markers[i % len(markers)],
-                        color=colours[j % len(colours)], markersize=7, capsize=2,
-                        linestyle="none", label=rule if j == 0 else None)
-    for j, alpha in enumerate(alphas):
-        ax.plot([], [], color=colours[j % len(colours)], linewidth=6,
-                label=f"alpha = {alpha:g}")
-    ax.set_xlabel("success rate (of accepted trips)")
-    ax.set_ylabel("recall after the last request")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower left", ncol=2)
-    ax.set_title("Exploration rules: success rate vs recall (95% CIs over runs)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
-
-
-def known_edge_error(map_spec: str = MAPS[0], *, seeds: Sequence[int] = (1, 2),
-                      requests: int = 2000, probes: int = 200) -> pd.DataFrame:
-    """How far the belief is from the truth on edges it has measured, paper vs continuous.
-
-    For each seed, run ``frontier`` with the ``continuous`` belief. Its bucket statistics
-    are the paper belief's for the same measurements, so at ``probes`` random
-    configurations the paper's moments (:meth:`Belief.moments` of the bucket) and the
-    continuous ones (:meth:`moments_for` the configuration) are compared on the edges known
-    in that configuration's bucket: the sd of the relative error ``(mu - truth) / truth`` of
-    each, and the continuous belief's mean ``sigma / truth`` there (what it says its error is).
-    """
-    import pandas as pd
-
-    from dronerange.belief import Belief, bucket_of
-    from dronerange.configuration import random_configurations
-    from dronerange.maps import load_world
-    from dronerange.sim import SimulationSettings, simulate
-
-    world = load_world(map_spec)
-    rows = []
-    for seed in seeds:
-        result = simulate(world, SimulationSettings(strategy="frontier", belief="continuous",
-                                                    requests=requests, seed=seed,
-                                                    eval_every=requests))
-        b = result.belief
-        rel_paper, rel_cont, sd_cont = [], [], []
-        for config in random_configurations(np.random.default_rng([seed, 7]), probes):
-            bucket = bucket_of(config)
-            known = b.known_count[bucket] > 0
-            if not known.any():
-                continue
-            truth = world.true_energy(config)[known]
-            rel_paper.append((Belief.moments(b, bucket)[0][known] - truth) / truth)
-            mu, var = b.moments_for(config)
-            rel_cont.append((mu[known] - truth) / truth)
-            sd_cont.append(np.sqrt(var[known]) / truth)
-        rows.append({"seed": seed, "known_edges": int(sum(len(r) for r in rel_paper)),
-                     "paper_error_sd": float(np.std(np.concatenate(rel_paper))),
-                     "continuous_error_sd": float(np.std(np.concatenate(rel_cont))),
-                     "continuous_sigma_over_truth": float(np.mean(np.concatenate(sd_cont)))})
-    return pd.DataFrame(rows)
-
-
-def section(summary: pd.DataFrame, diagnostic: pd.DataFrame | None, *, figure: str,
-            note: str) -> str:
-    """The Markdown section: the figure, the table, the Pareto fronts and the diagnostic."""
-    lines = ["## Exploration rules compared", "", note, "", f"![success vs recall]({figure})",
-             "", "| rule | alpha | runs | success rate | recall | acceptance | delivery | "
-             "precision |", "|---|---|---|---|---|---|---|---|"]
-    for _, r in summary.sort_values(["alpha", "rule"]).iterrows():
-        cells = " | ".join(f"{r[m]:.3f} ± {r[m + '_ci']:.3f}" for m in METRICS)
-        lines.append(f"| {r['rule']} | {r['alpha']:g} | {r['runs']} | {cells} |")
-    lines += ["", "Pareto front in (success rate, recall), `optimal` left out (it is handed "
-              "the truth), highest recall first:", ""]
-    for alpha in sorted(summary["alpha"].unique()):
-        lines.append(f"* alpha = {alpha:g}: {', '.join(pareto_front(summary, alpha))}")
-    if diagnostic is not None and len(diagnostic):
-        lines += ["", "Belief diagnostic (edges the paper belief calls known in the bucket "
-                  "of a random configuration; relative error of the mean against the truth "
-                  "there):", "", "| seed | known edges | paper error sd | continuous error "
-                  "sd | continuous sigma / truth |", "|---|---|---|---|---|"]
-        for _, r in diagnostic.iterrows():
-            lines.append(f"| {int(r['seed'])} | {int(r['known_edges'])} | "
-                         f"{r['paper_error_sd']:.3f} | {r['continuous_error_sd']:.3f} | "
-                         f"{r['continuous_sigma_over_truth']:.3f} |")
-    return "\n".join(lines) + "\n"
-
-
-def write_explorers(folder: Path, final: pd.DataFrame, *,
-                    diagnostic: pd.DataFrame | None = None, note: str = "") -> str:
-    """Write the study's data, figure and section into ``folder``; the section.
-
-    ``final`` is :func:`run_explorers`' table, ``diagnostic`` :func:`known_edge_error`'s.
-    Writes ``explorers_final.csv``, ``explorers_summary.csv``, ``explorers.png`` and
-    ``explorers.md``.
-    """
-    folder.mkdir(parents=True, exist_ok=True)
-    final.to_csv(folder / "explorers_final.csv", index=False)
-    summary = pareto_summary(final)
-    summary.to_csv(folder / "explorers_summary.csv", index=False)
-    figure = plot_pareto(summary, folder / "explorers.png")
-    text = section(summary, diagnostic, figure=figure.name, note=note)
-    (folder / "explorers.md").write_text(text)
-    return text
+__all__ = ["AXES", "CELLS", "CONTRASTS", "FAMILIES", "METRICS", "POOLED", "PROFILES",
+           "REFERENCE", "ExplorerProfile", "differences", "explorer_jobs", "explorer_profile",
+           "family", "final_rows", "levels", "paired", "pareto_front",
+           "run_explorers"]
