@@ -111,8 +111,8 @@ def test_jobs_pair_every_cell_on_the_same_runs() -> None:
                             20)
     runs = {}
     for job in jobs:
-        runs.setdefault((job.strategy, job.belief, job.alpha), set()).add(
-            (job.map_spec, job.seed))
+        s = job.settings
+        runs.setdefault((s.strategy, s.belief, s.alpha), set()).add((job.map_spec, job.seed))
     assert len(runs) == 2 * (len(ex.CELLS) - 1) + 1  # optimal at alpha 0 only
     assert all(r == next(iter(runs.values())) for r in runs.values())
     assert ("frontier", "gp", 0.3) in runs and ("optimal", "paper", 0.3) not in runs

@@ -179,7 +179,7 @@ def test_jobs_key_the_configuration_and_the_belief() -> None:
                        every=10)
     jobs = th.search_jobs(search)
     assert len(jobs) == 2 * 2 * 2 and len({j.key for j in jobs}) == 8
-    assert {j.belief for j in jobs} == {"paper", "paper:c1=0.0"}
+    assert {j.settings.belief for j in jobs} == {"paper", "paper:c1=0.0"}
     assert {j.config for j in jobs} == set(search.configs())
 
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 import socket
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -37,6 +37,7 @@ from dronerange import constants as k
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.errors import DroneRangeError
 from dronerange.experiments.sweep import Job, JobOutput, format_seconds
+from dronerange.sim import SimulationSettings
 from dronerange.strategies import StrategyParams
 
 if TYPE_CHECKING:
@@ -112,17 +113,17 @@ class TheoremJob(Job):
 
         world = load_world(self.map_spec)
         started = time.perf_counter()
-        settings = self.settings()
-        history = learn(world, self.strategy, self.belief, self.config, self.seed,
-                        self.requests, self.eval_every, settings.params)
+        s = self.settings
+        history = learn(world, s.strategy, s.belief, self.config, self.seed,
+                        s.requests, s.eval_every, s.params)
         truth = truth_at(world, self.config).reachable
         missed = np.flatnonzero(truth & ~history[-1])
         ratio = long_edge_ratio(world, self.config, [int(v) for v in missed])
         wall = time.perf_counter() - started
-        marks = checkpoints(self.requests, self.eval_every)
+        marks = checkpoints(s.requests, s.eval_every)
         points = pd.DataFrame({
             "job": self.key, "map": self.map_spec, "seed": self.seed,
-            "strategy": self.strategy, "belief": self.belief, "requests": self.requests,
+            "strategy": s.strategy, "belief": s.belief, "requests": s.requests,
             "payload_kg": self.payload_kg, "wind_speed": self.wind_speed,
             "wind_direction_deg": self.wind_direction_deg, "requests_done": marks,
             "learned": [int(h.sum()) for h in history], "learned_nodes": [_ids_text(h)
@@ -152,9 +153,9 @@ def search_jobs(search: Search, maps: Sequence[str] | None = None) -> list[Theor
     """Every run of ``search`` (``maps``: the ones that load; all by default)."""
     from dronerange.maps import normalise_spec
 
-    return [TheoremJob(map_spec=normalise_spec(spec), seed=seed, strategy=strategy,
-                       belief=BELIEFS[belief], requests=search.requests, alpha=0.0,
-                       eval_every=search.every,
+    return [TheoremJob(normalise_spec(spec), seed, SimulationSettings(
+                           strategy=strategy, belief=BELIEFS[belief], requests=search.requests,
+                           alpha=0.0, eval_every=search.every),
                        payload_kg=c.payload_kg, wind_speed=c.wind_speed,
                        wind_direction_deg=c.wind_direction_deg)
             for spec in (search.maps if maps is None else maps) for c in search.configs()
@@ -380,17 +381,16 @@ def estimate_search(search: Search, out: str | Path, *, workers: int = 1,
     core = 0.0
     groups: dict[tuple[str, str, str], list[TheoremJob]] = {}
     for job in todo:
-        groups.setdefault((job.map_spec, job.strategy, job.belief), []).append(job)
+        groups.setdefault((job.map_spec, job.settings.strategy, job.settings.belief),
+                          []).append(job)
     for members in groups.values():
         first = members[0]
-        sample = TheoremJob(map_spec=first.map_spec, seed=first.seed, strategy=first.strategy,
-                            belief=first.belief, requests=n, alpha=0.0, eval_every=every,
-                            payload_kg=first.payload_kg, wind_speed=first.wind_speed,
-                            wind_direction_deg=first.wind_direction_deg)
+        sample = replace(first, settings=replace(first.settings, requests=n,
+                                                 eval_every=every))
         t0 = time.process_time()
         sample.run()
-        core += (time.process_time() - t0) / n * sum(j.requests for j in members)
-    requests = sum(j.requests for j in todo)
+        core += (time.process_time() - t0) / n * sum(j.settings.requests for j in members)
+    requests = sum(j.settings.requests for j in todo)
     note = "".join(f"; {s}" for s in skipped)
     return (f"{len(todo)} runs to do ({requests:,} requests): ~ {format_seconds(core)} of one "
             f"core, ~ {format_seconds(core / max(workers, 1))} on {workers} idle worker(s) "

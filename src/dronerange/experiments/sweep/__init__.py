@@ -59,6 +59,7 @@ from dronerange.experiments.sweep._jobs import (
     job_grid,
     points_of,
     run_job,
+    run_simulation,
     simulate_job,
     unique_jobs,
 )
@@ -75,7 +76,8 @@ __all__ = [
     "DEFAULT_SETTINGS", "FLEET_JOB_COLUMNS", "FLEET_POINT_COLUMNS", "JOB_COLUMNS",
     "POINT_COLUMNS", "TIMING_COLUMNS", "Estimate", "Executor", "Job", "JobOutput", "Progress",
     "ResultStore", "Store", "SweepError", "SweepResult", "estimate", "format_seconds",
-    "job_grid", "machine", "map_family", "points_of", "run_job", "run_sweep", "simulate_job",
+    "job_grid", "machine", "map_family", "points_of", "run_job", "run_simulation", "run_sweep",
+    "simulate_job",
     "unique_jobs",
 ]
 

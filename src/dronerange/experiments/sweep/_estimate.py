@@ -8,7 +8,7 @@ from contextlib import nullcontext
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-from dronerange.experiments.sweep._jobs import Job, simulate_job, unique_jobs
+from dronerange.experiments.sweep._jobs import Job, run_simulation, unique_jobs
 from dronerange.maps import load_world, parse_spec
 from dronerange.progress import format_seconds, progress_bar
 
@@ -81,7 +81,7 @@ def _measure(groups: dict[tuple[Any, ...], list[Job]], sample_requests: int,
             first.settings, requests=n, eval_every=min(first.settings.eval_every, n)))
         load_world(sample.map_spec)  # map building is a one-off per process, not per request
         t0 = time.process_time()  # CPU time: what other work on the machine does not inflate
-        simulate_job(sample, load_world(sample.map_spec), progress=advance)
+        run_simulation(sample, load_world(sample.map_spec), progress=advance)
         per_request = (time.process_time() - t0) / n
         requests = sum(j.settings.requests for j in members)
         core += per_request * requests

@@ -11,7 +11,7 @@ import math
 import socket
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Self, TypedDict, Unpack
 
@@ -101,11 +101,14 @@ class Job:
     def params(self) -> dict[str, Any]:
         """The parameters :attr:`key` hashes: the map, every setting, and the fleet's.
 
-        A one-drone job's are the map spec and the settings' fields alone (seed
-        included), so its key is the key it had before jobs held settings and a fleet:
-        stores written then resume.
+        Also every field a subclass adds (the theorem's configuration). A one-drone
+        job's are the map spec and the settings' fields alone (seed included), so its key
+        is the key it had before jobs held settings and a fleet: stores written then
+        resume.
         """
-        out: dict[str, Any] = {"map_spec": self.map_spec, **asdict(self.settings)}
+        out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)
+                               if f.name not in ("settings", "fleet")}  # a subclass's too
+        out.update(asdict(self.settings))
         if self.fleet is not None:
             out["fleet"] = asdict(self.fleet)
         return out
@@ -388,8 +391,8 @@ def in_flight_at_decisions(rows: pd.DataFrame) -> float:
     return float(np.mean(started - landed))
 
 
-def simulate_job(job: Job, world: World | None = None,
-                 progress: Callable[[int], None] | None = None) -> SimulationResult:
+def run_simulation(job: Job, world: World | None = None,
+                   progress: Callable[[int], None] | None = None) -> SimulationResult:
     """The job's run: :func:`~dronerange.sim.simulate`, or the fleet's event engine."""
     world = world if world is not None else load_world(job.map_spec)
     if job.fleet is None:
@@ -411,7 +414,7 @@ def simulate_job(job: Job, keep_rows: bool = False) -> JobOutput:
     """
     world = load_world(job.map_spec)
     started, cpu_started = time.perf_counter(), time.process_time()
-    result = simulate_job(job, world)
+    result = run_simulation(job, world)
     run_time = time.perf_counter() - started
     cpu_time = time.process_time() - cpu_started
     points = points_of(job, result.rows, world.budget_j, run_time, cpu_time, world.engine)
@@ -431,4 +434,5 @@ def unique_jobs(jobs: Iterable[Job]) -> list[Job]:
 
 __all__ = ["DEFAULT_SETTINGS", "FLEET_JOB_COLUMNS", "FLEET_POINT_COLUMNS", "JOB_COLUMNS",
            "POINT_COLUMNS", "TIMING_COLUMNS", "GridOptions", "Job", "JobOutput",
-           "fleet_points", "job_grid", "points_of", "run_job", "simulate_job", "unique_jobs"]
+           "fleet_points", "job_grid", "points_of", "run_job", "run_simulation", "simulate_job",
+           "unique_jobs"]
