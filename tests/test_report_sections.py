@@ -44,9 +44,9 @@ def test_default_sections_prefer_the_results_folder(tmp_path: Path, monkeypatch)
     Path("out/experiments/sensitivity-quick/sensitivity.md").write_text("x")
     assert default_sections("quick")[0] == Path(
         "out/experiments/sensitivity-quick/sensitivity.md")
-    Path("out/experiments/fleet-small").mkdir(parents=True)
-    Path("out/experiments/fleet-small/fleet.md").write_text("x")
-    assert default_sections("quick")[3] == Path("out/experiments/fleet-small/fleet.md")
+    Path("out/experiments/fleet-full").mkdir(parents=True)
+    Path("out/experiments/fleet-full/fleet.md").write_text("x")
+    assert default_sections("quick")[3] == Path("out/experiments/fleet-full/fleet.md")
 
 
 def test_levels_text_states_what_was_measured() -> None:

@@ -79,14 +79,20 @@ def test_one_helper_composes_the_wording() -> None:
 
 @pytest.mark.parametrize("values", [[0.7], [0.5, 0.9], [0.2, 0.4, 0.9, float("nan")]])
 def test_one_student_t_interval(values: list[float]) -> None:
-    """The fleet study's intervals are ``mean_ci``'s (NaN from one run).
+    """The fleet study's intervals (``stats``' cluster-robust t, maps as clusters) are
+    ``mean_ci``'s with one run a map (NaN from one run).
 
     The explorers' levels and differences are ``stats``' (test_explorers_experiment.py).
     """
+    import pandas as pd
+
     ci = aggregate.mean_ci(values)
-    f_mean, f_half, f_n = fleet._ci(values)
+    runs = pd.DataFrame({"map": [f"grid:n=5,seed={i}" for i in range(len(values))],
+                         "family": "grid"})
+    f_mean, f_half, f_n = fleet._effect(np.array(values), runs)
     assert (f_n, f_mean) == (ci.n, ci.mean)
-    assert (math.isnan(f_half) and math.isnan(ci.half_width)) or f_half == ci.half_width
+    assert (math.isnan(f_half) and math.isnan(ci.half_width)) or f_half == pytest.approx(
+        ci.half_width, rel=1e-12)  # the same t interval, summed in another order
     finite = np.array([v for v in values if math.isfinite(v)])
     if len(finite) > 1:  # by hand: t(0.975, n - 1) s / sqrt(n)
         t = {2: 12.706204736, 3: 4.302652730}[len(finite)]

@@ -1,444 +1,356 @@
-"""``dronerange reproduce fleet``: how much faster N drones learn a map than one (docs/fleet.md).
+"""``dronerange reproduce fleet``: does a fleet learn a map faster than one drone, and why.
 
-The paper's closing conjecture: N drones sharing one belief should explore about
-N times faster. The sweep flies the synthetic maps with N = 1, 2, 4, 8, 16
-drones at one arrival rate that saturates even the largest fleet (one drone
-serves about 20 trips an hour), and with 1, 2 and 4 bases at a fixed total of
-drones, and measures the simulated time and the number of landed flights until
-edge coverage and recall reach 0.9 (on the run's evaluation panel), mean ±
-95% CI over runs (a run = map x seed).
+The paper's closing conjecture: N drones sharing one belief should explore about N times
+faster. At a request rate that saturates every fleet a speed-up near N follows by
+construction (every drone is busy all the time), so the study sweeps the rate from well
+below one drone's capacity to well above it, as :data:`MULTIPLES` of that capacity
+(:func:`capacity_per_h`, computed from the map and the drone), with N = 1, 2, 4, 8, 16
+drones at one base, Frontier on the paper's belief (docs/fleet.md).
 
-The speed-up in time factors exactly into two measured parts::
+Every run is a sweep job (:mod:`dronerange.experiments.sweep`: store, keys, resume, Dask)
+with its fleet settings in its key. A job's points give edge coverage and recall on the
+run's panel, the simulated time at which they hold and the flights landed by then; the
+hours and flights at which a measure first reaches :data:`TARGET` are interpolated
+linearly between the two evaluations around the crossing (:func:`crossing`). Evaluations
+are :data:`EVAL_SHARE` of the fewest requests a crossing is expected to take apart, and
+the study reports the largest gap it saw as a share of each crossing time.
 
-    T_1 / T_N  =  (flights per hour, N vs 1)  x  (flights needed, 1 vs N)
-               =  throughput ratio            x  flight efficiency
+The speed-up in time factors exactly into two measured parts, run by run::
 
-The first falls short of N when drones wait or idle (utilisation), the second
-below 1 when the fleet needs more flights: duplicated exploration (shown by the
-naive variant, Frontier without ``avoid_in_flight``) and stale beliefs (trips
-decided while others' measurements are still in the air; the live-telemetry
-variant shortens the lag).
+    T_1 / T_N = (landed flights per hour, N vs 1) x (flights to the target, 1 vs N)
+              = throughput ratio                  x learning per flight
+
+A throughput ratio near N with learning per flight near 1 says the fleet learns as one
+drone does, only faster; learning per flight below 1 says its flights teach less
+(stale beliefs: trips decided while others' measurements are still in the air). The naive
+variant (Frontier without ``avoid_in_flight``) runs at the rates where no fleet is
+saturated (multiples up to :attr:`FleetProfile.naive_up_to`), where coordination can matter.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, replace
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-from dronerange.errors import ParameterError
+import numpy as np
+
+from dronerange import constants as k
+from dronerange.experiments.stats import by_family
 
 if TYPE_CHECKING:
     import pandas as pd
 
+    from dronerange.experiments.sweep import Executor, Job
+    from dronerange.maps import World
+
 TARGET = 0.9
-MEASURES = ("coverage", "recall")
+MEASURES = {"edge_coverage": "edge coverage", "recall": "recall"}  # column -> its name
+MULTIPLES = (0.25, 0.5, 1.0, 2.0, 4.0)
+DRONES = (1, 2, 4, 8, 16)
+EVAL_SHARE = 0.02  # evaluations at most this share of the time to the target apart
+COORDINATED, NAIVE = "coordinated", "naive"
+STRATEGIES = {COORDINATED: "frontier", NAIVE: "frontier:avoid_in_flight=false"}
+POOLED = "pooled"
 
 
 @dataclass(frozen=True)
 class FleetProfile:
-    """The size of one fleet sweep: maps x seeds x settings, horizon and cadence."""
+    """The size of the study: maps x seeds (the runs of a point), rates, fleets, horizon.
+
+    A run has ``requests`` requests where its fleet keeps up with the arrivals and
+    ``requests x multiple / N`` above (requests it cannot serve are dropped, and the
+    target takes that many more arrivals); it is evaluated every ``EVAL_SHARE x fastest``
+    requests, scaled alike, ``fastest`` being the fewest requests a run is expected to
+    need to edge coverage :data:`TARGET`.
+    """
 
     name: str
     maps: tuple[str, ...]
     seeds: tuple[int, ...]
-    drones: tuple[int, ...] = (1, 2, 4, 8, 16)
-    bases: tuple[int, ...] = (1, 2, 4)
-    total_drones: int = 8
-    rate_per_h: float = 600.0
-    horizon_h: float = 24.0
-    eval_minutes: float = 15.0
+    drones: tuple[int, ...] = DRONES
+    multiples: tuple[float, ...] = MULTIPLES
+    requests: int = 1500
+    fastest: int = 300
     panel_size: int = 8
     max_wait_s: float = 600.0
-    variants: tuple[str, ...] = ("coordinated", "naive", "live")
+    turnaround_s: float = k.FLEET_TURNAROUND_S
+    naive_up_to: float = 1.0
+
+    def load(self, multiple: float, drones: int) -> float:
+        """How many times the fleet's capacity the arrivals are (at least 1)."""
+        return max(1.0, multiple / drones)
+
+    def requests_at(self, multiple: float, drones: int) -> int:
+        """The requests of a run at ``multiple`` x capacity with ``drones`` drones."""
+        return math.ceil(self.requests * self.load(multiple, drones))
+
+    def eval_every_at(self, multiple: float, drones: int) -> int:
+        """Requests between evaluations of such a run."""
+        return max(1, math.floor(EVAL_SHARE * self.fastest * self.load(multiple, drones)))
 
     @property
-    def requests(self) -> int:
-        """Requests in one run: the rate times the horizon (at least one)."""
-        return max(1, round(self.rate_per_h * self.horizon_h))
+    def runs(self) -> int:
+        """Runs a point: maps x seeds."""
+        return len(self.maps) * len(self.seeds)
 
-    @property
-    def eval_every(self) -> int:
-        """Requests between evaluations: ``eval_minutes`` at the request rate (at least one)."""
-        return max(1, round(self.rate_per_h * self.eval_minutes / 60.0))
+    def describe(self) -> str:
+        """One sentence: the size of the profile."""
+        return (f"{len(self.maps)} map(s) x {len(self.seeds)} seed(s) = {self.runs} run(s) a "
+                f"point; N = {', '.join(map(str, self.drones))}; rates "
+                f"{', '.join(f'{m:g}' for m in self.multiples)} x one drone's capacity; "
+                f"{self.requests} requests a run where the fleet keeps up")
 
 
 PROFILES = {
-    "smoke": FleetProfile("smoke", ("random:n=60,k=4,seed=1",), (1,), drones=(1, 4),
-                          bases=(1, 2), total_drones=4, rate_per_h=120.0, horizon_h=3.0,
-                          panel_size=4, variants=("coordinated", "naive")),
-    "small": FleetProfile("small", ("random:seed=1", "grid:n=15,seed=1"), (1, 2)),
-    "quick": FleetProfile("quick", ("random:seed=1", "random:seed=2", "grid:n=15,seed=1",
-                                    "grid:n=15,seed=2"), (1, 2, 3)),
-    "paper": FleetProfile("paper", tuple(f"random:seed={s}" for s in range(1, 11))
-                          + tuple(f"grid:n=15,seed={s}" for s in range(1, 11)),
-                          (1, 2, 3, 4, 5)),
+    "smoke": FleetProfile("smoke", ("random:n=60,k=4,seed=1", "grid:n=8,seed=1"), (1,),
+                          drones=(1, 4), multiples=(0.5, 4.0), requests=240, fastest=100,
+                          panel_size=4),
+    "medium": FleetProfile("medium", tuple(f"random:seed={s}" for s in range(1, 5))
+                           + tuple(f"grid:n=15,seed={s}" for s in range(1, 5)), (1,)),
+    "full": FleetProfile("full", tuple(f"random:seed={s}" for s in range(1, 11))
+                         + tuple(f"grid:n=15,seed={s}" for s in range(1, 11)), (1,)),
 }
 
 
-@dataclass(frozen=True)
-class FleetJob:
-    """One run: a map, a seed, drones per base, bases, and the variant."""
+def capacity_per_h(world: World, *, turnaround_s: float = k.FLEET_TURNAROUND_S,
+                   airspeed_ms: float | None = None) -> float:
+    """One drone's deliveries an hour if it flew every request, back to back.
 
-    map_spec: str
-    seed: int
-    drones: int
-    bases: int
+    ``3600 / (mean round trip + turnaround)``: the round trip to a destination is the
+    shortest path out and back (edge lengths) at the cruise airspeed in still air, averaged
+    over the destinations requests are drawn from (uniformly). A rejected request costs
+    no drone time, so one drone at this rate flies only its accepted share of the hour.
+    """
+    from scipy.sparse.csgraph import dijkstra
+
+    from dronerange.sim.clock import airspeed_of
+
+    g = world.graph
+    lengths = g.csr()
+    out = dijkstra(lengths, indices=g.base)
+    back = dijkstra(lengths.T.tocsr(), indices=g.base)  # from every node to the base
+    trips = (out + back)[g.destinations] / airspeed_of(world, airspeed_ms)
+    trips = trips[np.isfinite(trips)]
+    return 3600.0 / (float(trips.mean()) + turnaround_s)
+
+
+class Planned(NamedTuple):
+    """A job of the study with what the sweep does not know: its rate multiple and variant."""
+
+    job: Job
+    multiple: float
     variant: str
-    sweep: str  # "drones" or "bases"
+    capacity_per_h: float
 
 
-def jobs(profile: FleetProfile) -> list[FleetJob]:
-    """Every run of a profile, in a fixed order."""
+def study_jobs(profile: FleetProfile, maps: Sequence[str] | None = None) -> list[Planned]:
+    """Every run: maps x seeds x multiples x N, coordinated; naive where no fleet is saturated."""
+    from dronerange.experiments.sweep import Job
+    from dronerange.maps import load_world, normalise_spec
+    from dronerange.sim import FleetSettings, SimulationSettings
+
     out = []
-    for spec in profile.maps:
-        for seed in profile.seeds:
-            for variant in profile.variants:
-                out += [FleetJob(spec, seed, n, 1, variant, "drones") for n in profile.drones]
-            for k in profile.bases:
-                if profile.total_drones % k:
-                    raise ParameterError(f"{profile.total_drones} drones do not split evenly "
-                                         f"over {k} bases")
-                out.append(FleetJob(spec, seed, profile.total_drones // k, k, "coordinated",
-                                    "bases"))
+    for spec in (profile.maps if maps is None else maps):
+        spec = normalise_spec(spec)
+        capacity = capacity_per_h(load_world(spec), turnaround_s=profile.turnaround_s)
+        for m in profile.multiples:
+            for n in profile.drones:
+                variants = [COORDINATED] + ([NAIVE] if n > 1 and m <= profile.naive_up_to
+                                            else [])
+                fleet = FleetSettings(drones=n, rate_per_h=m * capacity,
+                                      max_wait_s=profile.max_wait_s,
+                                      turnaround_s=profile.turnaround_s)
+                for variant in variants:
+                    settings = SimulationSettings(
+                        strategy=STRATEGIES[variant], requests=profile.requests_at(m, n),
+                        eval_every=profile.eval_every_at(m, n), panel_size=profile.panel_size)
+                    out += [Planned(Job(spec, seed, settings, fleet), m, variant, capacity)
+                            for seed in profile.seeds]
     return out
 
 
-def first_reach(rows: pd.DataFrame, column: str, end_s: float) -> tuple[float, float]:
-    """(simulated hours, landed flights) when ``column`` first reaches TARGET; NaN if never.
+@dataclass
+class StudyResult:
+    """What :func:`run_study` returns: the jobs' points, the plan, one row per run, wall time."""
 
-    Row ``i``'s metrics describe the belief at the next decision (the last row's,
-    after every landing), so that is when the target is reached; the flights are
-    those landed by then (landing telemetry) or whose edges were measured.
+    points: pd.DataFrame
+    planned: list[Planned]
+    runs: pd.DataFrame
+    wall_s: float
+
+
+def run_study(profile: FleetProfile, out: str | Path, *, executor: Executor | None = None,
+              progress: bool = False) -> StudyResult:
+    """Run (or resume) the profile's jobs in ``out`` through the sweep engine.
+
+    The wall time is that of the study's sweeps in ``out`` (resumed ones summed).
     """
-    import numpy as np
+    from dronerange.experiments.sweep import ResultStore, run_sweep
 
-    when = np.append(rows["time_s"].to_numpy()[1:], end_s)
-    hit = np.flatnonzero(rows[column].to_numpy() >= TARGET)
+    planned = study_jobs(profile)
+    result = run_sweep([p.job for p in planned], out, executor=executor, progress=progress,
+                       description="fleet")
+    wall = sum(float(e.get("wall_s", 0.0)) for e in ResultStore(out).history()
+               if e.get("description") == "fleet" and e.get("ran"))
+    return StudyResult(result.points, planned, run_measures(result.points, planned), wall)
+
+
+def crossing(values: Sequence[float] | np.ndarray, target: float = TARGET) -> float:
+    """The fractional position at which ``values`` first reach ``target``; NaN if never.
+
+    Linear between the two points around the crossing; 0 when the first point already
+    reaches it.
+
+    >>> crossing([0.5, 0.8, 0.95, 0.85]), crossing([0.95]), crossing([0.1, 0.2])
+    (1.6666666666666667, 0.0, nan)
+    """
+    v = np.asarray(values, dtype=float)
+    hit = np.flatnonzero(v >= target)
     if not len(hit):
-        return math.nan, math.nan
-    t = float(when[hit[0]])
-    landed = int((rows["land_s"].to_numpy() <= t).sum())
-    return t / 3600.0, float(landed)
-
-
-def in_flight_at_decisions(rows: pd.DataFrame) -> float:
-    """Mean number of other trips in the air when a trip was decided (the belief's lag)."""
-    import numpy as np
-
-    flights = rows[rows["accepted"]]
-    dep = flights["depart_s"].to_numpy()
-    land = flights["land_s"].to_numpy()
-    if not len(dep):
+        return math.nan
+    j = int(hit[0])
+    if j == 0:
         return 0.0
-    order = np.sort(land)
-    landed = np.searchsorted(order, dep, side="right")
-    started = np.arange(len(dep))  # departures are in time order
-    return float(np.mean(started - landed))
+    return j - 1 + (target - v[j - 1]) / (v[j] - v[j - 1])
 
 
-def run_job(job: FleetJob, profile: FleetProfile) -> dict[str, Any]:
-    """Simulate one run and measure it."""
-    from dronerange.maps import load_world
-    from dronerange.sim import FleetSettings, SimulationSettings, simulate_fleet
-    from dronerange.strategies import make_strategy
-
-    world = load_world(job.map_spec)
-    settings = SimulationSettings(strategy="frontier", requests=profile.requests, seed=job.seed,
-                                  eval_every=profile.eval_every, panel_size=profile.panel_size)
-    fleet = FleetSettings(drones=job.drones, rate_per_h=profile.rate_per_h,
-                          max_wait_s=profile.max_wait_s, bases=job.bases,
-                          live_telemetry=job.variant == "live")
-    strategy = make_strategy("frontier", avoid_in_flight=False if job.variant == "naive"
-                             else None)
-    started = time.perf_counter()
-    result = simulate_fleet(world, settings, fleet, strategy=strategy)
-    rows, s = result.rows, result.summary
-    end_s = s["sim_time_h"] * 3600.0
-    out: dict[str, Any] = {**asdict(job), "total_drones": job.drones * job.bases,
-                           "flights": int(rows["accepted"].sum()),
-                           "sim_time_h": s["sim_time_h"], "utilisation": s["utilisation"],
-                           "dropped_rate": s["dropped_rate"], "wait_p95_s": s["wait_p95_s"],
-                           "in_flight": in_flight_at_decisions(rows),
-                           "final_coverage": s["edge_coverage"], "final_recall": s["recall"],
-                           "run_time_s": time.perf_counter() - started}
-    for measure, column in zip(MEASURES, ("edge_coverage", "recall"), strict=True):
-        hours, flights = first_reach(rows, column, end_s)
-        out[f"{measure}_h"], out[f"{measure}_flights"] = hours, flights
-    return out
+def at(position: float, series: Sequence[float] | np.ndarray) -> float:
+    """``series`` at a fractional position (linear between its points); NaN at NaN."""
+    if not math.isfinite(position):
+        return math.nan
+    return float(np.interp(position, np.arange(len(series)), np.asarray(series, dtype=float)))
 
 
-def run_sweep(profile: FleetProfile, *, workers: int = 1,
-              on_done: Any = None) -> pd.DataFrame:
-    """Every run of the profile (in ``workers`` processes); one row per run."""
-    import pandas as pd
+def run_measures(points: pd.DataFrame, planned: Sequence[Planned]) -> pd.DataFrame:
+    """One row per run: hours and landed flights to each measure's target, and the fleet's.
 
-    todo = jobs(profile)
-    results: list[dict[str, Any]] = []
-    if workers <= 1:
-        for job in todo:
-            results.append(run_job(job, profile))
-            if on_done is not None:
-                on_done(1)
-    else:
-        with ProcessPoolExecutor(workers) as pool:
-            for res in pool.map(run_job, todo, [profile] * len(todo)):
-                results.append(res)
-                if on_done is not None:
-                    on_done(1)
-    return pd.DataFrame(results)
-
-
-def _ci(values: Iterable[float]) -> tuple[float, float, int]:
-    """Mean, 95% Student-t half-width and count of the finite values (``mean_ci``)."""
-    import numpy as np
-
-    from dronerange.experiments.aggregate import mean_ci
-
-    ci = mean_ci(np.array(list(values), dtype=float))
-    return ci.mean, ci.half_width, ci.n
-
-
-def speedup_summary(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per (sweep, variant, drones, bases): means ± CIs and the speed-up decomposition.
-
-    Ratios are per run against the same map and seed's one-drone coordinated run,
-    then averaged, so maps of different sizes weigh alike.
+    ``*_gap`` is the largest simulated time between two evaluations up to the crossing,
+    as a share of the time of the crossing (how finely the crossing is resolved).
     """
     import pandas as pd
 
-    base = runs[(runs["sweep"] == "drones") & (runs["variant"] == "coordinated")
-                & (runs["drones"] == 1)].set_index(["map_spec", "seed"])
+    from dronerange.maps import parse_spec
+
+    plan = {p.job.key: p for p in planned}
     out = []
-    for key, group in runs.groupby(["sweep", "variant", "drones", "bases"], sort=True):
-        row: dict[str, Any] = dict(zip(("sweep", "variant", "drones", "bases"), key,
-                                       strict=True))
-        row["runs"] = len(group)
-        for measure in MEASURES:
-            ref = base.reindex(pd.MultiIndex.from_frame(group[["map_spec", "seed"]]))
-            t1 = ref[f"{measure}_h"].to_numpy()
-            f1 = ref[f"{measure}_flights"].to_numpy()
-            tn = group[f"{measure}_h"].to_numpy()
-            fn = group[f"{measure}_flights"].to_numpy()
-            for name, values in ((f"{measure}_h", tn), (f"{measure}_flights", fn),
-                                 (f"{measure}_speedup", t1 / tn),
-                                 (f"{measure}_efficiency", f1 / fn),
-                                 (f"{measure}_throughput", (fn / tn) / (f1 / t1))):
-                mean, half, n = _ci(values)
-                row[name], row[f"{name}_ci"] = mean, half
-            row[f"{measure}_reached"] = n
-        for name in ("utilisation", "dropped_rate", "wait_p95_s", "in_flight"):
+    for key, run in points.groupby("job", sort=False):
+        run = run.sort_values("requests_done")
+        p = plan[str(key)]
+        t = run["sim_time_s"].to_numpy(dtype=float)
+        row: dict[str, Any] = {
+            "map": p.job.map_spec, "family": parse_spec(p.job.map_spec)[0], "seed": p.job.seed,
+            "variant": p.variant, "multiple": p.multiple, "drones": p.job.fleet.drones
+            if p.job.fleet else 1, "capacity_per_h": p.capacity_per_h,
+            "rate_per_h": float(run["rate_per_h"].iloc[0]), "requests": p.job.settings.requests,
+            "eval_every": p.job.settings.eval_every,
+            "utilisation": float(run["utilisation"].iloc[0]),
+            "dropped": float(run["dropped"].iloc[-1]) / p.job.settings.requests,
+            "in_flight": float(run["in_flight"].iloc[0]),
+            "sim_time_h": float(t[-1]) / 3600.0, "flights": int(run["flights"].iloc[-1])}
+        for column in MEASURES:
+            pos = crossing(run[column].to_numpy(dtype=float))
+            hours = at(pos, t) / 3600.0
+            row[f"{column}_h"] = hours
+            row[f"{column}_flights"] = at(pos, run["flights"].to_numpy(dtype=float))
+            gaps = np.diff(np.concatenate([[0.0], t]))[: math.ceil(pos) + 1] if \
+                math.isfinite(pos) else np.array([])
+            row[f"{column}_gap"] = float(gaps.max()) / (hours * 3600.0) if len(gaps) and \
+                hours > 0 else math.nan
+            row[f"{column}_final"] = float(run[column].iloc[-1])
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def _effect(values: np.ndarray, group: pd.DataFrame) -> tuple[float, float, int]:
+    """Mean, 95% half-width and count: families weighted equally, maps as clusters."""
+    e = by_family(values, group["map"].to_numpy(), group["family"].to_numpy())[POOLED]
+    return e.mean, e.half_width(), e.runs
+
+
+def summary(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per (variant, multiple, N): means with intervals, and the speed-up's two factors.
+
+    Ratios are per run against the same map, seed and rate's one-drone coordinated run,
+    then averaged, so maps of different sizes weigh alike; means and intervals from
+    :func:`~dronerange.experiments.stats.by_family` (Student t, maps as clusters, the
+    families weighted equally).
+    """
+    import pandas as pd
+
+    one = runs[(runs["variant"] == COORDINATED) & (runs["drones"] == 1)].set_index(
+        ["map", "seed", "multiple"])
+    out = []
+    for (variant, multiple, drones), group in runs.groupby(["variant", "multiple", "drones"]):
+        row: dict[str, Any] = {"variant": variant, "multiple": multiple, "drones": drones,
+                               "runs": len(group),
+                               "rate_per_h": float(group["rate_per_h"].mean())}
+        ref = one.reindex(pd.MultiIndex.from_frame(group[["map", "seed", "multiple"]]))
+        for column in MEASURES:
+            t1, f1 = ref[f"{column}_h"].to_numpy(), ref[f"{column}_flights"].to_numpy()
+            tn = group[f"{column}_h"].to_numpy()
+            fn = group[f"{column}_flights"].to_numpy()
+            with np.errstate(divide="ignore", invalid="ignore"):
+                parts = {"h": tn, "flights": fn, "speedup": t1 / tn,
+                         "throughput": (fn / tn) / (f1 / t1), "per_flight": f1 / fn}
+            for name, values in parts.items():
+                mean, half, _ = _effect(values, group)
+                row[f"{column}_{name}"], row[f"{column}_{name}_ci"] = mean, half
+            row[f"{column}_reached"] = int(np.isfinite(tn).sum())
+            row[f"{column}_gap"] = float(group[f"{column}_gap"].max())
+        for name in ("utilisation", "dropped", "in_flight"):
             row[name] = float(group[name].mean())
         out.append(row)
     return pd.DataFrame(out)
 
 
-def _pm(mean: Any, half: Any, digits: int = 2) -> str:
-    """``mean ± half`` (half NaN: the mean alone; mean NaN: a dash)."""
-    mean, half = float(mean), float(half)
-    if not math.isfinite(mean):
-        return "—"
-    if not math.isfinite(half):
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} ± {half:.{digits}f}"
+def naive_differences(runs: pd.DataFrame) -> pd.DataFrame:
+    """Naive - coordinated, paired on (map, seed), per rate multiple and N: the same measures."""
+    import pandas as pd
+
+    keys = ["map", "seed", "multiple", "drones"]
+    co = runs[runs["variant"] == COORDINATED].set_index(keys)
+    out = []
+    for (multiple, drones), group in runs[runs["variant"] == NAIVE].groupby(
+            ["multiple", "drones"]):
+        ref = co.reindex(pd.MultiIndex.from_frame(group[keys]))
+        row: dict[str, Any] = {"multiple": multiple, "drones": drones, "runs": len(group)}
+        for column in MEASURES:
+            for name in ("h", "flights"):
+                diff = group[f"{column}_{name}"].to_numpy() - ref[f"{column}_{name}"].to_numpy()
+                mean, half, n = _effect(diff, group)
+                row[f"{column}_{name}"], row[f"{column}_{name}_ci"] = mean, half
+                row[f"{column}_{name}_n"] = n
+        out.append(row)
+    return pd.DataFrame(out)
 
 
-def figure(summary: pd.DataFrame, path: Path) -> None:
-    """Speed-up in simulated time against ideal N x; and bases at fixed total drones."""
-    import matplotlib
+def coverage_by_flights(points: pd.DataFrame, planned: Sequence[Planned], multiple: float,
+                        grid: np.ndarray) -> dict[int, np.ndarray]:
+    """Mean edge coverage of the coordinated runs at ``multiple`` against landed flights.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4.2))
-    drones = summary[summary["sweep"] == "drones"]
-    ns = sorted(drones["drones"].unique())
-    left.plot(ns, ns, "k--", label="ideal N x")
-    styles = {"coordinated": "o-", "naive": "s:", "live": "^-."}
-    for variant, group in drones.groupby("variant"):
-        group = group.sort_values("drones")
-        for measure, colour in (("coverage", "#0072B2"), ("recall", "#D55E00")):
-            left.errorbar(group["drones"], group[f"{measure}_speedup"],
-                          yerr=group[f"{measure}_speedup_ci"].fillna(0.0),
-                          fmt=styles.get(str(variant), "o-"), color=colour, capsize=3,
-                          label=f"{measure} 0.9, {variant}")
-    left.set_xscale("log", base=2)
-    left.set_yscale("log", base=2)
-    left.set_xticks(ns, [str(n) for n in ns])
-    left.set_ylim(0.5, 2 * max(ns))  # error bars below 0 (log axis) end at the frame
-    left.set_xlabel("drones N (one base)")
-    left.set_ylabel("speed-up in simulated time, T(1) / T(N)")
-    left.legend(fontsize=7)
-    left.grid(alpha=0.3)
-    bases = summary[summary["sweep"] == "bases"].sort_values("bases")
-    for measure, colour in (("coverage", "#0072B2"), ("recall", "#D55E00")):
-        right.errorbar(bases["bases"], bases[f"{measure}_h"],
-                       yerr=bases[f"{measure}_h_ci"].fillna(0.0), fmt="o-", color=colour,
-                       capsize=3, label=f"time to {measure} 0.9")
-    right.set_xlabel("bases K (fixed total of drones)")
-    right.set_ylabel("simulated hours")
-    right.set_xticks(sorted(bases["bases"].unique()))
-    right.legend(fontsize=8)
-    right.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def section(summary: pd.DataFrame, profile: FleetProfile, *, figure_name: str,
-            command: str) -> str:
-    """The markdown section: tables, the figure, and what explains the gap."""
-    p = profile
-    lines = [
-        f"## Fleet speed-up (profile `{p.name}`)", "",
-        f"Made by `{command}`: Frontier on {len(p.maps)} map(s) ({', '.join(p.maps)}) x "
-        f"seeds {', '.join(map(str, p.seeds))}; Poisson arrivals at {p.rate_per_h:g} requests "
-        f"per hour for {p.horizon_h:g} simulated hours ({p.requests} requests), a request "
-        f"waits at most {p.max_wait_s:g} s; evaluation every {p.eval_minutes:g} simulated "
-        f"minutes on a panel of {p.panel_size} configurations. Times are simulated hours "
-        f"until edge coverage (recall) first reaches {TARGET}, flights are those landed by "
-        f"then; mean ± 95% CI over runs (Student t), ratios per run against the same run's "
-        f"one drone. Speed-up = throughput ratio x flight efficiency (exactly).", "",
-        f"![fleet speed-up]({figure_name})", "",
-        "| variant | N | runs | hours to cov. 0.9 | flights to cov. 0.9 | speed-up (cov.) | "
-        "throughput x | flight eff. | hours to recall 0.9 | speed-up (recall) | "
-        "utilisation | in flight at decision | dropped |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    drones = summary[summary["sweep"] == "drones"].sort_values(["variant", "drones"])
-    for r in drones.itertuples():
-        lines.append(
-            f"| {r.variant} | {r.drones} | {r.runs} | {_pm(r.coverage_h, r.coverage_h_ci)} | "
-            f"{_pm(r.coverage_flights, r.coverage_flights_ci, 0)} | "
-            f"{_pm(r.coverage_speedup, r.coverage_speedup_ci)} | "
-            f"{_pm(r.coverage_throughput, r.coverage_throughput_ci)} | "
-            f"{_pm(r.coverage_efficiency, r.coverage_efficiency_ci)} | "
-            f"{_pm(r.recall_h, r.recall_h_ci)} | {_pm(r.recall_speedup, r.recall_speedup_ci)} | "
-            f"{r.utilisation:.2f} | {r.in_flight:.1f} | {r.dropped_rate:.2f} |")
-    bases = summary[summary["sweep"] == "bases"].sort_values("bases")
-    if len(bases):
-        lines += ["", f"Bases at a fixed total of {p.total_drones} drones (coordinated, "
-                      "landing telemetry; metrics on the union of the bases' sets):", "",
-                  "| bases K | drones per base | hours to cov. 0.9 | flights to cov. 0.9 | "
-                  "hours to recall 0.9 | utilisation |",
-                  "|---|---|---|---|---|---|"]
-        for r in bases.itertuples():
-            lines.append(f"| {r.bases} | {r.drones} | {_pm(r.coverage_h, r.coverage_h_ci)} | "
-                         f"{_pm(r.coverage_flights, r.coverage_flights_ci, 0)} | "
-                         f"{_pm(r.recall_h, r.recall_h_ci)} | {r.utilisation:.2f} |")
-    lines += ["", *_gap_text(drones, p), *_bases_text(bases)]
-    return "\n".join(lines) + "\n"
-
-
-def _row(table: pd.DataFrame, variant: str, n: int) -> dict[Any, Any] | None:
-    hit = table[(table["variant"] == variant) & (table["drones"] == n)]
-    return None if hit.empty else hit.iloc[0].to_dict()
-
-
-def _gap_text(drones: pd.DataFrame, profile: FleetProfile) -> list[str]:
-    """What the numbers say about the gap to N x (every sentence from the measured values)."""
-    ns = sorted(int(n) for n in drones.loc[drones["variant"] == "coordinated", "drones"])
-    if len(ns) < 2:
-        return []
-    n = ns[-1]
-    top, one = _row(drones, "coordinated", n), _row(drones, "coordinated", 1)
-    if top is None or one is None:
-        return []
-    eff = float(top["coverage_efficiency"])
-    flights = top["coverage_flights"]
-    out = ["### Why not N x", "",
-           f"At N = {n} the fleet reaches coverage 0.9 "
-           f"{_pm(top['coverage_speedup'], top['coverage_speedup_ci'])}x sooner than one "
-           f"drone (ideal {n}x) = {_pm(top['coverage_throughput'], math.nan)}x the landed "
-           f"flights per hour x a flight efficiency of {_pm(eff, top['coverage_efficiency_ci'])}"
-           f" (it needs {_pm(flights, top['coverage_flights_ci'], 0)} flights against "
-           f"{_pm(one['coverage_flights'], one['coverage_flights_ci'], 0)}).", ""]
-    gap = n - float(top["coverage_throughput"])
-    if float(top["utilisation"]) >= 0.98:
-        out.append(
-            f"* **Waiting.** At {profile.rate_per_h:g} requests an hour every fleet is busy "
-            f"all the time (utilisation {top['utilisation']:.2f} at N = {n}), so drones do "
-            f"not idle once airborne; the throughput falls {gap:.2f} short of {n}x because "
-            f"requests arrive one every {3600 / profile.rate_per_h:.0f} s, so the last of "
-            f"{n} drones takes off only after about {n * 3600 / profile.rate_per_h:.0f} s, "
-            f"and because the {top['in_flight']:.1f} trips in the air when the target is "
-            "reached have cost time but are not yet landed flights. A rate below the fleet's "
-            "capacity would add idle drones (utilisation < 1) to this term.")
-    else:
-        out.append(
-            f"* **Waiting and idling.** Utilisation falls from {one['utilisation']:.2f} "
-            f"(one drone) to {top['utilisation']:.2f} at N = {n}: {profile.rate_per_h:g} "
-            "requests an hour cannot keep the fleet busy (rejected requests cost no flight), "
-            f"so the throughput is {_pm(top['coverage_throughput'], math.nan)}x, not {n}x.")
-    live = _row(drones, "live", n)
-    lag = (f"* **Stale beliefs.** A trip is decided while {top['in_flight']:.1f} other trips "
-           f"are in the air on average (N = {n}); their measurements are not in the belief "
-           f"yet, so the fleet needs {_pm(1 / eff if eff else math.nan, math.nan)}x the "
-           "flights of one drone.")
-    if live is not None:
-        lag += (f" Telemetry edge by edge (the `live` variant) needs "
-                f"{_pm(live['coverage_flights'], live['coverage_flights_ci'], 0)} flights "
-                f"(speed-up {_pm(live['coverage_speedup'], live['coverage_speedup_ci'])}x).")
-    out.append(lag)
-    pairs = [(m, _row(drones, "naive", m), _row(drones, "coordinated", m)) for m in ns[1:]]
-    told = [f"N = {m}: {_pm(nv['coverage_flights'], nv['coverage_flights_ci'], 0)} naive vs "
-            f"{_pm(co['coverage_flights'], co['coverage_flights_ci'], 0)}"
-            for m, nv, co in pairs if nv is not None and co is not None]
-    if told:
-        out.append("* **Duplicated exploration.** Frontier without the in-flight rule (naive "
-                   "concurrent exploration, Dimakopoulou & Van Roy, ICML 2018) needs, to "
-                   f"coverage 0.9, {'; '.join(told)} flights. Where the intervals overlap the "
-                   "difference is within the run-to-run spread of this profile.")
-    return out
-
-
-def _bases_text(bases: pd.DataFrame) -> list[str]:
-    """The bases sweep in one paragraph, from the measured values."""
-    if len(bases) < 2:
-        return []
-    rows = bases.sort_values("bases").to_dict("records")
-    first, last = rows[0], rows[-1]
-    text = (f"With {last['bases']} bases instead of {first['bases']} at the same total of "
-            f"drones, coverage 0.9 takes {_pm(last['coverage_h'], math.nan)} h and "
-            f"{_pm(last['coverage_flights'], math.nan, 0)} flights (against "
-            f"{_pm(first['coverage_h'], math.nan)} h and "
-            f"{_pm(first['coverage_flights'], math.nan, 0)}), recall 0.9 "
-            f"{_pm(last['recall_h'], math.nan)} h (against {_pm(first['recall_h'], math.nan)} h).")
-    if last["coverage_flights"] > first["coverage_flights"] and last["recall_h"] < first[
-            "recall_h"]:
-        text += (" The union of what several bases reach is larger than one base's, so "
-                 "covering 0.9 of its optimal edges is a larger target, while recall (a share "
-                 "of destinations) comes sooner: each base learns its own neighbourhood.")
-    return ["", text]
-
-
-def write_fleet(folder: Path, profile: str, *, workers: int = 1,
-                on_done: Callable[[int], None] | None = None) -> pd.DataFrame:
-    """Run the fleet study of a named profile into ``folder``; its runs.
-
-    Writes ``fleet_runs.csv``, ``fleet_summary.csv``, ``fleet.png`` and ``fleet.md``.
+    Each run's coverage is read at ``grid`` flights (linear between its evaluations; NaN
+    past its last), then averaged per N over the runs that got there.
     """
-    chosen = PROFILES[profile]
-    folder.mkdir(parents=True, exist_ok=True)
-    runs = run_sweep(chosen, workers=workers, on_done=on_done)
-    runs.to_csv(folder / "fleet_runs.csv", index=False)
-    summary = speedup_summary(runs)
-    summary.to_csv(folder / "fleet_summary.csv", index=False)
-    figure(summary, folder / "fleet.png")
-    command = f"dronerange reproduce fleet --profile {profile}"
-    text = section(summary, chosen, figure_name="fleet.png", command=command)
-    (folder / "fleet.md").write_text(text)
-    return runs
+    plan = {p.job.key: p for p in planned
+            if p.variant == COORDINATED and math.isclose(p.multiple, multiple)}
+    curves: dict[int, list[np.ndarray]] = {}
+    for key, run in points[points["job"].isin(list(plan))].groupby("job"):
+        run = run.sort_values("requests_done")
+        flights = run["flights"].to_numpy(dtype=float)
+        cov = np.interp(grid, flights, run["edge_coverage"].to_numpy(dtype=float),
+                        right=math.nan)
+        fleet = plan[str(key)].job.fleet
+        curves.setdefault(fleet.drones if fleet else 1, []).append(cov)
+    with warnings.catch_warnings():  # a flight count no run got to: NaN, said once here
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return {n: np.nanmean(np.vstack(c), axis=0) for n, c in sorted(curves.items())}
 
 
-def profile_with(name: str, **changes: Any) -> FleetProfile:
-    """A named profile with fields replaced (tests, quick looks)."""
-    return replace(PROFILES[name], **changes)
-
-
-__all__ = ["PROFILES", "FleetJob", "FleetProfile", "figure", "first_reach", "jobs",
-           "profile_with", "run_job", "run_sweep", "section", "speedup_summary", "write_fleet"]
+__all__ = ["COORDINATED", "DRONES", "EVAL_SHARE", "MEASURES", "MULTIPLES", "NAIVE", "PROFILES",
+           "STRATEGIES", "TARGET", "FleetProfile", "Planned", "StudyResult", "at", "capacity_per_h",
+           "coverage_by_flights", "crossing", "naive_differences",
+           "run_measures", "run_study", "study_jobs", "summary"]

@@ -2,7 +2,7 @@
 
 Each command checks its options and its output paths (one line if unusable, before any
 run), then calls its study with a folder: :func:`~dronerange.experiments.explorers.write_explorers`,
-:func:`~dronerange.experiments.fleet.write_fleet`,
+:func:`~dronerange.experiments.fleet_md.write_fleet`,
 :func:`~dronerange.experiments.sensitivity.write_sensitivity` and
 :func:`~dronerange.experiments.theorem.write_theorem`. The studies import no command line.
 """
@@ -20,7 +20,6 @@ import typer
 from dronerange import cli_options as opt
 from dronerange.cli_paths import check_output, check_output_dir
 from dronerange.errors import ParameterError
-from dronerange.experiments.fleet import PROFILES
 from dronerange.experiments.sensitivity import SETTINGS
 from dronerange.experiments.theorem import CITIES, GRID, RANDOM
 
@@ -102,28 +101,57 @@ def explorers_command(
 
 
 def fleet_command(
-    profile: Annotated[str, typer.Option(help="smoke, small, quick or paper.")] = "small",
+    profile: Annotated[str, typer.Option(
+        help="smoke (tests), medium (8 runs a point) or full (20 runs a point).")
+                       ] = "medium",
     out: Annotated[Path | None, typer.Option(
-        help="Results folder (runs CSV, figure, section); default out/experiments/fleet-PROFILE.")
-                   ] = None,
-    workers: Annotated[int, typer.Option(help="Worker processes.")] = 1,
+        help="Results folder (resumable); default out/experiments/fleet-PROFILE.")] = None,
+    section: Annotated[Path | None, typer.Option(
+        help="The Markdown section; default OUT/fleet.md (docs/report/fleet.md for the "
+             "repository's), the figure beside it.")] = None,
+    workers: Annotated[int | None, typer.Option(
+        help="Local worker processes (default: every core).")] = None,
+    scheduler: SchedulerOpt = None,
+    dask_local: DaskLocalOpt = None,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress",
+                                           help="Show a progress bar with an ETA.")] = True,
+    estimate_only: Annotated[bool, typer.Option(
+        "--estimate", help="Print the expected wall time of the jobs not yet done, then stop.")
+                             ] = False,
+    note: Annotated[list[str] | None, typer.Option(
+        help="A sentence for the section's header (repeatable), e.g. the full profile's "
+             "estimated cost when a smaller one ran.")] = None,
 ) -> None:
-    """Fleet speed-up: N drones (and K bases) against one, to coverage and recall 0.9."""
-    from dronerange.experiments.fleet import jobs, write_fleet
-    from dronerange.progress import progress_bar
+    """Fleet speed-up across request rates: N drones against one, to edge coverage and recall."""
+    from dronerange.experiments.fleet import PROFILES, run_study, study_jobs
+    from dronerange.experiments.fleet_md import write_fleet
+    from dronerange.experiments.sweep import Executor, format_seconds, machine
 
     if profile not in PROFILES:
         raise ParameterError(f"--profile {profile!r}: choose one of {', '.join(PROFILES)}")
-    if workers < 1:
-        raise ParameterError(f"--workers must be >= 1, got {workers}")
-    folder = check_output_dir(out if out is not None
-                              else Path("out") / "experiments" / f"fleet-{profile}", "--out")
-    with progress_bar(len(jobs(PROFILES[profile])), f"fleet sweep ({profile})",
-                      unit="runs") as advance:
-        runs = write_fleet(folder, profile, workers=workers, on_done=advance)
-    typer.echo(f"wrote {folder / 'fleet.md'}, {folder / 'fleet.png'}, "
-               f"{folder / 'fleet_runs.csv'} ({len(runs)} runs; load "
-               f"{', '.join(f'{x:.1f}' for x in os.getloadavg())})")
+    prof = PROFILES[profile]
+    executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
+    folder = check_output_dir(out or Path("out") / "experiments" / f"fleet-{profile}",
+                              "--out")  # before the runs: a file in the way is one line now
+    target = check_output(section or folder / "fleet.md", "--section", suffixes=(".md",))
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # worker processes: one BLAS thread
+    if estimate_only:
+        from dronerange.experiments.sweep import ResultStore, estimate
+
+        store = ResultStore(folder)
+        todo = [p.job for p in study_jobs(prof) if not store.done(p.job)]
+        est = estimate(todo, workers=executor.n_workers, progress=progress)
+        typer.echo(f"{len(todo)} jobs to run; expected: {est.describe()}")
+        return
+    result = run_study(prof, folder, executor=executor, progress=progress)
+    notes = [f"Wall time {format_seconds(result.wall_s)} (the study's sweeps, resumed runs "
+             f"summed) on {machine()}, {executor.kind}, load average "
+             f"{os.getloadavg()[0]:.1f} at the end." if result.wall_s else "", *(note or [])]
+    figure = write_fleet(folder, target, result, prof, notes=[n for n in notes if n],
+                         command=_command_line() or f"dronerange reproduce fleet --profile "
+                                                    f"{profile}")
+    typer.echo(f"wrote {target}, {figure}, {folder / 'fleet_runs.csv'} "
+               f"({len(result.runs)} runs)")
 
 
 def sensitivity_command(

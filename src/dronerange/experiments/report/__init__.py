@@ -225,7 +225,7 @@ def default_sections(profile: str) -> list[Path]:
         (Path("out/experiments/theorem.md"), Path("docs/theorem.md")),
         (Path("out/experiments/explorers-medium/explorers.md"),
          Path("docs/report/explorers.md")),
-        (Path("out/experiments/fleet-small/fleet.md"), Path("docs/report/fleet.md")),
+        (Path("out/experiments/fleet-full/fleet.md"), Path("docs/report/fleet.md")),
     ]
     return [next((p for p in pair if p.is_file()), pair[-1]) for pair in candidates]
 

@@ -45,7 +45,8 @@ def estimate(jobs: Sequence[Job], *, workers: int, sample_requests: int = 400,
              done: Callable[[Job], bool] | None = None, progress: bool = False) -> Estimate:
     """Estimate the wall time of ``jobs`` from short measured samples.
 
-    For every (map family, strategy, belief, evaluation settings, fleet) in the jobs
+    For every (map family, strategy, belief, evaluation settings, fleet) in the jobs (a
+    fleet's rate left out: a study's rates may be multiples of each map's own capacity)
     one sample job of ``sample_requests`` requests runs here, and its CPU seconds
     per request (evaluation included) scale to the requests of the jobs in that
     group; the wall time assumes ``workers`` otherwise idle cores. Jobs for which
@@ -57,8 +58,9 @@ def estimate(jobs: Sequence[Job], *, workers: int, sample_requests: int = 400,
     groups: dict[tuple[Any, ...], list[Job]] = {}
     for job in jobs:
         s = job.settings
+        fleet = None if job.fleet is None else replace(job.fleet, rate_per_h=None)
         group = (map_family(job.map_spec), s.strategy, s.belief, s.eval_every, s.panel_size,
-                 job.fleet)
+                 fleet)
         groups.setdefault(group, []).append(job)
     records: list[dict[str, Any]] = []
     sizes = [min(sample_requests, max(j.settings.requests for j in m)) for m in groups.values()]
