@@ -226,9 +226,9 @@ def test_profiles_and_map_sets() -> None:
     fresh = [j for j in plan.table_jobs(reuse_figure=False) if j.alpha == 0.0]
     assert all(j.requests == plan.table_requests for j in fresh)
     assert parse_seeds("4") == (1, 2, 3, 4)
-    with pytest.raises(ParameterError, match="--seeds"):
+    with pytest.raises(ParameterError, match=r"^seeds 'x'"):
         parse_seeds("x")
-    with pytest.raises(ParameterError, match="--maps"):
+    with pytest.raises(ParameterError, match=r"^maps 'nowhere'"):
         map_set("nowhere")
 
 

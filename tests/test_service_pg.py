@@ -125,8 +125,8 @@ def test_other_settings_on_the_same_log_are_refused(pg_url: str) -> None:
 
 
 @pytest.mark.parametrize(("options", "message"), [
-    ({"base": "north"}, "--base and --base-node need a shared log"),
-    ({"base_node": 3}, "--base and --base-node need a shared log"),
+    ({"base": "north"}, "^base and base_node need a shared log"),
+    ({"base_node": 3}, "^base and base_node need a shared log"),
     ({"db_url": "mysql://x/y"}, "a shared log is a postgresql://"),
 ])
 def test_base_options_need_a_postgresql_log(options: dict[str, Any], message: str,

@@ -17,19 +17,13 @@ import pandas as pd
 import pytest
 
 import dronerange
-from dronerange.errors import ParameterError, check_seed, option_message
+from _helpers import cli
+from dronerange.errors import ParameterError, ServiceError, as_typed, check_seed, option_message
 from dronerange.experiments import aggregate, explorers, fleet
 from dronerange.sim import FleetSettings
 
 SRC = Path(dronerange.__file__).resolve().parent
 COMMAND_MODULES = re.compile(r"^(cli[^/]*|fleet_cli|plugins|.*/commands|.*/study_commands)\.py$")
-# Python modules whose messages still name command-line options; each leaves this list when
-# its parameters are named as in Python (a new module may not join it).
-PENDING = {"geo/_features.py", "sim/bases.py", "experiments/profiles.py",
-           "experiments/sensitivity.py", "experiments/report/_points.py",
-           "experiments/sweep/_executors.py", "service/settings.py", "service/serving.py",
-           "service/store.py", "service/client.py", "service/fleet_client.py",
-           "service/state.py", "service/store/sqlite.py"}
 
 
 def messages() -> list[tuple[str, int, str]]:
@@ -64,7 +58,7 @@ def test_no_message_names_an_option_with_dashes_but_without_its_prefix() -> None
 
 def test_python_errors_name_parameters_not_options() -> None:
     bad = sorted({m for m, _, text in messages()
-                  if text.startswith("--") and not COMMAND_MODULES.match(m)} - PENDING)
+                  if text.startswith("--") and not COMMAND_MODULES.match(m)})
     assert bad == []
 
 
@@ -76,6 +70,59 @@ def test_one_helper_composes_the_wording() -> None:
     with pytest.raises(ParameterError, match=re.escape("max_wait_s must be >= 0, got -1.0")):
         FleetSettings(max_wait_s=-1.0)
     assert check_seed(2**63 - 1) == 2**63 - 1
+
+
+def test_a_command_names_the_parameters_as_typed() -> None:
+    """``as_typed`` swaps a parameter for its option where it names it, nowhere else."""
+    with pytest.raises(ServiceError) as caught, as_typed("base", "base_node", "token",
+                                                         db_url="--db"):
+        raise ServiceError("base and base_node need db_url; the base, a new token, "
+                           "'base', /x/base, base.json, base_nodes")
+    assert str(caught.value) == ("--base and --base-node need --db; the base, a new token, "
+                                 "'base', /x/base, base.json, base_nodes")
+    with pytest.raises(ServiceError, match=r"^drones must be >= 1, got 0$"):  # Python: the name
+        from dronerange.service.fleet_client import FleetPlan
+        FleetPlan(requests=1, drones=0)
+    with pytest.raises(KeyError, match=r"^'x'$"), as_typed("x"):  # not bad input: as raised
+        raise KeyError("x")
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (("fly", "--server", "http://127.0.0.1:9", "--drones", "0"),
+     "error: --drones must be >= 1, got 0"),
+    (("fly", "--server", "http://127.0.0.1:9", "--drones", "3", "--requests", "2"),
+     "error: --requests (2) must be at least --drones (3)"),
+    (("fly", "--server", "http://127.0.0.1:9", "--drones", "2", "--time-scale", "-1"),
+     "error: --time-scale must be >= 0, got -1.0"),
+    (("reproduce", "sweep", "--out", "o", "--maps", "nonsense"),
+     "error: --maps 'nonsense': give paper"),
+    (("reproduce", "sweep", "--out", "o", "--maps", "grid:n=3", "--seeds", "x"),
+     "error: --seeds 'x': give a count"),
+    (("reproduce", "sweep", "--out", "o", "--maps", "grid:n=3", "--dask-local", "0"),
+     "error: --dask-local must be >= 1, got 0"),
+    (("reproduce", "sweep", "--out", "o", "--maps", "grid:n=3", "--scheduler", "nowhere"),
+     "error: --scheduler 'nowhere': give"),
+    (("reproduce", "curves", "--early", "9"), "error: --early '9': give EVERY:UNTIL"),
+    (("reproduce", "report", "--points", "missing.parquet"),
+     "error: --points missing.parquet: no such file"),
+    (("reproduce", "sensitivity", "--settings", "nope"), "error: --settings: unknown nope"),
+    (("serve", "--map", "grid:n=3", "--write-timeout", "0"),
+     "error: --write-timeout must be a positive number of seconds, got 0.0"),
+    (("serve", "--map", "grid:n=3", "--flight-grace", "-1"),
+     "error: --flight-grace must be a number >= 0, got -1.0"),
+    (("serve", "--map", "grid:n=3", "--base", "north"),
+     "error: --base and --base-node need a shared log: --db postgresql://"),
+    (("serve", "--map", "grid:n=3", "--host", ""), "error: --host must name an interface"),
+    (("serve", "--map", "grid:n=3", "--token", " "), "error: --token must not be empty"),
+])
+def test_the_commands_name_the_options_as_typed(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        tmp_path: Path, args: tuple[str, ...], message: str) -> None:
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("DRONERANGE_STATE_DIR", str(tmp_path / "state"))
+    code, out, err = cli(capsys, monkeypatch, *args)
+    assert (code, out) == (2, "") and err.splitlines()[-1].startswith(message), err
+    assert not (tmp_path / "state").exists()  # refused before any file is made
 
 
 @pytest.mark.parametrize("values", [[0.7], [0.5, 0.9], [0.2, 0.4, 0.9, float("nan")]])

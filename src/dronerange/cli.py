@@ -19,7 +19,7 @@ from dronerange import constants as k
 from dronerange import fleet_cli as fleet_opt
 from dronerange.cli_paths import check_output, prepare_output
 from dronerange.configuration import Configuration
-from dronerange.errors import DroneRangeError, ParameterError, check_seed
+from dronerange.errors import DroneRangeError, ParameterError, as_typed, check_seed
 from dronerange.layout import layout
 from dronerange.physics.options import spec_with_physics
 from dronerange.progress import progress_bar
@@ -230,8 +230,9 @@ def reachable(
     if geojson is not None or gpkg is not None:
         from dronerange.geo import write_exports
 
-        written = write_exports(world, config, geojson=geojson, gpkg=gpkg, belief=belief,
-                                phi=phi, label=map_spec)
+        with as_typed("geojson", "gpkg"):
+            written = write_exports(world, config, geojson=geojson, gpkg=gpkg, belief=belief,
+                                    phi=phi, label=map_spec)
     if as_json:
         typer.echo(json.dumps(data))
         return

@@ -17,7 +17,7 @@ from dronerange import cli_options as opt
 from dronerange import constants as k
 from dronerange import fleet_cli as fleet_opt
 from dronerange.configuration import Configuration
-from dronerange.errors import ParameterError
+from dronerange.errors import ParameterError, as_typed
 from dronerange.mapview import picture_counts, plot_map
 from dronerange.physics.options import spec_with_physics
 
@@ -103,8 +103,9 @@ def map_command(
     if geojson is not None or gpkg is not None:
         from dronerange.geo import write_exports
 
-        write_exports(world, config, geojson=geojson, gpkg=gpkg, belief=belief, phi=phi,
-                      label=map_spec)
+        with as_typed("geojson", "gpkg"):
+            write_exports(world, config, geojson=geojson, gpkg=gpkg, belief=belief, phi=phi,
+                          label=map_spec)
     if as_json:
         typer.echo(json.dumps(picture.as_dict()))
         return

@@ -7,6 +7,10 @@ them into one ``error: ...`` line with exit status 2, the service into an HTTP 4
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 
 class DroneRangeError(ValueError):
     """Base of every error the library raises on bad input."""
@@ -171,3 +175,41 @@ def check_seed(seed: int, option: str = "seed") -> int:
     if not 0 <= seed < 2**63:
         raise ParameterError(option_message(option, SEED_RULE, seed))
     return seed
+
+
+# No parameter stands after these words: "the base", "a new token" are nouns of the sentence.
+_NOT_AFTER = "".join(rf"(?<!\b{word} )" for word in ("the", "a", "an", "new", "no", "this",
+                                                       "that", "its", "each", "every"))
+
+
+def as_typed_text(message: str, options: dict[str, str]) -> str:
+    """``message`` with each parameter of ``options`` named by its option instead.
+
+    A name counts where it stands alone: not inside another name, a path or a quoted value,
+    nor after an article (``the token file`` is a noun, not the parameter ``token``).
+
+    >>> as_typed_text("token must not be empty (the token file)", {"token": "--token"})
+    '--token must not be empty (the token file)'
+    """
+    for name, option in options.items():
+        message = re.sub(_NOT_AFTER + rf"(?<![\w.'\"/-]){re.escape(name)}(?![\w'\"/-]|\.\w)",
+                         option, message)
+    return message
+
+
+@contextmanager
+def as_typed(*names: str, **renamed: str) -> Iterator[None]:
+    """In a command: errors raised inside name these parameters as the options the user typed.
+
+    Python code names its parameters (``budget_j must be ...``); the command that maps
+    options to parameters wraps the call, so its error reads ``--budget-j must be ...``.
+    ``names`` become ``--name-with-dashes``; ``renamed`` maps a parameter to its option
+    where the two differ (``write_timeout_s="--write-timeout"``).
+    """
+    options = {name: "--" + name.replace("_", "-") for name in names} | renamed
+    try:
+        yield
+    except DroneRangeError as exc:
+        if exc.args and isinstance(exc.args[0], str):
+            exc.args = (as_typed_text(exc.args[0], options), *exc.args[1:])
+        raise

@@ -57,6 +57,9 @@ def parse_bases_at(text: str) -> tuple[int, ...]:
     except ValueError:
         raise ParameterError(f"--bases-at takes node ids separated by commas, got {text!r}"
                              ) from None
+    twice = [b for i, b in enumerate(ids) if b in ids[:i]]
+    if twice:  # as typed, before place_bases checks its parameter ``at``
+        raise ParameterError(f"base {twice[0]} is listed twice in --bases-at")
     return ids
 
 

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from dronerange.errors import ParameterError
+from dronerange.errors import ParameterError, as_typed
 
 if TYPE_CHECKING:
     from dronerange.calibration.heldout import Calibration
@@ -56,8 +56,9 @@ def calibrate_command(
         from dronerange.calibration.servicelog import calibrate_from_db
         from dronerange.service.store import parse_db_url
 
-        result = calibrate_from_db(parse_db_url(db or ""), model=model, drone=profile,
-                                   folds=folds)
+        with as_typed("db"):
+            path = parse_db_url(db or "")
+        result = calibrate_from_db(path, model=model, drone=profile, folds=folds)
     if out is not None:
         made_by = "dronerange " + " ".join(shlex.quote(a) for a in sys.argv[1:])
         data = model_to_file_dict(result.model, made_by=made_by, **result.file_extra())

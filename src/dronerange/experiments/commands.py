@@ -9,6 +9,7 @@ import typer
 
 from dronerange import cli_options as opt
 from dronerange import constants as k
+from dronerange.errors import as_typed
 from dronerange.experiments.profiles import PROFILES
 from dronerange.physics.options import spec_with_physics
 
@@ -85,11 +86,21 @@ def register(app: typer.Typer) -> None:
     app.add_typer(reproduce, name="reproduce")
 
 
+# The plan's parameters (experiments/profiles.py) as the reproduce commands spell them.
+PLAN_OPTIONS = {"maps": "--maps", "seeds": "--seeds", "early": "--early", "alphas": "--alpha",
+                "maps_per_kind": "--maps-per-kind", "eval_every": "--eval-every",
+                "panel_size": "--panel-size", "figure_requests": "--requests/--figure-requests",
+                "table_requests": "--requests/--table-requests", "beliefs": "--belief",
+                "table_beliefs": "--table-belief", "figure_strategies": "--strategy",
+                "table_strategies": "--strategy"}
+
+
 def _executor(workers: int | None, scheduler: str | None, dask_local: int | None
               ) -> Executor:
     from dronerange.experiments.sweep import Executor
 
-    return Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
+    with as_typed("workers", "scheduler", "dask_local"):
+        return Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
 
 
 def _out(out: Path | None, profile: str) -> Path:
@@ -156,10 +167,11 @@ def figure(
 
     formats = check_formats(figure_format.split(","))
 
-    plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
-                     figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
-                     phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
-                     budget_j=budget_j)
+    with as_typed(**PLAN_OPTIONS):
+        plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
+                         figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
+                         phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
+                         budget_j=budget_j)
     folder = _out(out, profile)
     jobs, executor = plan.figure_jobs(), _executor(workers, scheduler, dask_local)
     typer.echo(plan.describe(), err=True)  # after the checks: an error is the only line
@@ -198,10 +210,11 @@ def table(
     from dronerange.experiments.sweep import ResultStore
     from dronerange.experiments.table import print_table, table_values, write_table
 
-    plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
-                     table_requests=requests, eval_every=eval_every, panel_size=panel_size,
-                     phi=phi, beta=beta, alphas=alphas, table_strategies=strategies,
-                     beliefs=belief, budget_j=budget_j)
+    with as_typed(**PLAN_OPTIONS):
+        plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
+                         table_requests=requests, eval_every=eval_every, panel_size=panel_size,
+                         phi=phi, beta=beta, alphas=alphas, table_strategies=strategies,
+                         beliefs=belief, budget_j=budget_j)
     folder = _out(out, profile)
     reusable = plan.table_jobs(reuse_figure=True)  # checks the settings before any file
     executor = _executor(workers, scheduler, dask_local)
@@ -290,11 +303,12 @@ def report(
         return
     sections = include if include else default_sections(profile)
 
-    plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
-                     figure_requests=figure_requests, table_requests=table_requests,
-                     alphas=alphas, phi=phi, beta=beta, eval_every=eval_every,
-                     panel_size=panel_size, beliefs=belief, table_beliefs=table_belief,
-                     early=None if early in ("0:0", "") else early, budget_j=budget_j)
+    with as_typed(**PLAN_OPTIONS):
+        plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
+                         figure_requests=figure_requests, table_requests=table_requests,
+                         alphas=alphas, phi=phi, beta=beta, eval_every=eval_every,
+                         panel_size=panel_size, beliefs=belief, table_beliefs=table_belief,
+                         early=None if early in ("0:0", "") else early, budget_j=budget_j)
     folder = _out(out, profile)
     from dronerange.cli_paths import check_output, check_output_dir
 
@@ -332,7 +346,8 @@ def _report_from_points(points: Path, *, out: Path | None, report_path: Path | N
     from dronerange.experiments.report._points import plan_from_metadata
 
     started = time.perf_counter()
-    frame, meta = read_points(points)
+    with as_typed(path="--points"):
+        frame, meta = read_points(points)
     plan = plan_from_metadata(meta["plan"])
     folder = _out(out, plan.profile)
     report = report_path if report_path is not None else folder / "REPORT.md"
@@ -389,23 +404,25 @@ def sweep(
     from dronerange.cli_paths import check_output_dir
     from dronerange.experiments.aggregate import METRIC_COLUMNS, RATE_COLUMNS, summarise, with_rates
     from dronerange.experiments.profiles import map_set, parse_floats, parse_seeds, parse_specs
-    from dronerange.experiments.sweep import Executor, estimate, job_grid, run_sweep
+    from dronerange.experiments.sweep import estimate, job_grid, run_sweep
     from dronerange.maps import spec_with_budget
 
     check_output_dir(out, "--out")
     opt.apply_data_dir(data_dir)
     opt.apply_engine(engine, workers=True)  # the jobs' worker processes inherit it
-    specs, note = map_set(maps)
+    with as_typed("maps", "seeds"):
+        specs, note = map_set(maps)
+        seed_list = parse_seeds(seeds)
     specs = [spec_with_budget(spec_with_physics(spec, physics, drone), budget_j)
              for spec in specs]
     _check_physics(specs)
-    jobs = job_grid(maps=specs, seeds=parse_seeds(seeds),
+    jobs = job_grid(maps=specs, seeds=seed_list,
                     strategies=parse_specs(strategies, "--strategy"),
                     beliefs=parse_specs(belief or "paper", "--belief"),
                     alphas=parse_floats(alphas, "--alpha"),
                     betas=parse_floats(betas, "--beta"), phis=parse_floats(phis, "--phi"),
                     requests=requests, eval_every=eval_every, panel_size=panel_size)
-    executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
+    executor = _executor(workers, scheduler, dask_local)
     typer.echo(f"{len(jobs)} jobs on {len(specs)} maps ({note}), {executor.kind}", err=True)
     if estimate_only:
         est = estimate(jobs, workers=executor.n_workers, progress=progress)
@@ -465,10 +482,11 @@ def curves(
     from dronerange.experiments.report import check_formats
 
     formats = check_formats(figure_format.split(","))
-    plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
-                     figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
-                     phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
-                     early="default" if early is None else early, budget_j=budget_j)
+    with as_typed(**PLAN_OPTIONS):
+        plan = make_plan(profile, maps=maps, maps_per_kind=maps_per_kind, seeds=seeds,
+                         figure_requests=requests, eval_every=eval_every, panel_size=panel_size,
+                         phi=phi, beta=beta, figure_strategies=strategies, beliefs=belief,
+                         early="default" if early is None else early, budget_j=budget_j)
     folder = _out(out, profile)
     main_jobs, early_jobs = plan.figure_jobs(), plan.early_jobs()
     executor = _executor(workers, scheduler, dask_local)

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 from dronerange import constants as k
-from dronerange.errors import ParameterError
+from dronerange.errors import ParameterError, option_message
 
 if TYPE_CHECKING:
     from dronerange.experiments.sweep import Job
@@ -65,7 +65,7 @@ def map_set(name: str, data_dir: str | Path | None = None) -> tuple[list[str], s
         return list(SYNTHETIC_MAPS) + cities, f"10 random graphs + 10 grids; {note}"
     specs = [s.strip() for s in name.split(";") if s.strip()]
     if not specs or not all(":" in s for s in specs):
-        raise ParameterError(f"--maps {name!r}: give paper, synthetic, smoke or map specs "
+        raise ParameterError(f"maps {name!r}: give paper, synthetic, smoke or map specs "
                              "separated by ';' (e.g. 'grid:n=15,seed=1;random:seed=2')")
     return specs, f"{len(specs)} maps given"
 
@@ -143,18 +143,18 @@ class Plan:
 
     def __post_init__(self) -> None:
         if not self.maps:
-            raise ParameterError("the plan has no maps; check --maps")
+            raise ParameterError("the plan has no maps; check maps")
         if not self.seeds:
-            raise ParameterError("the plan has no seeds; check --seeds")
+            raise ParameterError("the plan has no seeds; check seeds")
         for name in ("figure_requests", "table_requests", "eval_every", "panel_size"):
             if getattr(self, name) < 1:
-                raise ParameterError(f"{name.replace('_', '-')} must be >= 1, "
+                raise ParameterError(f"{name} must be >= 1, "
                                      f"got {getattr(self, name)}")
         if self.early_every and not 1 <= self.early_every <= self.early_until \
                 <= self.figure_requests:
-            raise ParameterError(f"--early {self.early_every}:{self.early_until}: give "
+            raise ParameterError(f"early {self.early_every}:{self.early_until}: give "
                                  "EVERY:UNTIL with 1 <= EVERY <= UNTIL <= the figure's "
-                                 f"requests ({self.figure_requests}), e.g. --early 10:500")
+                                 f"requests ({self.figure_requests}), e.g. 10:500")
 
     def _job(self, spec: str, seed: int, strategy: str, belief: str, requests: int,
              alpha: float) -> Job:
@@ -269,10 +269,10 @@ def parse_seeds(text: str) -> tuple[int, ...]:
         else:
             seeds = tuple(range(1, int(text) + 1))
     except ValueError:
-        raise ParameterError(f"--seeds {text!r}: give a count (5), a range (3-7) or a list "
+        raise ParameterError(f"seeds {text!r}: give a count (5), a range (3-7) or a list "
                              "(1,4,9)") from None
     if not seeds:
-        raise ParameterError(f"--seeds {text!r} names no seed")
+        raise ParameterError(f"seeds {text!r} names no seed")
     return seeds
 
 
@@ -306,8 +306,8 @@ def parse_early(text: str) -> tuple[int, int]:
             raise ValueError(text)
         return every_n, until_n
     except ValueError:
-        raise ParameterError(f"--early {text!r}: give EVERY:UNTIL in requests, e.g. "
-                             "--early 10:500") from None
+        raise ParameterError(f"early {text!r}: give EVERY:UNTIL in requests, e.g. "
+                             "10:500") from None
 
 
 def parse_list(text: str, option: str) -> tuple[str, ...]:
@@ -373,11 +373,11 @@ class PlanOverrides(TypedDict, total=False):
 
 # Overrides parsed from their command-line text: plan field(s) and parser.
 _PARSED: dict[str, tuple[str, Any]] = {
-    "alphas": ("alphas", lambda v: parse_floats(v, "--alpha")),
-    "figure_strategies": ("figure_strategies", lambda v: parse_specs(v, "--strategy")),
-    "table_strategies": ("table_strategies", lambda v: parse_specs(v, "--strategy")),
-    "beliefs": ("beliefs", lambda v: parse_specs(v, "--belief")),
-    "table_beliefs": ("table_beliefs", lambda v: parse_specs(v, "--table-belief")),
+    "alphas": ("alphas", lambda v: parse_floats(v, "alphas")),
+    "figure_strategies": ("figure_strategies", lambda v: parse_specs(v, "figure_strategies")),
+    "table_strategies": ("table_strategies", lambda v: parse_specs(v, "table_strategies")),
+    "beliefs": ("beliefs", lambda v: parse_specs(v, "beliefs")),
+    "table_beliefs": ("table_beliefs", lambda v: parse_specs(v, "table_beliefs")),
 }
 
 
@@ -394,10 +394,7 @@ def make_plan(profile: str, **overrides: Unpack[PlanOverrides]) -> Plan:
     for key in ("figure_requests", "table_requests", "eval_every", "panel_size",
                 "maps_per_kind"):  # 0 is a value, not "the profile's": refuse it
         if key in o and o[key] < 1:
-            option = {"figure_requests": "--requests/--figure-requests",
-                      "table_requests": "--requests/--table-requests"}.get(
-                          key, "--" + key.replace("_", "-"))
-            raise ParameterError(f"{option} must be >= 1, got {o[key]}")
+            raise ParameterError(option_message(key, "must be >= 1", o[key]))
     p = get_profile(profile)
     specs, note = map_set(o.get("maps") or p.maps, o.get("data_dir"))
     per_kind = o.get("maps_per_kind", p.maps_per_kind if "maps" not in o else None)

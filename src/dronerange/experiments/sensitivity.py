@@ -200,7 +200,7 @@ def select_settings(ids: str | None) -> tuple[Setting, ...]:
     wanted = [i.strip() for i in ids.split(",") if i.strip()]
     bad = [i for i in wanted if i not in known]
     if bad:
-        raise ParameterError(f"--settings: unknown {', '.join(bad)}; known: "
+        raise ParameterError(f"ids: unknown {', '.join(bad)}; known: "
                              f"{', '.join(known)}")
     return (known["baseline"], *(known[i] for i in wanted if i != "baseline"))
 

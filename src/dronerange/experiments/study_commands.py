@@ -19,7 +19,7 @@ import typer
 
 from dronerange import cli_options as opt
 from dronerange.cli_paths import check_output, check_output_dir
-from dronerange.errors import ParameterError
+from dronerange.errors import ParameterError, as_typed
 from dronerange.experiments.explorers import MAPS
 from dronerange.experiments.fleet import PROFILES
 from dronerange.experiments.sensitivity import SETTINGS
@@ -130,7 +130,8 @@ def sensitivity_command(
     )
 
     prof = study_profile(profile)
-    chosen = select_settings(settings)
+    with as_typed(ids="--settings"):
+        chosen = select_settings(settings)
     folder = check_output_dir(out or Path("out") / "experiments" / f"sensitivity-{profile}",
                               "--out")
     target = check_output(section or folder / "sensitivity.md", "--section",

@@ -196,7 +196,7 @@ def write_gpkg(world: World, config: Configuration, path: str | Path, *,
         import geopandas as gpd
         from shapely import points
     except ImportError as exc:  # pragma: no cover - the osm extra brings both
-        raise ParameterError("--gpkg needs geopandas and pyogrio (pip install "
+        raise ParameterError("gpkg needs geopandas and pyogrio (pip install "
                              "'dronerange[osm]')") from exc
     f = reachability_features(world, config, belief=belief, phi=phi)
     crs = WGS84 if f.geographic else LOCAL_CRS_WKT
@@ -234,7 +234,7 @@ def check_gpkg_path(path: str | Path) -> Path:
     """``path`` if it names a GeoPackage (.gpkg), else a ParameterError."""
     target = Path(path)
     if target.suffix.lower() != ".gpkg":
-        raise ParameterError(f"--gpkg must end in .gpkg, got {target}")
+        raise ParameterError(f"gpkg must end in .gpkg, got {target}")
     return target
 
 
@@ -271,7 +271,7 @@ def check_geojson_path(path: str | Path) -> Path:
     """``path`` if it names a GeoJSON file (.geojson or .json), else a ParameterError."""
     target = Path(path)
     if target.suffix.lower() not in (".geojson", ".json"):
-        raise ParameterError(f"--geojson must end in .geojson or .json, got {target}")
+        raise ParameterError(f"geojson must end in .geojson or .json, got {target}")
     return target
 
 

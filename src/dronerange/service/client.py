@@ -131,6 +131,14 @@ def post_report(client: httpx.Client, delivery_id: int, report: dict[str, Any], 
     raise AssertionError("unreachable")  # pragma: no cover
 
 
+def check_counts(requests: int, retries: int) -> None:
+    """At least one request, and no negative number of retries."""
+    if requests < 1:
+        raise ServiceError(f"requests must be >= 1, got {requests}")
+    if retries < 0:
+        raise ServiceError(f"retries must be >= 0, got {retries}")
+
+
 def fly(client: httpx.Client, spec: str | None, requests: int, seed: int = 0, *,
         retries: int = 0, backoff_s: float = 0.5,
         on_delivery: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
@@ -140,10 +148,7 @@ def fly(client: httpx.Client, spec: str | None, requests: int, seed: int = 0, *,
     per delivery, after its telemetry is acknowledged. ``retries`` retries a report
     whose answer was lost. Returns a summary.
     """
-    if requests < 1:
-        raise ServiceError(f"--requests must be >= 1, got {requests}")
-    if retries < 0:
-        raise ServiceError(f"--retries must be >= 0, got {retries}")
+    check_counts(requests, retries)
     world = check_map(client, spec)
     settled = settle_lost(client, world, {None})
     rng = fly_stream(seed)

@@ -11,7 +11,7 @@ import typer
 
 from dronerange import cli_options as opt
 from dronerange import constants as k
-from dronerange.errors import check_seed
+from dronerange.errors import as_typed, check_seed
 from dronerange.physics.options import spec_with_physics
 from dronerange.service.settings import (
     DEFAULT_FLIGHT_GRACE_S,
@@ -86,20 +86,25 @@ def serve(
     from dronerange.service.store import log_url
 
     opt.apply_data_dir(data_dir)
-    log = None if db is None else log_url(db)
-    settings = ServiceSettings(
-        map_spec=spec_with_physics(map_spec, physics, drone),
-        db_path=None if log is None else log.path, db_url=None if log is None else log.url,
-        base=base, base_node=base_node,
-        strategy=strategy, belief=belief, phi=phi, alpha=alpha, beta=beta, seed=seed,
-        budget_j=budget_j, private_reads=private_reads, max_body_bytes=max_body_bytes,
-        max_energy_factor=max_energy_factor, write_timeout_s=write_timeout,
-        flight_margin=flight_margin, flight_grace_s=flight_grace,
-        engine=opt.apply_engine(engine))
+    with as_typed("db", "budget_j", "seed", "max_energy_factor", "flight_margin", "base",
+                  "base_node", db_url="--db", db_path="--db", write_timeout_s="--write-timeout",
+                  flight_grace_s="--flight-grace"):
+        log = None if db is None else log_url(db)
+        settings = ServiceSettings(
+            map_spec=spec_with_physics(map_spec, physics, drone),
+            db_path=None if log is None else log.path, db_url=None if log is None else log.url,
+            base=base, base_node=base_node,
+            strategy=strategy, belief=belief, phi=phi, alpha=alpha, beta=beta, seed=seed,
+            budget_j=budget_j, private_reads=private_reads, max_body_bytes=max_body_bytes,
+            max_energy_factor=max_energy_factor, write_timeout_s=write_timeout,
+            flight_margin=flight_margin, flight_grace_s=flight_grace,
+            engine=opt.apply_engine(engine))
     # Options, paths and the port are checked before the log or the token is written.
-    run_service(settings, host=host, port=port, token=token, log_level=log_level,
-                allowed_hosts=allowed_host, request_timeout_s=request_timeout,
-                echo=typer.echo)
+    with as_typed("db", "host", "port", "token", "log_level", "base_node",
+                  request_timeout_s="--request-timeout"):
+        run_service(settings, host=host, port=port, token=token, log_level=log_level,
+                    allowed_hosts=allowed_host, request_timeout_s=request_timeout,
+                    echo=typer.echo)
 
 
 def fly(
@@ -131,12 +136,18 @@ def fly(
 
     from dronerange.progress import progress_bar
     from dronerange.service import ServiceError
-    from dronerange.service.client import connect
+    from dronerange.service.client import check_counts, connect
     from dronerange.service.client import fly as run
 
     secret = token or os.environ.get("DRONERANGE_TOKEN")
-    if retries < 0:
-        raise ServiceError(f"--retries must be >= 0, got {retries}")
+    with as_typed("requests", "retries", "drones", "time_scale"):
+        check_counts(requests, retries)
+        plan = None
+        if drones != 1 or time_scale:
+            from dronerange.service.fleet_client import FleetPlan
+
+            plan = FleetPlan(requests=requests, drones=drones, seed=seed, retries=retries,
+                             time_scale=time_scale)
     check_seed(seed, "--seed")
     opt.apply_data_dir(data_dir)
     spec = None if map_spec is None else spec_with_physics(map_spec, physics, drone)
@@ -157,11 +168,9 @@ def fly(
     try:
         with progress_bar(requests, f"fly on {server}", unit="requests") as tick, \
                 connect(server, secret) as client:
-            if drones != 1 or time_scale:
-                from dronerange.service.fleet_client import FleetPlan, fly_fleet
+            if plan is not None:
+                from dronerange.service.fleet_client import fly_fleet
 
-                plan = FleetPlan(requests=requests, drones=drones, seed=seed, retries=retries,
-                                 time_scale=time_scale)
                 summary = fly_fleet(server, secret, spec, plan, on_delivery=echo)
             else:
                 summary = run(client, spec, requests, seed, retries=retries, on_delivery=echo)

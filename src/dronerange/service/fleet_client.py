@@ -66,12 +66,12 @@ class FleetPlan:
 
     def __post_init__(self) -> None:
         if self.drones < 1:
-            raise ServiceError(f"--drones must be >= 1, got {self.drones}")
+            raise ServiceError(f"drones must be >= 1, got {self.drones}")
         if self.requests < self.drones:
-            raise ServiceError(f"--requests ({self.requests}) must be at least --drones "
+            raise ServiceError(f"requests ({self.requests}) must be at least drones "
                                f"({self.drones}): every drone flies")
         if not self.time_scale >= 0:
-            raise ServiceError(f"--time-scale must be >= 0, got {self.time_scale}")
+            raise ServiceError(f"time_scale must be >= 0, got {self.time_scale}")
 
 
 def fly_fleet(server: str, token: str | None, spec: str | None, plan: FleetPlan, *,

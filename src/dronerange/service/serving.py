@@ -87,7 +87,7 @@ def bind(host: str, port: int) -> socket.socket:
         infos = socket.getaddrinfo(host.strip("[]"), port, type=socket.SOCK_STREAM,
                                    flags=socket.AI_PASSIVE)
     except socket.gaierror as exc:
-        raise ServiceError(f"--host {host}: not an address or a name this machine resolves "
+        raise ServiceError(f"host {host}: not an address or a name this machine resolves "
                            f"({exc.strerror})") from None
     family, kind, proto, _, address = infos[0]
     sock = socket.socket(family, kind, proto)
@@ -99,7 +99,7 @@ def bind(host: str, port: int) -> socket.socket:
         sock.close()
         if exc.errno == errno.EADDRINUSE:
             raise ServiceError(f"port {port} on {host} is already in use (another server?); "
-                               "stop it or choose another --port") from None
+                               "stop it or choose another port") from None
         raise ServiceError(f"cannot listen on {host}:{port} ({exc.strerror})") from None
     sock.set_inheritable(True)
     return sock

@@ -74,23 +74,23 @@ class ServiceSettings:
         belief_class(self.belief)  # an unknown name is one line before the log is opened
         if self.budget_j is not None and not (math.isfinite(self.budget_j)
                                               and self.budget_j > 0):
-            raise ParameterError(f"--budget-j must be a positive number, got {self.budget_j}")
+            raise ParameterError(f"budget_j must be a positive number, got {self.budget_j}")
         if self.max_body_bytes < 1024:
             raise ParameterError("the body size limit must be at least 1024 bytes")
-        check_seed(self.seed, "--seed")
+        check_seed(self.seed)
         if not (math.isfinite(self.max_energy_factor) and self.max_energy_factor >= 1):
-            raise ParameterError(f"--max-energy-factor must be a number >= 1, got "
+            raise ParameterError(f"max_energy_factor must be a number >= 1, got "
                                  f"{self.max_energy_factor}")
         if not (math.isfinite(self.write_timeout_s) and self.write_timeout_s > 0):
-            raise ParameterError(f"--write-timeout must be a positive number of seconds, got "
+            raise ParameterError(f"write_timeout_s must be a positive number of seconds, got "
                                  f"{self.write_timeout_s}")
-        for name, value in (("--flight-margin", self.flight_margin),
-                            ("--flight-grace", self.flight_grace_s)):
+        for name, value in (("flight_margin", self.flight_margin),
+                            ("flight_grace_s", self.flight_grace_s)):
             if not (math.isfinite(value) and value >= 0):
                 raise ParameterError(f"{name} must be a number >= 0, got {value}")
 
     def resolved_db(self) -> Path:
-        """The log's path: ``--db``, else ``$DRONERANGE_STATE_DIR`` or ``./state``."""
+        """The log's path: ``db_path``, else ``$DRONERANGE_STATE_DIR`` or ``./state``."""
         if self.db_path is not None:
             return self.db_path
         folder = Path(os.environ.get(STATE_DIR_ENV, "state"))
@@ -107,20 +107,20 @@ class ServiceSettings:
 
 
 def check_base(settings: ServiceSettings) -> None:
-    """``--base``/``--base-node`` name a base of a PostgreSQL log (docs/service.md)."""
+    """``base``/``base_node`` name a base of a PostgreSQL log (docs/service.md)."""
     if settings.db_url is not None and settings.db_path is not None:
         raise ParameterError("give the log as a path or as a postgresql:// URL, not both")
     if settings.db_url is not None and settings.db_url.partition("://")[0] not in PG_SCHEMES:
         raise ParameterError(f"a shared log is a postgresql://USER@HOST:PORT/DB URL, got "
                              f"{settings.db_url!r}")
     if settings.db_url is None and (settings.base is not None or settings.base_node is not None):
-        raise ParameterError("--base and --base-node need a shared log: --db "
+        raise ParameterError("base and base_node need a shared log: db_url "
                              "postgresql://USER@HOST:PORT/DB (an SQLite log serves one base)")
     if settings.base is not None and not BASE_NAME.fullmatch(settings.base):
-        raise ParameterError(f"--base must be 1-40 letters, digits, '-' or '_', got "
+        raise ParameterError(f"base must be 1-40 letters, digits, '-' or '_', got "
                              f"{settings.base!r}")
     if settings.base_node is not None and settings.base_node < 0:
-        raise ParameterError(f"--base-node must be a node id >= 0, got {settings.base_node}")
+        raise ParameterError(f"base_node must be a node id >= 0, got {settings.base_node}")
 
 
 def is_loopback(host: str) -> bool:
@@ -136,15 +136,15 @@ def is_loopback(host: str) -> bool:
 def check_listen(host: str, port: int, log_level: str, request_timeout_s: float) -> None:
     """The interface options: a port number, a uvicorn log level, a positive timeout."""
     if not 1 <= port <= 65535:
-        raise ParameterError(f"--port must be in 1..65535, got {port}")
+        raise ParameterError(f"port must be in 1..65535, got {port}")
     if log_level.lower() not in LOG_LEVELS:
-        raise ParameterError(f"--log-level must be one of {', '.join(LOG_LEVELS)}, "
+        raise ParameterError(f"log_level must be one of {', '.join(LOG_LEVELS)}, "
                              f"got {log_level!r}")
     if not (math.isfinite(request_timeout_s) and request_timeout_s > 0):
-        raise ParameterError(f"--request-timeout must be a positive number of seconds, got "
+        raise ParameterError(f"request_timeout_s must be a positive number of seconds, got "
                              f"{request_timeout_s}")
     if not host:
-        raise ParameterError("--host must name an interface, e.g. 127.0.0.1")
+        raise ParameterError("host must name an interface, e.g. 127.0.0.1")
 
 
 def check_db_location(db: Path, spec: str) -> None:
@@ -164,7 +164,7 @@ def check_db_location(db: Path, spec: str) -> None:
         if target == data_dir or data_dir in target.parents:
             raise ServiceError(
                 f"the log {db} would be written inside the map data folder {data_dir}; "
-                "choose a --db outside it (the default is ./state/)")
+                "choose a db outside it (the default is ./state/)")
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -182,17 +182,17 @@ def check_log_path(db: Path) -> None:
     """
     if db.exists() or db.is_symlink():
         if not db.is_file():
-            raise ServiceError(f"the log {db} is not a regular file; choose another --db")
+            raise ServiceError(f"the log {db} is not a regular file; choose another db")
         if not os.access(db, os.R_OK | os.W_OK):
             raise ServiceError(f"the log {db} is read-only; make it writable (chmod 600) "
-                               "or choose another --db")
+                               "or choose another db")
     folder = db.parent
     anchor = _nearest_existing(folder)
     if not anchor.is_dir():
-        raise ServiceError(f"--db {db}: {anchor} is a file, not a folder; choose another --db")
+        raise ServiceError(f"db {db}: {anchor} is a file, not a folder; choose another db")
     if not os.access(anchor, os.W_OK | os.X_OK):
-        raise ServiceError(f"--db {db}: the folder {anchor} is not writable (the log, its "
-                           "WAL and the token go there); choose another --db")
+        raise ServiceError(f"db {db}: the folder {anchor} is not writable (the log, its "
+                           "WAL and the token go there); choose another db")
 
 
 def _check_token_path(path: Path) -> bool:
@@ -208,7 +208,7 @@ def _check_token_path(path: Path) -> bool:
                            "itself (or delete it to generate a new token)")
     if stat.S_ISDIR(info.st_mode):
         raise ServiceError(f"the token path {path} is a folder; remove it to generate a token "
-                           "there, or pass --token / $DRONERANGE_TOKEN")
+                           "there, or pass token or $DRONERANGE_TOKEN")
     if not stat.S_ISREG(info.st_mode):
         raise ServiceError(f"the token file {path} is not a regular file")
     if info.st_uid != os.geteuid():
@@ -225,7 +225,7 @@ def _check_token_path(path: Path) -> bool:
 def check_token_file(explicit: str | None, db: Path) -> None:
     """Check the token source before anything is written (the file is read later)."""
     if explicit is not None and not explicit.strip():
-        raise ParameterError("--token must not be empty")
+        raise ParameterError("token must not be empty")
     if explicit or os.environ.get(TOKEN_ENV):
         return
     _check_token_path(db.parent / "token")

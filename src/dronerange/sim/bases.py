@@ -48,7 +48,7 @@ def place_bases(world: World, *, count: int = 1, at: Sequence[int] | None = None
     if at is not None:
         ids = [int(b) for b in at]
         if not ids:
-            raise ParameterError("--bases-at needs at least one node id")
+            raise ParameterError("at needs at least one node id")
         bad = [b for b in ids if not 0 <= b < n]
         if bad:
             raise ParameterError(f"base {bad[0]} is not a node of {world.spec} "
@@ -56,7 +56,7 @@ def place_bases(world: World, *, count: int = 1, at: Sequence[int] | None = None
         seen: set[int] = set()
         for b in ids:
             if b in seen:
-                raise ParameterError(f"base {b} is listed twice in --bases-at")
+                raise ParameterError(f"base {b} is listed twice in at")
             seen.add(b)
         return tuple(sorted(ids))
     if count < 1:

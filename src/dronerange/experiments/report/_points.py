@@ -105,26 +105,26 @@ def read_points(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
 
     path = Path(path)
     if not path.is_file():
-        raise ParameterError(f"--points {path}: no such file (a points.parquet written by "
+        raise ParameterError(f"path {path}: no such file (a points.parquet written by "
                              "`dronerange reproduce report`)")
     try:
         frame = pd.read_parquet(path)
         meta = read_metadata(path)
     except (OSError, ValueError) as exc:
-        raise ParameterError(f"--points {path}: not a readable Parquet file ({exc})") from None
+        raise ParameterError(f"path {path}: not a readable Parquet file ({exc})") from None
     missing = [c for c in POINTS_COLUMNS if c not in frame.columns]
     if missing or "plan" not in meta:
         what = (f"lacks the columns {', '.join(missing)}" if missing
                 else "has no plan in its metadata")
-        raise ParameterError(f"--points {path} {what}; write it with `dronerange reproduce "
+        raise ParameterError(f"path {path} {what}; write it with `dronerange reproduce "
                              "report` (docs/experiments.md, the points schema)")
     frame = frame[list(POINTS_COLUMNS)]
     if frame[list(KEYS)].duplicated().any():
-        raise ParameterError(f"--points {path} has two rows for one (map, seed, strategy, "
+        raise ParameterError(f"path {path} has two rows for one (map, seed, strategy, "
                              "belief, alpha, requests)")
     bad = ~np.isfinite(frame[["alpha", "requests"]].to_numpy(dtype=float)).all(axis=1)
     if bad.any():
-        raise ParameterError(f"--points {path}: {int(bad.sum())} rows without alpha or "
+        raise ParameterError(f"path {path}: {int(bad.sum())} rows without alpha or "
                              "requests")
     return frame.astype(_TYPES), meta
 

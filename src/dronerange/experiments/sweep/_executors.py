@@ -33,7 +33,7 @@ def check_scheduler(address: str) -> str:
     if scheme == "inproc" or (scheme in DASK_SCHEMES and host and port.isdigit()
                               and 0 < int(port) < 65536):
         return address
-    raise ParameterError(f"--scheduler {address!r}: give the Dask scheduler's address as "
+    raise ParameterError(f"scheduler {address!r}: give the Dask scheduler's address as "
                          "tcp://HOST:PORT")
 
 
@@ -51,13 +51,13 @@ class Executor:
 
     def __post_init__(self) -> None:
         if self.scheduler is not None and self.dask_local is not None:
-            raise ParameterError("give --scheduler or --dask-local, not both")
+            raise ParameterError("give scheduler or dask_local, not both")
         if self.scheduler is not None:
             check_scheduler(self.scheduler)
         if self.workers is not None and self.workers < 1:
             raise ParameterError(f"workers must be >= 1, got {self.workers}")
         if self.dask_local is not None and self.dask_local < 1:
-            raise ParameterError(f"--dask-local must be >= 1, got {self.dask_local}")
+            raise ParameterError(f"dask_local must be >= 1, got {self.dask_local}")
 
     @property
     def kind(self) -> str:

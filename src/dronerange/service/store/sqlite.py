@@ -112,7 +112,7 @@ def parse_db_url(url: str) -> Path:
         return Path(url)
     scheme, _, rest = url.partition("://")
     if scheme != "sqlite" or not rest.startswith("/") or rest == "/":
-        raise ServiceError(f"--db must look like sqlite:///PATH (relative) or "
+        raise ServiceError(f"db must look like sqlite:///PATH (relative) or "
                            f"sqlite:////PATH (absolute), or postgresql://USER@HOST:PORT/DB "
                            f"for several bases, got {url!r}")
     return Path(rest[1:])
