@@ -74,12 +74,13 @@ def test_one_helper_composes_the_wording() -> None:
 
 def test_a_command_names_the_parameters_as_typed() -> None:
     """``as_typed`` swaps a parameter for its option where it names it, nowhere else."""
-    with pytest.raises(ServiceError) as caught, as_typed("base", "base_node", "token",
+    with pytest.raises(ServiceError) as caught, as_typed("base", "base_node", "port",
                                                          db_url="--db"):
-        raise ServiceError("base and base_node need db_url; the base, a new token, "
-                           "'base', /x/base, base.json, base_nodes")
-    assert str(caught.value) == ("--base and --base-node need --db; the base, a new token, "
-                                 "'base', /x/base, base.json, base_nodes")
+        raise ServiceError("base and base_node need db_url; one base, port 5432 failed, "
+                           "'base_node', /x/base_node, base_node.json, base_nodes")
+    assert str(caught.value) == ("--base and --base-node need --db; one base, port 5432 "
+                                 "failed, 'base_node', /x/base_node, base_node.json, "
+                                 "base_nodes")
     with pytest.raises(ServiceError, match=r"^drones must be >= 1, got 0$"):  # Python: the name
         from dronerange.service.fleet_client import FleetPlan
         FleetPlan(requests=1, drones=0)
@@ -91,7 +92,7 @@ def test_a_command_names_the_parameters_as_typed() -> None:
     (("fly", "--server", "http://127.0.0.1:9", "--drones", "0"),
      "error: --drones must be >= 1, got 0"),
     (("fly", "--server", "http://127.0.0.1:9", "--drones", "3", "--requests", "2"),
-     "error: --requests (2) must be at least --drones (3)"),
+     "error: --requests (2) must be at least drones (3)"),
     (("fly", "--server", "http://127.0.0.1:9", "--drones", "2", "--time-scale", "-1"),
      "error: --time-scale must be >= 0, got -1.0"),
     (("reproduce", "sweep", "--out", "o", "--maps", "nonsense"),
@@ -114,6 +115,8 @@ def test_a_command_names_the_parameters_as_typed() -> None:
      "error: --base and --base-node need a shared log: --db postgresql://"),
     (("serve", "--map", "grid:n=3", "--host", ""), "error: --host must name an interface"),
     (("serve", "--map", "grid:n=3", "--token", " "), "error: --token must not be empty"),
+    (("serve", "--map", "grid:n=4", "--db", "postgresql://nobody@127.0.0.1:9/x"),
+     "error: cannot connect to the log postgresql://nobody@127.0.0.1:9/x (connection failed"),
 ])
 def test_the_commands_name_the_options_as_typed(
         capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,

@@ -177,23 +177,20 @@ def check_seed(seed: int, option: str = "seed") -> int:
     return seed
 
 
-# No parameter stands after these words: "the base", "a new token" are nouns of the sentence.
-_NOT_AFTER = "".join(rf"(?<!\b{word} )" for word in ("the", "a", "an", "new", "no", "this",
-                                                       "that", "its", "each", "every"))
-
-
 def as_typed_text(message: str, options: dict[str, str]) -> str:
     """``message`` with each parameter of ``options`` named by its option instead.
 
-    A name counts where it stands alone: not inside another name, a path or a quoted value,
-    nor after an article (``the token file`` is a noun, not the parameter ``token``).
+    A name is replaced where it is the message's subject (its first word), and a snake_case
+    name (``base_node``) wherever it stands alone; elsewhere a plain word is prose ("one
+    base", "port 5432 failed" in a driver's message) and stays.
 
-    >>> as_typed_text("token must not be empty (the token file)", {"token": "--token"})
-    '--token must not be empty (the token file)'
+    >>> as_typed_text("base and base_node need db_url (one base)",
+    ...               {"base": "--base", "base_node": "--base-node", "db_url": "--db"})
+    '--base and --base-node need --db (one base)'
     """
     for name, option in options.items():
-        message = re.sub(_NOT_AFTER + rf"(?<![\w.'\"/-]){re.escape(name)}(?![\w'\"/-]|\.\w)",
-                         option, message)
+        where = r"(?<![\w.'\"/-])" if "_" in name else "^"
+        message = re.sub(where + re.escape(name) + r"(?![\w'\"/-]|\.\w)", option, message)
     return message
 
 

@@ -164,7 +164,7 @@ def check_db_location(db: Path, spec: str) -> None:
         if target == data_dir or data_dir in target.parents:
             raise ServiceError(
                 f"the log {db} would be written inside the map data folder {data_dir}; "
-                "choose a db outside it (the default is ./state/)")
+                "choose a db_path outside it (the default is ./state/)")
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -182,17 +182,17 @@ def check_log_path(db: Path) -> None:
     """
     if db.exists() or db.is_symlink():
         if not db.is_file():
-            raise ServiceError(f"the log {db} is not a regular file; choose another db")
+            raise ServiceError(f"the log {db} is not a regular file; choose another db_path")
         if not os.access(db, os.R_OK | os.W_OK):
             raise ServiceError(f"the log {db} is read-only; make it writable (chmod 600) "
-                               "or choose another db")
+                               "or choose another db_path")
     folder = db.parent
     anchor = _nearest_existing(folder)
     if not anchor.is_dir():
-        raise ServiceError(f"db {db}: {anchor} is a file, not a folder; choose another db")
+        raise ServiceError(f"db {db}: {anchor} is a file, not a folder; choose another db_path")
     if not os.access(anchor, os.W_OK | os.X_OK):
         raise ServiceError(f"db {db}: the folder {anchor} is not writable (the log, its "
-                           "WAL and the token go there); choose another db")
+                           "WAL and the token go there); choose another db_path")
 
 
 def _check_token_path(path: Path) -> bool:

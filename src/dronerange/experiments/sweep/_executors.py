@@ -51,7 +51,7 @@ class Executor:
 
     def __post_init__(self) -> None:
         if self.scheduler is not None and self.dask_local is not None:
-            raise ParameterError("give scheduler or dask_local, not both")
+            raise ParameterError("scheduler and dask_local: give one, not both")
         if self.scheduler is not None:
             check_scheduler(self.scheduler)
         if self.workers is not None and self.workers < 1:
