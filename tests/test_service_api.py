@@ -341,6 +341,17 @@ def test_writes_need_the_token(service: tuple[TestClient, ServiceState],
     assert snapshot(client, state) == before
 
 
+@pytest.mark.parametrize(("path", "allow"), [
+    ("/deliveries", "GET, POST"), ("/deliveries/1", "GET"), ("/fleet", "GET"),
+    ("/bases", "GET"), ("/quarantine", "GET"), ("/view", "GET"), ("/coverage", "GET")])
+def test_a_wrong_method_is_405_with_every_method_of_the_path(
+        service: tuple[TestClient, ServiceState], path: str, allow: str) -> None:
+    """The Allow header lists the path's methods, whichever router holds its routes."""
+    client, _ = service
+    r = client.put(path, headers=AUTH)
+    assert (r.status_code, r.headers["allow"]) == (405, allow)
+
+
 def test_private_reads(tmp_path: Path) -> None:
     client, _ = make_client(tmp_path, private_reads=True)
     with client:

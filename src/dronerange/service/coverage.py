@@ -6,7 +6,8 @@ outside the lock on its own per-thread
 :class:`~dronerange.planning.TreeKernel` (a kernel overwrites its CSR data on
 every call, so it is never shared between threads). Answers are cached per
 (loaded bucket, empty bucket, phi) and belief version: moments depend on the
-configuration only through its two buckets.
+configuration only through its two buckets. Where the graph knows where its nodes are,
+coverage is also a GeoJSON FeatureCollection of node points (:func:`coverage_geojson`).
 """
 
 from __future__ import annotations
@@ -89,3 +90,39 @@ class CoverageReader:
             "budget_j": self.budget_j, "base": self.graph.base,
             "measurements": n_measurements, **cached[1],
         }
+
+
+def node_lonlat(graph: Any) -> tuple[list[float], list[float]] | None:
+    """WGS84 longitude and latitude of every node, when the graph knows them.
+
+    A graph may carry ``lon``/``lat`` arrays, or a ``crs`` (any pyproj CRS string) for
+    its ``x``/``y``, as ``osm:`` and ``city:`` maps do (:attr:`dronerange.graph.Graph.crs`);
+    the built-in random and grid maps have neither.
+    """
+    lon, lat = getattr(graph, "lon", None), getattr(graph, "lat", None)
+    if lon is not None and lat is not None:
+        return [float(v) for v in lon], [float(v) for v in lat]
+    crs = getattr(graph, "crs", None)
+    if not crs:
+        return None
+    try:
+        from pyproj import Transformer
+    except ImportError:
+        return None
+    lon, lat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True).transform(graph.x, graph.y)
+    return [float(v) for v in lon], [float(v) for v in lat]
+
+
+def coverage_geojson(coords: tuple[list[float], list[float]], doc: dict[str, Any]
+                     ) -> dict[str, Any]:
+    """A FeatureCollection of node points (``[lon, lat]``) with the coverage's properties."""
+    lon, lat = coords
+    reach = set(doc["reachable"])
+    front = set(doc["frontier"])
+    features = [
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [lon[i], lat[i]]},
+         "properties": {"id": i, "probability": p, "reachable": i in reach,
+                        "frontier": i in front, "base": i == doc["base"]}}
+        for i, p in enumerate(doc["probability"])
+    ]
+    return {"type": "FeatureCollection", "features": features}
