@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import weakref
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -101,3 +102,46 @@ class EnergyModel(ABC):
     @abstractmethod
     def describe(self) -> dict[str, Any]:
         """JSON-ready id, version and constants (what made these energies)."""
+
+
+@dataclass(frozen=True)
+class WrappedModel(EnergyModel):
+    """A model around ``inner`` that changes one thing and passes the rest through.
+
+    Subclasses (:class:`~dronerange.physics.fitprior.FitPrior`,
+    :class:`~dronerange.physics.structures.StructureCost`) override what they change.
+    """
+
+    inner: EnergyModel
+
+    def edge_energies(self, graph: Graph, shelter: FloatArray, config: Configuration
+                      ) -> tuple[FloatArray, FloatArray]:
+        """The wrapped model's energies."""
+        return self.inner.edge_energies(graph, shelter, config)
+
+    def trip_fixed_j(self, config: Configuration) -> float:
+        """The wrapped model's take-off and landing."""
+        return self.inner.trip_fixed_j(config)
+
+    @property
+    def prior_k_j_per_m(self) -> float:
+        """The wrapped model's prior scale."""
+        return self.inner.prior_k_j_per_m
+
+    @property
+    def prior_sigma_scale(self) -> float:
+        """The wrapped model's prior sigma factor."""
+        return self.inner.prior_sigma_scale
+
+    @property
+    def payload_max_kg(self) -> float | None:
+        """The wrapped model's payload limit."""
+        return self.inner.payload_max_kg
+
+    def check(self, config: Configuration) -> None:
+        """The wrapped model's check."""
+        self.inner.check(config)
+
+    def describe(self) -> dict[str, Any]:
+        """The wrapped model's description."""
+        return self.inner.describe()

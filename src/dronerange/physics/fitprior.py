@@ -26,7 +26,7 @@ import numpy as np
 from dronerange.configuration import Configuration
 from dronerange.errors import EnergyModelError
 from dronerange.graph import FloatArray, Graph
-from dronerange.physics.base import EnergyModel
+from dronerange.physics.base import EnergyModel, WrappedModel
 from dronerange.physics.liu import LiuModel
 from dronerange.physics.paper import PaperModel
 
@@ -64,10 +64,9 @@ def sigma_scale(spread: float) -> float:
 
 
 @dataclass(frozen=True)
-class FitPrior(EnergyModel):
+class FitPrior(WrappedModel):
     """``inner``'s energies; its prior sigma widened by the fit's predictive ``spread``."""
 
-    inner: EnergyModel
     spread: float
 
     id = "fit-prior"
@@ -79,38 +78,15 @@ class FitPrior(EnergyModel):
             raise EnergyModelError(f"prior spread must be a finite fraction >= 0, "
                                    f"got {self.spread}")
 
-    def edge_energies(self, graph: Graph, shelter: FloatArray, config: Configuration
-                      ) -> tuple[FloatArray, FloatArray]:
-        """The wrapped model's energies."""
-        return self.inner.edge_energies(graph, shelter, config)
-
     def edge_energy(self, graph: Graph, shelter: FloatArray, config: Configuration
                     ) -> FloatArray:
         """The wrapped model's energies."""
         return self.inner.edge_energy(graph, shelter, config)
 
-    def trip_fixed_j(self, config: Configuration) -> float:
-        """The wrapped model's take-off and landing."""
-        return self.inner.trip_fixed_j(config)
-
-    @property
-    def prior_k_j_per_m(self) -> float:
-        """The wrapped model's prior scale."""
-        return self.inner.prior_k_j_per_m
-
     @property
     def prior_sigma_scale(self) -> float:
         """``sqrt(1 + 12 spread^2)``."""
         return sigma_scale(self.spread)
-
-    @property
-    def payload_max_kg(self) -> float | None:
-        """The wrapped model's payload limit."""
-        return self.inner.payload_max_kg
-
-    def check(self, config: Configuration) -> None:
-        """The wrapped model's check."""
-        self.inner.check(config)
 
     def describe(self) -> dict[str, Any]:
         """The wrapped model's description plus the spread."""

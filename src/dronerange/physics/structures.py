@@ -19,14 +19,16 @@ import numpy as np
 from dronerange.configuration import Configuration
 from dronerange.errors import EnergyModelError
 from dronerange.graph import FloatArray, Graph
-from dronerange.physics.base import EnergyModel
+from dronerange.physics.base import EnergyModel, WrappedModel
 
 
 @dataclass(frozen=True)
-class StructureCost(EnergyModel):
-    """``inner``'s energies plus ``structure_j`` on every sheltered edge (``h_e > 0``)."""
+class StructureCost(WrappedModel):
+    """``inner``'s energies plus ``structure_j`` on every sheltered edge (``h_e > 0``).
 
-    inner: EnergyModel
+    The learner is not told about structures: the prior is the wrapped model's.
+    """
+
     structure_j: float
 
     id = "structures"
@@ -44,29 +46,6 @@ class StructureCost(EnergyModel):
         loaded, empty = self.inner.edge_energies(graph, shelter, config)
         extra = np.where(np.asarray(shelter) > 0, self.structure_j, 0.0)
         return loaded + extra, empty + extra
-
-    def trip_fixed_j(self, config: Configuration) -> float:
-        """The wrapped model's take-off and landing."""
-        return self.inner.trip_fixed_j(config)
-
-    @property
-    def prior_k_j_per_m(self) -> float:
-        """The wrapped model's prior scale (the learner is not told about structures)."""
-        return self.inner.prior_k_j_per_m
-
-    @property
-    def prior_sigma_scale(self) -> float:
-        """The wrapped model's prior sigma factor."""
-        return self.inner.prior_sigma_scale
-
-    @property
-    def payload_max_kg(self) -> float | None:
-        """The wrapped model's payload limit."""
-        return self.inner.payload_max_kg
-
-    def check(self, config: Configuration) -> None:
-        """The wrapped model's check."""
-        self.inner.check(config)
 
     def describe(self) -> dict[str, Any]:
         """The wrapped model's description plus ``structure_j``."""
