@@ -274,22 +274,20 @@ class Store:
 
     # --- writes (caller holds the writer lock) -------------------------------------------
 
-    def insert_delivery(self, row: DeliveryRow, created_at: str) -> None:
-        """Write one delivery in its own transaction (durable when this returns)."""
+    @contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction on the writer, committed when the block ends.
+
+        Durable when the block returns: committed into the file at the path (checked
+        before and after), or rolled back and raised (an SQLite error as a 503).
+        """
         conn = self._writer
         self.check_file()
         try:
             conn.execute("BEGIN IMMEDIATE")
-            conn.execute(
-                "INSERT INTO deliveries (id, created_at, destination, payload_kg, wind_speed,"
-                " wind_direction_deg, accepted, outbound_edges, return_edges, answer)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (row.id, created_at, row.destination, row.payload_kg, row.wind_speed,
-                 row.wind_direction_deg, int(row.accepted), json.dumps(row.outbound_edges),
-                 json.dumps(row.return_edges), json.dumps(row.answer)))
+            yield conn
             conn.execute("COMMIT")
             self.check_file()  # committed into the file at the path, or not acknowledged
-            self._last_id = row.id
         except sqlite3.Error as exc:
             self._rollback()
             raise storage_error(exc) from exc
@@ -297,14 +295,23 @@ class Store:
             self._rollback()
             raise
 
+    def insert_delivery(self, row: DeliveryRow, created_at: str) -> None:
+        """Write one delivery in its own transaction (durable when this returns)."""
+        with self._transaction() as conn:
+            conn.execute(
+                "INSERT INTO deliveries (id, created_at, destination, payload_kg, wind_speed,"
+                " wind_direction_deg, accepted, outbound_edges, return_edges, answer)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (row.id, created_at, row.destination, row.payload_kg, row.wind_speed,
+                 row.wind_direction_deg, int(row.accepted), json.dumps(row.outbound_edges),
+                 json.dumps(row.return_edges), json.dumps(row.answer)))
+        self._last_id = row.id
+
     def insert_telemetry(self, delivery_id: int, *, received_at: str, body_sha256: str,
                          delivered: bool, energy_used_j: float, success: bool,
                          answer: dict[str, Any], measurements: list[Measurement]) -> int:
         """Commit one report and its measurements in one transaction; return its seq."""
-        conn = self._writer
-        self.check_file()
-        try:
-            conn.execute("BEGIN IMMEDIATE")
+        with self._transaction() as conn:
             cur = conn.execute(
                 "INSERT INTO telemetry (delivery_id, received_at, body_sha256, delivered,"
                 " energy_used_j, success, answer) VALUES (?, ?, ?, ?, ?, ?, ?)",
@@ -315,14 +322,6 @@ class Store:
                 "INSERT INTO measurements (delivery_id, leg, idx, edge, energy_j)"
                 " VALUES (?, ?, ?, ?, ?)",
                 [(delivery_id, m.leg, m.index, m.edge, m.energy_j) for m in measurements])
-            conn.execute("COMMIT")
-            self.check_file()
-        except sqlite3.Error as exc:
-            self._rollback()
-            raise storage_error(exc) from exc
-        except BaseException:
-            self._rollback()
-            raise
         return seq
 
     def _rollback(self) -> None:
@@ -449,21 +448,10 @@ class Store:
 
     def insert_action(self, action: Action, created_at: str) -> None:
         """Commit one operator action (durable when this returns)."""
-        conn = self._writer
-        self.check_file()
-        try:
-            conn.execute("BEGIN IMMEDIATE")
+        with self._transaction() as conn:
             conn.execute("INSERT INTO quarantine_actions (after_seq, drone_id, action,"
                          " created_at) VALUES (?, ?, ?, ?)",
                          (action.after_seq, action.drone_id, action.action, created_at))
-            conn.execute("COMMIT")
-            self.check_file()
-        except sqlite3.Error as exc:
-            self._rollback()
-            raise storage_error(exc) from exc
-        except BaseException:
-            self._rollback()
-            raise
 
     def last_seq(self) -> int:
         """The seq of the last committed report (0 before the first)."""
