@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import functools
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -298,22 +298,29 @@ def _family_draws(y: np.ndarray, maps: np.ndarray, resamples: int,
     return np.asarray((c @ np.where(finite, y, 0.0)) / (c @ finite.astype(float)))
 
 
+def _adjusted(p_values: Sequence[float] | np.ndarray,
+              adjust: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """``adjust`` applied to the finite p-values sorted ascending, capped at 1; NaN stays NaN."""
+    p = np.asarray(p_values, dtype=float)
+    out = np.full(p.shape, np.nan)
+    finite = np.flatnonzero(np.isfinite(p))
+    if len(finite):
+        order = finite[np.argsort(p[finite], kind="stable")]
+        out[order] = np.minimum(adjust(p[order]), 1.0)
+    return out
+
+
 def holm(p_values: Sequence[float] | np.ndarray) -> np.ndarray:
     """Holm's step-down adjusted p-values (family-wise error); NaN stays NaN.
 
     >>> [round(float(p), 3) for p in holm([0.01, 0.04, 0.03])]
     [0.03, 0.06, 0.06]
     """
-    p = np.asarray(p_values, dtype=float)
-    out = np.full(p.shape, np.nan)
-    finite = np.flatnonzero(np.isfinite(p))
-    m = len(finite)
-    if m == 0:
-        return out
-    order = finite[np.argsort(p[finite], kind="stable")]
-    adjusted = np.maximum.accumulate((m - np.arange(m)) * p[order])
-    out[order] = np.minimum(adjusted, 1.0)
-    return out
+    def step_down(ascending: np.ndarray) -> np.ndarray:
+        m = len(ascending)
+        return np.maximum.accumulate((m - np.arange(m)) * ascending)
+
+    return _adjusted(p_values, step_down)
 
 
 def fdr_bh(p_values: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -322,17 +329,12 @@ def fdr_bh(p_values: Sequence[float] | np.ndarray) -> np.ndarray:
     >>> [round(float(p), 3) for p in fdr_bh([0.01, 0.04, 0.03])]
     [0.03, 0.04, 0.04]
     """
-    p = np.asarray(p_values, dtype=float)
-    out = np.full(p.shape, np.nan)
-    finite = np.flatnonzero(np.isfinite(p))
-    m = len(finite)
-    if m == 0:
-        return out
-    order = finite[np.argsort(p[finite], kind="stable")]
-    scaled = p[order] * m / np.arange(1, m + 1)
-    adjusted = np.minimum.accumulate(scaled[::-1])[::-1]
-    out[order] = np.minimum(adjusted, 1.0)
-    return out
+    def step_up(ascending: np.ndarray) -> np.ndarray:
+        m = len(ascending)
+        scaled = ascending * m / np.arange(1, m + 1)
+        return np.minimum.accumulate(scaled[::-1])[::-1]
+
+    return _adjusted(p_values, step_up)
 
 
 CORRECTIONS = {"holm": holm, "fdr": fdr_bh}
