@@ -99,6 +99,52 @@ def start_server(spec: str, folder: Path, db: str | None = None,
         time.sleep(0.05)
 
 
+class Quota:
+    """The requests the client threads share, until a deadline (the clock starts here)."""
+
+    def __init__(self, requests: int, max_seconds: float) -> None:
+        self.requests, self.issued = requests, 0
+        self.lock = threading.Lock()  # also guards what the threads record
+        self.t0 = time.perf_counter()
+        self.deadline = self.t0 + max_seconds
+
+    def take(self) -> bool:
+        """Whether the calling client sends one more request."""
+        if time.perf_counter() >= self.deadline:
+            return False
+        with self.lock:
+            if self.issued >= self.requests:
+                return False
+            self.issued += 1
+            return True
+
+
+def delivery_body(world: Any, rng: np.random.Generator) -> dict[str, Any]:
+    """A random request: a destination and a configuration."""
+    (config,) = random_configurations(rng, 1)
+    return {"destination": int(rng.choice(world.graph.destinations)),
+            "payload_kg": config.payload_kg, "wind_speed": config.wind_speed,
+            "wind_direction_deg": config.wind_direction_deg}
+
+
+def drive(quota: Quota, clients: list[threading.Thread], watchers: list[threading.Thread],
+          stop: threading.Event, *, settle_s: float = 0.0) -> float:
+    """Run the clients with the watchers around them; the clients' seconds from the start.
+
+    The watchers stop ``settle_s`` after the last client ends.
+    """
+    for thread in watchers + clients:
+        thread.start()
+    for thread in clients:
+        thread.join()
+    elapsed = time.perf_counter() - quota.t0
+    time.sleep(settle_s)
+    stop.set()
+    for thread in watchers:
+        thread.join()
+    return elapsed
+
+
 def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict[str, Any]]:
     world = load_world(spec)
     with tempfile.TemporaryDirectory() as tmp:
@@ -107,26 +153,16 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
             lat: dict[str, list[float]] = {"POST /deliveries": [], "POST telemetry": [],
                                            "GET /coverage": []}
             failed = dict.fromkeys(lat, 0)
-            lock = threading.Lock()
-            issued = [0]
             stop = threading.Event()
-            t0 = time.perf_counter()
-            deadline = t0 + max_seconds
+            quota = Quota(requests, max_seconds)
+            lock = quota.lock
 
             def client(seed: int) -> None:
                 rng = np.random.default_rng(seed)
                 with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"},
                                   timeout=60) as http:
-                    while time.perf_counter() < deadline:
-                        with lock:
-                            if issued[0] >= requests:
-                                return
-                            issued[0] += 1
-                        (config,) = random_configurations(rng, 1)
-                        body = {"destination": int(rng.choice(world.graph.destinations)),
-                                "payload_kg": config.payload_kg,
-                                "wind_speed": config.wind_speed,
-                                "wind_direction_deg": config.wind_direction_deg}
+                    while quota.take():
+                        body = delivery_body(world, rng)
                         a = time.perf_counter()
                         r = http.post("/deliveries", json=body)
                         b = time.perf_counter()
@@ -165,15 +201,7 @@ def run(spec: str, clients: int, requests: int, max_seconds: float) -> list[dict
                                 failed["GET /coverage"] += 1
 
             threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
-            read = threading.Thread(target=reader)
-            read.start()
-            for t in threads:
-                t.start()
-            for t in threads:
-                t.join()
-            elapsed = time.perf_counter() - t0
-            stop.set()
-            read.join()
+            elapsed = drive(quota, threads, [threading.Thread(target=reader)], stop)
         finally:
             proc.terminate()
             proc.wait(timeout=30)
@@ -235,27 +263,17 @@ def run_bases(spec: str, db: str | None, bases: int, clients: int, requests: int
                       for w, (_, node) in zip(worlds, placed, strict=True)]
             cycle: list[float] = []
             seen: dict[int, list[float]] = {}  # seq -> first time each base showed it
-            lock = threading.Lock()
-            issued = [0]
             stop = threading.Event()
-            t0 = time.perf_counter()
-            deadline = t0 + max_seconds
+            quota = Quota(requests, max_seconds)
+            lock = quota.lock
 
             def client(i: int) -> None:
                 url, world = urls[i % len(urls)], worlds[i % len(urls)]
                 rng = np.random.default_rng(i)
                 with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"},
                                   timeout=60) as http:
-                    while time.perf_counter() < deadline:
-                        with lock:
-                            if issued[0] >= requests:
-                                return
-                            issued[0] += 1
-                        (config,) = random_configurations(rng, 1)
-                        body = {"destination": int(rng.choice(world.graph.destinations)),
-                                "payload_kg": config.payload_kg,
-                                "wind_speed": config.wind_speed,
-                                "wind_direction_deg": config.wind_direction_deg}
+                    while quota.take():
+                        body = delivery_body(world, rng)
                         a = time.perf_counter()
                         answer = http.post("/deliveries", json=body).json()
                         if answer.get("accepted"):
@@ -278,17 +296,8 @@ def run_bases(spec: str, db: str | None, bases: int, clients: int, requests: int
 
             threads = [threading.Thread(target=client, args=(i,)) for i in range(clients)]
             watch = [threading.Thread(target=watcher, args=(b,)) for b in range(len(urls))]
-            for w in watch:
-                w.start()
-            for t in threads:
-                t.start()
-            for t in threads:
-                t.join()
-            elapsed = time.perf_counter() - t0
-            time.sleep(1.0)  # let the watcher see every base catch up
-            stop.set()
-            for w in watch:
-                w.join()
+            # A second after the clients: the watchers see every base catch up.
+            elapsed = drive(quota, threads, watch, stop, settle_s=1.0)
         finally:
             for proc, _ in procs:
                 proc.terminate()
