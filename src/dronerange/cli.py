@@ -9,8 +9,9 @@ from __future__ import annotations
 import importlib
 import json
 import os
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -23,6 +24,10 @@ from dronerange.errors import DroneRangeError, ParameterError, as_typed, check_s
 from dronerange.layout import layout
 from dronerange.physics.options import spec_with_physics
 from dronerange.progress import progress_bar
+
+if TYPE_CHECKING:
+    from dronerange.maps import World
+    from dronerange.sim import FleetSettings, SimulationResult, SimulationSettings
 
 app = typer.Typer(
     help="Learn the range of delivery drones by exploration (simulate, plan, serve).",
@@ -74,116 +79,154 @@ def config_from_options(payload_kg: float, wind_speed: float, wind_dir_deg: floa
     return Configuration(payload_kg, wind_speed, wind_dir_deg)
 
 
-@app.command()
-def simulate(
-    map_spec: MapOption = "random:seed=1",
-    physics: opt.PhysicsOption = None,
-    drone: opt.DroneOption = None,
-    strategy: opt.StrategyOption = "frontier",
-    belief: opt.BeliefOption = "paper",
-    requests: Annotated[int, typer.Option(help="Number of delivery requests.")] = 1000,
-    seed: Annotated[int, typer.Option(help="Run seed (the map's seed is in the spec).")] = 0,
+@dataclass
+class SimulateOptions:
+    """``dronerange simulate``'s options: the map, the run, the files, the fleet."""
+
+    map_spec: MapOption = "random:seed=1"
+    physics: opt.PhysicsOption = None
+    drone: opt.DroneOption = None
+    strategy: opt.StrategyOption = "frontier"
+    belief: opt.BeliefOption = "paper"
+    requests: Annotated[int, typer.Option(help="Number of delivery requests.")] = 1000
+    seed: Annotated[int, typer.Option(help="Run seed (the map's seed is in the spec).")] = 0
     alpha: Annotated[float, typer.Option(help="Virtual budget increase (0.1 = +10%).")
-                     ] = k.ALPHA,
-    beta: Annotated[float, typer.Option(help="Frontier-expansion probability.")] = k.BETA,
-    phi: Annotated[float, typer.Option(help="Success-probability threshold.")] = k.PHI,
+                     ] = k.ALPHA
+    beta: Annotated[float, typer.Option(help="Frontier-expansion probability.")] = k.BETA
+    phi: Annotated[float, typer.Option(help="Success-probability threshold.")] = k.PHI
     eval_every: Annotated[int, typer.Option(
         help="0: evaluate after every request at its configuration; N: every N requests "
-             "on a fixed panel.")] = 0,
-    panel_size: opt.PanelSizeOption = opt.DEFAULT_PANEL_SIZE,
-    data_dir: opt.DataDirOption = None,
-    budget_j: opt.BudgetOption = None,
+             "on a fixed panel.")] = 0
+    panel_size: opt.PanelSizeOption = opt.DEFAULT_PANEL_SIZE
+    data_dir: opt.DataDirOption = None
+    budget_j: opt.BudgetOption = None
     out: Annotated[Path | None, typer.Option(help="Write result rows (.csv or .parquet).")
-                   ] = None,
+                   ] = None
     plot: Annotated[Path | None, typer.Option(help="Write the learning curves (.png/.svg/.pdf).")
-                    ] = None,
+                    ] = None
     save_belief: Annotated[Path | None, typer.Option(
-        help="Write the final belief (.npz; format in docs/core.md).")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
-    drones: fleet_opt.DronesOption = None,
-    rate_per_h: fleet_opt.RatePerHOption = None,
-    turnaround_s: fleet_opt.TurnaroundOption = None,
-    max_wait_s: fleet_opt.MaxWaitOption = None,
-    live_telemetry: fleet_opt.LiveTelemetryOption = False,
-    bases: fleet_opt.BasesOption = None,
-    bases_at: fleet_opt.BasesAtOption = None,
+        help="Write the final belief (.npz; format in docs/core.md).")] = None
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False
+    drones: fleet_opt.DronesOption = None
+    rate_per_h: fleet_opt.RatePerHOption = None
+    turnaround_s: fleet_opt.TurnaroundOption = None
+    max_wait_s: fleet_opt.MaxWaitOption = None
+    live_telemetry: fleet_opt.LiveTelemetryOption = False
+    bases: fleet_opt.BasesOption = None
+    bases_at: fleet_opt.BasesAtOption = None
     prior_from_fit: Annotated[bool, typer.Option(
         "--prior-from-fit", help="With --physics FIT.json (calibrate --out): widen the "
                                  "belief prior's sigma by the fit's predictive spread.")
-                              ] = False,
-    engine: opt.EngineOption = None,
-) -> None:
+                              ] = False
+    engine: opt.EngineOption = None
+
+    def checked(self) -> SimulateOptions:
+        """Every option checked before the map is built or any file is made.
+
+        The map spec gains the physics and drone keys, the output paths their suffixes.
+        """
+        physics = self.physics
+        if self.prior_from_fit:
+            if physics is None or not physics.lower().endswith(".json"):
+                raise ParameterError("--prior-from-fit needs --physics FIT.json (a model file "
+                                     "written by `dronerange calibrate --out`)")
+            physics += "+prior"  # physics/fitprior.py
+        spec = spec_with_physics(self.map_spec, physics, self.drone)
+        check_seed(self.seed, "--seed")
+        if self.requests > MAX_REQUESTS:
+            raise ParameterError(f"--requests must be at most {MAX_REQUESTS:,} (each request "
+                                 f"keeps a result row), got {self.requests}")
+        out, plot, save_belief = self.out, self.plot, self.save_belief
+        if out is not None:
+            out = check_output(out, "--out", suffixes=(".csv", ".parquet"))
+        if plot is not None:
+            plot = check_output(plot, "--plot", suffixes=(".png", ".svg", ".pdf"),
+                                default_suffix=".png")
+        if save_belief is not None:
+            save_belief = check_output(save_belief, "--save-belief", suffixes=(".npz",),
+                                       default_suffix=".npz")
+        return replace(self, map_spec=spec, physics=physics, out=out, plot=plot,
+                       save_belief=save_belief)
+
+    def settings(self) -> SimulationSettings:
+        """The run's settings: strategy, belief, requests, seed, alpha, beta, phi, panel."""
+        from dronerange.sim import SimulationSettings
+
+        return SimulationSettings(strategy=self.strategy, belief=self.belief,
+                                  requests=self.requests, seed=self.seed, alpha=self.alpha,
+                                  beta=self.beta, phi=self.phi, eval_every=self.eval_every,
+                                  panel_size=self.panel_size)
+
+    def fleet(self) -> FleetSettings | None:
+        """The fleet's settings, or None without any fleet option (the per-request loop)."""
+        return fleet_opt.fleet_settings(
+            drones=self.drones, rate_per_h=self.rate_per_h, turnaround_s=self.turnaround_s,
+            max_wait_s=self.max_wait_s, live_telemetry=self.live_telemetry, bases=self.bases,
+            bases_at=self.bases_at)
+
+    def write(self, result: SimulationResult, world: World, settings: SimulationSettings
+              ) -> list[Path]:
+        """The files asked for (rows, plot, belief); their paths."""
+        if self.out is not None:
+            from dronerange.experiments.provenance import write_rows
+
+            write_rows(result.rows, prepare_output(self.out, "--out"), world=world,
+                       settings=settings)
+        if self.plot is not None:
+            from dronerange.plots import plot_run
+
+            labelled = {**result.summary, "map": self.map_spec}  # the title: the spec as typed
+            plot_run(result.rows, labelled, prepare_output(self.plot, "--plot"))
+        if self.save_belief is not None:
+            from dronerange.belief import save_belief as write_belief
+
+            prepare_output(self.save_belief, "--save-belief")
+            write_belief(result.belief, self.save_belief, map_fingerprint=world.fingerprint,
+                         spec=world.spec)
+        return [path for path in (self.out, self.plot, self.save_belief) if path is not None]
+
+    def show(self, summary: dict[str, Any]) -> None:
+        """The summary as a table (or one JSON object with --json)."""
+        if self.as_json:
+            typer.echo(json.dumps(summary))
+            return
+        from rich.console import Console
+        from rich.table import Table
+
+        table = Table(title=f"{self.strategy} / {self.belief} on {self.map_spec} "
+                            f"(seed {self.seed})",
+                      caption="recall, precision, edge coverage: at the last evaluation")
+        table.add_column("metric")
+        table.add_column("value", justify="right")
+        for key, value in summary.items():
+            table.add_row(key, opt.format_summary_value(key, value, label=self.map_spec))
+        Console().print(table)
+
+
+@app.command()
+@opt.options_object(SimulateOptions)
+def simulate(options: SimulateOptions) -> None:
     """Run one seeded simulation and print its summary (a fleet with --drones etc.).
 
     The summary's recall, precision and edge coverage are those of the last evaluation:
     at the last request's configuration (--eval-every 0) or on the panel (--eval-every N).
     """
-    if prior_from_fit:
-        if physics is None or not physics.lower().endswith(".json"):
-            raise ParameterError("--prior-from-fit needs --physics FIT.json (a model file "
-                                 "written by `dronerange calibrate --out`)")
-        physics += "+prior"  # physics/fitprior.py
-    map_spec = spec_with_physics(map_spec, physics, drone)
-    from dronerange.belief import save_belief as write_belief
     from dronerange.fleet_cli import run_simulation
     from dronerange.maps import load_world, spec_with_budget
-    from dronerange.sim import SimulationSettings
-
-    # Every option is checked before the map is built or any file is made.
-    check_seed(seed, "--seed")
-    if requests > MAX_REQUESTS:
-        raise ParameterError(f"--requests must be at most {MAX_REQUESTS:,} (each request "
-                             f"keeps a result row), got {requests}")
-    if out is not None:
-        out = check_output(out, "--out", suffixes=(".csv", ".parquet"))
-    if plot is not None:
-        plot = check_output(plot, "--plot", suffixes=(".png", ".svg", ".pdf"),
-                            default_suffix=".png")
-    if save_belief is not None:
-        save_belief = check_output(save_belief, "--save-belief", suffixes=(".npz",),
-                                   default_suffix=".npz")
-    settings = SimulationSettings(strategy=strategy, belief=belief, requests=requests,
-                                  seed=seed, alpha=alpha, beta=beta, phi=phi,
-                                  eval_every=eval_every, panel_size=panel_size)
-    fleet = fleet_opt.fleet_settings(drones=drones, rate_per_h=rate_per_h,
-                                     turnaround_s=turnaround_s, max_wait_s=max_wait_s,
-                                     live_telemetry=live_telemetry, bases=bases,
-                                     bases_at=bases_at)
     from dronerange.strategies import make_strategy
 
-    chosen = make_strategy(strategy)
-    opt.apply_data_dir(data_dir)
-    world = load_world(spec_with_budget(map_spec, budget_j), engine=opt.apply_engine(engine))
-    with progress_bar(requests, f"{strategy} on {map_spec}", unit="requests") as advance:
+    o = options.checked()
+    settings, fleet = o.settings(), o.fleet()
+    chosen = make_strategy(o.strategy)
+    opt.apply_data_dir(o.data_dir)
+    world = load_world(spec_with_budget(o.map_spec, o.budget_j),
+                       engine=opt.apply_engine(o.engine))
+    with progress_bar(o.requests, f"{o.strategy} on {o.map_spec}", unit="requests") as advance:
         result = run_simulation(world, settings, fleet, strategy=chosen, progress=advance)
-    if out is not None:
-        from dronerange.experiments.provenance import write_rows
-
-        write_rows(result.rows, prepare_output(out, "--out"), world=world, settings=settings)
-    if plot is not None:
-        from dronerange.plots import plot_run
-
-        labelled = {**result.summary, "map": map_spec}  # the title shows the spec as typed
-        plot_run(result.rows, labelled, prepare_output(plot, "--plot"))
-    if save_belief is not None:
-        prepare_output(save_belief, "--save-belief")
-        write_belief(result.belief, save_belief, map_fingerprint=world.fingerprint,
-                     spec=world.spec)
-    if as_json:
-        typer.echo(json.dumps(result.summary))
-        return
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title=f"{strategy} / {belief} on {map_spec} (seed {seed})",
-                  caption="recall, precision, edge coverage: at the last evaluation")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    for key, value in result.summary.items():
-        table.add_row(key, opt.format_summary_value(key, value, label=map_spec))
-    Console().print(table)
-    for path in (out, plot, save_belief):
-        if path is not None:
+    written = o.write(result, world, settings)
+    o.show(result.summary)
+    if not o.as_json:
+        for path in written:
             typer.echo(f"wrote {path}")
 
 

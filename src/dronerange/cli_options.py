@@ -16,8 +16,13 @@ aliases. Help texts list every registered strategy and belief with its one-line 
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import inspect
+import typing
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any, TypeVar
 
 import typer
 
@@ -91,6 +96,33 @@ EngineOption = Annotated[str | None, typer.Option("--engine", help=ENGINE_HELP)]
 DEFAULT_PANEL_SIZE = k.EVAL_PANEL_SIZE
 GEOJSON_SUFFIXES = (".geojson", ".json")
 GPKG_SUFFIXES = (".gpkg",)
+
+
+Options = TypeVar("Options")
+
+
+def options_object(options: type[Options]
+                   ) -> Callable[[Callable[[Options], None]], Callable[..., None]]:
+    """A command that takes one dataclass of options instead of one parameter per option.
+
+    typer sees the dataclass's fields, in order, as the command's parameters (each field's
+    ``Annotated`` option and default); the command gets the dataclass built from them.
+    """
+    hints = typing.get_type_hints(options, include_extras=True)
+    params = [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=f.default,
+                                annotation=hints[f.name])
+              for f in dataclasses.fields(options)]  # type: ignore[arg-type]
+
+    def wrap(command: Callable[[Options], None]) -> Callable[..., None]:
+        @functools.wraps(command)
+        def run(**values: Any) -> None:
+            command(options(**values))
+
+        run.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
+        run.__annotations__ = {p.name: p.annotation for p in params}
+        return run
+
+    return wrap
 
 
 def apply_data_dir(data_dir: Path | None) -> None:
