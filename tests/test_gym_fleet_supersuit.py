@@ -64,9 +64,9 @@ def test_the_vector_env_is_the_fleet_stacked_per_drone(flat: bool) -> None:
 
 
 def picklable_world() -> World:
-    """concat_vec_envs_v1 copies the env by pickling it; the native engine's kernel does not
-    pickle (yet), so these copies use the Python engine (the same rows, bit for bit)."""
-    return load_world(SMALL, engine="python")
+    """concat_vec_envs_v1 copies the env by pickling it: on the default engine (the native
+    one where it is built, whose kernel pickles by rebuilding from the graph)."""
+    return load_world(SMALL)
 
 
 def test_concatenated_copies_step_together() -> None:

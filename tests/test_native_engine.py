@@ -196,6 +196,34 @@ def test_fleet_rows_equal():
     pd.testing.assert_frame_equal(a.rows, b.rows, check_exact=True)
 
 
+def test_a_pickled_kernel_world_and_environment_are_rebuilt_and_equal():
+    import pickle
+
+    from dronerange.gym.env import DroneRangeEnv, frontier_policy
+
+    kernel = small_kernel()
+    copy = pickle.loads(pickle.dumps(kernel))
+    assert isinstance(copy, native.Kernel) and copy.n_nodes == 3
+    w = np.array([1.0, 3.0, 1.0, 2.0])
+    for a, b in zip(kernel.solve([(w, True), (w, False)], 0, [np.inf, np.inf]),
+                    copy.solve([(w, True), (w, False)], 0, [np.inf, np.inf]), strict=True):
+        for x, y in zip(a, b, strict=True):
+            assert x.tobytes() == y.tobytes()
+    world = load_world("random:n=60,seed=2", engine="native")
+    twin = pickle.loads(pickle.dumps(world))
+    assert twin.kernel.engine == "native" and twin.kernel.native is not None
+    envs = [DroneRangeEnv(world), pickle.loads(pickle.dumps(DroneRangeEnv(world)))]
+    steps = []
+    for env in envs:
+        _, info = env.reset(seed=4)
+        trace = []
+        for _ in range(25):
+            _, reward, _, _, info = env.step(frontier_policy(info))
+            trace.append((reward, info["outcome"]))
+        steps.append(trace)
+    assert steps[0] == steps[1]
+
+
 # --- the boundary ------------------------------------------------------------------------
 
 

@@ -63,6 +63,9 @@ impl Kernel {
     }
 }
 
+/// `Kernel(n_nodes, tail, head)`'s arguments, for pickling.
+type KernelArgs<'py> = (i64, Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>);
+
 /// Two boolean arrays (a node mask and an edge mask) as they go back to Python.
 type MaskPair<'py> = (Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>);
 
@@ -182,6 +185,15 @@ impl Kernel {
     #[getter]
     fn n_nodes(&self) -> usize {
         self.n_nodes
+    }
+
+    /// Pickling: the kernel is rebuilt from its graph (`Kernel(n_nodes, tail, head)`), so
+    /// copies of an environment or a world (SuperSuit's vector envs, sweep workers) carry it.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, KernelArgs<'py>)> {
+        let py = slf.py();
+        let k = slf.get();
+        let ids = |v: &[u32]| v.iter().map(|&x| i64::from(x)).collect::<Vec<i64>>().into_pyarray(py);
+        Ok((slf.get_type().into_any(), (k.n_nodes as i64, ids(&k.tail), ids(&k.head))))
     }
 
     /// The trees from `source` of each `(weights, outbound)` job, each stopped at its limit.
