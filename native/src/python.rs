@@ -26,8 +26,8 @@ fn slice<'a, T: numpy::Element>(array: &'a PyReadonlyArray1<'_, T>, name: &str) 
 /// The shortest-path trees of one graph (both directions), as the Python reference solves them.
 #[pyclass(frozen, module = "dronerange_native")]
 pub struct Kernel {
-    forward: Csr,
-    reverse: Csr,
+    pub(crate) forward: Csr,
+    pub(crate) reverse: Csr,
     tail: Vec<u32>,
     head: Vec<u32>,
     n_nodes: usize,
@@ -46,14 +46,14 @@ impl Kernel {
         }
     }
 
-    fn check_node(&self, node: i64, name: &str) -> PyResult<usize> {
+    pub(crate) fn check_node(&self, node: i64, name: &str) -> PyResult<usize> {
         if node < 0 || node as usize >= self.n_nodes {
             return Err(value_error(format!("{name} {node} is not a node id in 0..{}", self.n_nodes)));
         }
         Ok(node as usize)
     }
 
-    fn check_weights<'a>(&self, weights: &'a PyReadonlyArray1<'_, f64>, name: &str) -> PyResult<&'a [f64]> {
+    pub(crate) fn check_weights<'a>(&self, weights: &'a PyReadonlyArray1<'_, f64>, name: &str) -> PyResult<&'a [f64]> {
         let w = slice(weights, name)?;
         if w.len() != self.n_edges {
             return Err(value_error(format!("{name} has {} entries, the graph {} edges", w.len(), self.n_edges)));
@@ -71,7 +71,7 @@ type MaskPair<'py> = (Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>);
 
 /// The four arrays of a trip's moments as Python passes them (loaded mean, variance, empty
 /// mean, variance).
-type MomentArrays<'py> = (
+pub(crate) type MomentArrays<'py> = (
     PyReadonlyArray1<'py, f64>,
     PyReadonlyArray1<'py, f64>,
     PyReadonlyArray1<'py, f64>,
@@ -99,7 +99,7 @@ impl Kernel {
         Ok(v)
     }
 
-    fn check_moments<'a>(&self, m: &'a MomentArrays<'_>, name: &str) -> PyResult<TripMoments<'a>> {
+    pub(crate) fn check_moments<'a>(&self, m: &'a MomentArrays<'_>, name: &str) -> PyResult<TripMoments<'a>> {
         Ok(TripMoments {
             loaded_mean: self.check_weights(&m.0, &format!("{name} loaded mean"))?,
             loaded_var: self.check_variance(&m.1, &format!("{name} loaded variance"))?,
@@ -158,7 +158,7 @@ fn check_rtol(rtol: f64) -> PyResult<f64> {
     Ok(rtol)
 }
 
-fn check_limit(limit: f64) -> PyResult<f64> {
+pub(crate) fn check_limit(limit: f64) -> PyResult<f64> {
     if limit.is_nan() || limit < 0.0 {
         return Err(value_error(format!("limit must be >= 0, got {limit}")));
     }
@@ -494,6 +494,7 @@ impl Kernel {
 fn dronerange_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Kernel>()?;
     m.add_function(wrap_pyfunction!(crate::pybelief::bucket_rows, m)?)?;
+    m.add_class::<crate::pyplan::Plan>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
+from dronerange.engines import native_module
 from dronerange.graph import FloatArray, Graph, IntArray
 from dronerange.planning._kernel import Solution
 from dronerange.planning.cache import CachedTree
@@ -77,6 +79,13 @@ class NativeTrees:
         return np.asarray(self._kernel.reachable(
             np.ascontiguousarray(mask, dtype=bool),
             np.ascontiguousarray(sources, dtype=np.int64), bool(forward)))
+
+    def plan(self, loaded_mean: FloatArray, empty_mean: FloatArray, limit: float) -> Any:
+        """A request's mean trees from the base (``dronerange_native.Plan``: trips on them)."""
+        module = native_module()  # cached; a module attribute would not pickle
+        assert module is not None
+        return module.Plan(self._kernel, _f64(loaded_mean), _f64(empty_mean),
+                                 self._base, float(limit))
 
     # --- the evaluation in one call each (dronerange.evaluation) --------------------------
 

@@ -360,14 +360,17 @@ class Strategy(ABC):
         return decision_limit(ctx.budget_j if budget_j is None else budget_j, p.phi, p.alpha)
 
     def test_trip(self, request: Request, ctx: PlanningContext, out_edges: list[int],
-                  back_edges: list[int], *, kind: str = "direct") -> Decision:
+                  back_edges: list[int], *, kind: str = "direct",
+                  sums: tuple[float, float] | None = None) -> Decision:
         """The common acceptance test: accept a trip iff ``P >= phi`` (with alpha).
 
         ``P`` is computed at ``(1 + alpha) B``; the decision's ``success_probability`` is
-        the same trip's at the true budget ``B``.
+        the same trip's at the true budget ``B``. ``sums``: the trip's mean and variance
+        when already known (``ctx.moments`` of the same edges, as a planner gives them).
         """
         params = self.params(ctx)
-        mean, var = ctx.moments(request.config, out_edges, back_edges)
+        mean, var = (ctx.moments(request.config, out_edges, back_edges) if sums is None
+                     else sums)
         p = ctx.probability(mean, var, alpha=params.alpha)
         whole = ctx.probability(mean, var, alpha=0.0)
         if accepts(p, params.phi):

@@ -13,6 +13,7 @@ from dronerange.strategies.base import (
     accepts,
     beyond_reach,
 )
+from dronerange.strategies.planner import trip_planner
 
 
 class Frontier(Strategy):
@@ -65,10 +66,12 @@ class Frontier(Strategy):
         """Draw ``r``; the direct trip when ``r >= beta`` and it passes, else a frontier trip."""
         g, d = ctx.graph, request.destination
         params = self.params(ctx)
-        out_tree, back_tree = ctx.mean_trees(request.config, limit=self.tree_limit(ctx))
+        planner = trip_planner(ctx, request.config, self.tree_limit(ctx))
         r = rng.random()
-        if out_tree.reaches(d) and back_tree.reaches(d):
-            direct = self.test_trip(request, ctx, out_tree.edges_to(d), back_tree.edges_to(d))
+        shortest = planner.trip(d)
+        if shortest is not None:
+            out, back, mean, var = shortest
+            direct = self.test_trip(request, ctx, out, back, sums=(mean, var))
         else:
             direct = beyond_reach(d)
         if r >= params.beta and direct.accepted:
@@ -76,14 +79,11 @@ class Frontier(Strategy):
         preds, succs = ctx.kernel.predecessors(d), g.successors(d)
         v_a = int(preds[rng.integers(len(preds))])
         v_b = int(succs[rng.integers(len(succs))])
-        if not (out_tree.reaches(v_a) and back_tree.reaches(v_b)):  # the same draws, then:
+        expansion = planner.expansion(d, v_a, v_b)
+        if expansion is None:  # the same draws, then:
             return beyond_reach(d, via=(v_a, v_b))
-        rho1, rho2 = out_tree.edges_to(v_a), back_tree.edges_to(v_b)
-        mean, var = ctx.moments(request.config, rho1, rho2)
+        mean, var, (out_edges, back_edges, full_mean, full_var) = expansion
         p = ctx.probability(mean, var, alpha=params.alpha)
-        out_edges = [*rho1, ctx.kernel.edge_id(v_a, d)]
-        back_edges = [ctx.kernel.edge_id(d, v_b), *rho2]
-        full_mean, full_var = ctx.moments(request.config, out_edges, back_edges)
         whole = ctx.probability(full_mean, full_var, alpha=0.0)
         if self._duplicates_flight(request, ctx, out_edges[-1], back_edges[0]):
             if direct.accepted:

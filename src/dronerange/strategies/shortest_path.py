@@ -11,6 +11,7 @@ from dronerange.strategies.base import (
     Strategy,
     beyond_reach,
 )
+from dronerange.strategies.planner import trip_planner
 
 
 class ShortestPath(Strategy):
@@ -29,11 +30,12 @@ class ShortestPath(Strategy):
     def decide(self, request: Request, ctx: PlanningContext, rng: np.random.Generator
                ) -> Decision:
         """Test the mean-shortest outbound and return walks as one trip."""
-        out_tree, back_tree = ctx.mean_trees(request.config, limit=self.tree_limit(ctx))
         d = request.destination
-        if not (out_tree.reaches(d) and back_tree.reaches(d)):
+        trip = trip_planner(ctx, request.config, self.tree_limit(ctx)).trip(d)
+        if trip is None:
             return beyond_reach(d)
-        return self.test_trip(request, ctx, out_tree.edges_to(d), back_tree.edges_to(d))
+        out, back, mean, var = trip
+        return self.test_trip(request, ctx, out, back, sums=(mean, var))
 
     def tree_limit(self, ctx: PlanningContext, *, budget_j: float | None = None) -> float:
         """Bounded trees: a destination beyond ``(1 + alpha) B`` cannot pass (phi >= 0.5)."""
