@@ -25,8 +25,10 @@ Python down) and printed per edge, to show it grows linearly with |E|.
 
 Every map runs on each engine asked for (``--engine``; both by default where the
 native one is installed), and beside scipy's tree the same run measures the **Rust
-binary-heap floor**: one tree of the native crate's Dijkstra with fresh weights each
-call, timed inside Rust (``rust_us``; ``ratio6r`` = ms/req over 6 of them).
+binary-heap floor**: one tree of the native crate's textbook lazy binary-heap Dijkstra
+(``dijkstra::solve_lazy``) with fresh weights each call, timed inside Rust (``rust_us``;
+``ratio6r`` = ms/req over 6 of them); ``heap_us`` is the engine's own solver (an indexed
+4-ary heap, the same trees) timed the same way.
 
 Finally 5,000 requests on the 200-node map, wall time on one core (single
 thread; ``--pin`` also pins it to one CPU). ``--check`` instead asserts that the
@@ -125,6 +127,18 @@ def rust_tree_s(world: World, reps: int) -> tuple[float, float]:
     c0 = time.process_time()
     wall = float(kernel.time_trees(weights, True, g.base, reps))
     return wall, (time.process_time() - c0) / reps
+
+
+def engine_tree_s(world: World, reps: int) -> float:
+    """Wall seconds per tree of the engine's own solver (the indexed heap), as ``rust_tree_s``."""
+    module = engines.native_module()
+    if module is None:
+        return float("nan")
+    g = world.graph
+    kernel = module.Kernel(g.n_nodes, g.tail, g.head)
+    rng = np.random.default_rng(0)
+    weights = [rng.uniform(0.5, 1.5, g.n_edges) * g.length_m for _ in range(8)]
+    return float(kernel.time_trees(weights, True, g.base, reps, lazy=False))
 
 
 def gym_steps_per_s(world: World, steps: int) -> tuple[float, float]:
@@ -285,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     header = (f"{'map':<24}{'engine':>7}{'nodes':>6}{'edges':>7}{'req':>5}{'ms/req':>8}{'plan':>7}"
               f"{'fly':>6}{'upd':>6}{'eval':>7}{'tree_us':>8}{'floor8':>7}{'ratio8':>7}"
               f"{'ratio6':>7}{'cpu8':>6}{'run_us':>7}{'rrun8':>6}{'calls':>6}{'peakMiB':>8}"
-              f"{'B/edge':>7}{'rust_us':>8}{'ratio6r':>8}{'cpu6r':>6}")
+              f"{'B/edge':>7}{'rust_us':>8}{'ratio6r':>8}{'cpu6r':>6}{'heap_us':>8}")
     rows = []
     for spec, engine in ((s, e) for s in args.maps for e in chosen):
         world = load_world(spec, engine=engine)
@@ -316,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
         cpu8 = per_req_cpu / ((TREES_PER_REQUEST + REACH_PER_REQUEST) * t_tree_cpu)
         peak = peak_memory_mib(world, min(requests, 100))
         t_rust, t_rust_cpu = rust_tree_s(world, 50 if big else 5000)
+        t_heap = engine_tree_s(world, 50 if big else 5000)
         rows.append((spec, engine, g.n_nodes, g.n_edges, requests, per_req * 1e3,
                      part["plan"] * 1e3, part["fly"] * 1e3, part["update"] * 1e3,
                      part["evaluate"] * 1e3,
@@ -323,14 +338,14 @@ def main(argv: list[str] | None = None) -> int:
                      t_run * 1e6, per_req / (8 * t_run),
                      calls[0] / min(requests, 200), peak, peak * 2**20 / g.n_edges,
                      t_rust * 1e6, per_req / (TREES_PER_REQUEST * t_rust),
-                     per_req_cpu / (TREES_PER_REQUEST * t_rust_cpu)))
+                     per_req_cpu / (TREES_PER_REQUEST * t_rust_cpu), t_heap * 1e6))
     print()
     print(header)
     for r in rows:
         print(f"{r[0]:<24}{r[1]:>7}{r[2]:>6}{r[3]:>7}{r[4]:>5}{r[5]:>8.3f}{r[6]:>7.3f}"
               f"{r[7]:>6.3f}{r[8]:>6.3f}{r[9]:>7.3f}{r[10]:>8.1f}{r[11]:>7.3f}{r[12]:>7.2f}"
               f"{r[13]:>7.2f}{r[14]:>6.2f}{r[15]:>7.1f}{r[16]:>6.2f}{r[17]:>6.2f}{r[18]:>8.1f}"
-              f"{r[19]:>7.0f}{r[20]:>8.1f}{r[21]:>8.2f}{r[22]:>6.2f}")
+              f"{r[19]:>7.0f}{r[20]:>8.1f}{r[21]:>8.2f}{r[22]:>6.2f}{r[23]:>8.1f}")
     print("# ms/req: wall time per request, whole run incl. set-up (median of repeats);")
     print("#   plan/fly/upd/eval: the simulator's own split (ms/req, excludes set-up);")
     print("# tree_us: one scipy Dijkstra tree, back to back between the runs (warm caches);")
@@ -342,7 +357,8 @@ def main(argv: list[str] | None = None) -> int:
     print("# peakMiB: tracemalloc peak of a run beyond the loaded world; B/edge: per edge;")
     print("# rust_us: one tree of the native crate's binary heap, timed in Rust (the floor);")
     print("#   ratio6r = ms/req over 6 x rust_us (issue 21's target: <= 1.5); cpu6r: the same")
-    print("#   in CPU time on both sides (the process's clock; steadier on a loaded machine).")
+    print("#   in CPU time on both sides (the process's clock; steadier on a loaded machine);")
+    print("# heap_us: one tree of the engine's own indexed 4-ary heap (same trees, faster).")
 
     for engine in chosen if args.gym else ():
         wall_rate, cpu_rate = gym_steps_per_s(load_world("random:n=200", engine=engine),

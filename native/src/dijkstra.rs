@@ -13,6 +13,8 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use crate::heap::IndexedHeap;
+
 /// The "no predecessor" mark of scipy's predecessor arrays.
 pub const NO_PRED: i32 = -9999;
 
@@ -107,9 +109,25 @@ impl Ord for Entry {
     }
 }
 
+/// The first index where `bad` holds, by a branch-free pass first (the checks at the
+/// boundary run on every array of every call; the scan for the index only on bad input).
+pub fn first_bad(values: &[f64], bad: impl Fn(f64) -> bool) -> Option<usize> {
+    let any = values.chunks(8).fold(false, |acc, chunk| chunk.iter().fold(acc, |a, &x| a | bad(x)));
+    if any {
+        values.iter().position(|&x| bad(x))
+    } else {
+        None
+    }
+}
+
+/// NaN or below 0 (both tests evaluated: no branch).
+pub fn negative_or_nan(x: f64) -> bool {
+    x.is_nan() | (x < 0.0)
+}
+
 /// Whether every weight is a non-negative number (`inf` allowed), else the first bad one.
 pub fn check_weights(weights: &[f64]) -> Result<(), String> {
-    match weights.iter().position(|w| w.is_nan() || *w < 0.0) {
+    match first_bad(weights, negative_or_nan) {
         None => Ok(()),
         Some(e) => Err(format!("weight of edge {e} is {} (weights must be >= 0, not NaN)", weights[e])),
     }
@@ -117,8 +135,42 @@ pub fn check_weights(weights: &[f64]) -> Result<(), String> {
 
 /// The tree from `source` over `csr` with `weights` (by edge id), stopping at `limit`.
 ///
-/// The caller has checked `weights` (length, [`check_weights`]) and `source`.
+/// The caller has checked `weights` (length, [`check_weights`]) and `source`. An indexed
+/// 4-ary heap ([`IndexedHeap`]) settles the nodes in the order of scipy's queue of pairs,
+/// so the tree is [`solve_lazy`]'s (and scipy's) bit for bit.
 pub fn solve(csr: &Csr, weights: &[f64], source: usize, limit: f64) -> Tree {
+    let n = csr.n_nodes();
+    let mut dist = vec![f64::INFINITY; n];
+    let mut pred = vec![NO_PRED; n];
+    let mut parent_edge = vec![-1i64; n];
+    let mut scanned = vec![false; n];
+    let mut heap = IndexedHeap::new(n);
+    dist[source] = 0.0;
+    heap.push_or_decrease(&dist, source);
+    while let Some(v) = heap.pop(&dist) {
+        scanned[v] = true;
+        let d = dist[v];
+        for j in csr.indptr[v]..csr.indptr[v + 1] {
+            let w = csr.indices[j] as usize;
+            if scanned[w] {
+                continue;
+            }
+            let next = d + weights[csr.edge[j] as usize];
+            if next <= limit && dist[w] > next {
+                dist[w] = next;
+                pred[w] = v as i32;
+                parent_edge[w] = i64::from(csr.edge[j]);
+                heap.push_or_decrease(&dist, w);
+            }
+        }
+    }
+    Tree { dist, pred, parent_edge }
+}
+
+/// The same tree by the textbook lazy binary heap of `(distance, node)` pairs, scipy's own
+/// scheme: the floor `benchmarks/bench_requests.py` measures requests against (issue 21's
+/// "binary-heap Dijkstra"), and the reference [`solve`] is tested against.
+pub fn solve_lazy(csr: &Csr, weights: &[f64], source: usize, limit: f64) -> Tree {
     let n = csr.n_nodes();
     let mut dist = vec![f64::INFINITY; n];
     let mut pred = vec![NO_PRED; n];
@@ -295,8 +347,8 @@ mod tests {
             state ^= state << 17;
             state
         };
-        for case in 0..300 {
-            let n = 2 + (next() % 12) as usize;
+        for case in 0..3000 {
+            let n = 2 + (next() % if case < 300 { 12 } else { 60 }) as usize;
             let mut edges = Vec::new();
             for u in 0..n {
                 for v in 0..n {
@@ -309,6 +361,7 @@ mod tests {
             let limit = if case % 2 == 0 { f64::INFINITY } else { (next() % 6) as f64 * 0.5 };
             let (csr, w) = graph(&edges, n);
             let tree = solve(&csr, &w, source, limit);
+            assert_eq!(tree, solve_lazy(&csr, &w, source, limit), "case {case}");
             let (dist, pred) = slow(n, &edges, source, limit);
             assert_eq!(tree.pred, pred, "case {case}");
             assert_eq!(tree.dist, dist, "case {case}");

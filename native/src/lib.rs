@@ -8,6 +8,7 @@
 pub mod belief;
 pub mod dijkstra;
 pub mod evaluate;
+pub mod heap;
 pub mod jumping;
 pub mod plan;
 

@@ -9,6 +9,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::belief::{self, Bucket, Terms};
+use crate::dijkstra::first_bad;
 
 /// A bucket's terms as Python passes them: `(wl, wl_cos, a, b)` (the paper fold) or
 /// `(one_minus_w, w, model_mean)` (the plain blend); `None` is the prior alone.
@@ -30,7 +31,7 @@ fn numbers<'a>(array: &'a PyReadonlyArray1<'_, f64>, e: usize, name: &str) -> Py
     if s.len() != e {
         return Err(err(format!("{name} has {} entries, the map {e} edges", s.len())));
     }
-    if let Some(i) = s.iter().position(|x| x.is_nan()) {
+    if let Some(i) = first_bad(s, f64::is_nan) {
         return Err(err(format!("{name}: entry {i} is NaN")));
     }
     Ok(s)

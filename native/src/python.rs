@@ -93,7 +93,7 @@ impl Kernel {
 
     fn check_variance<'a>(&self, array: &'a PyReadonlyArray1<'_, f64>, name: &str) -> PyResult<&'a [f64]> {
         let v = self.check_edges(array, name)?;
-        if let Some(e) = v.iter().position(|x| x.is_nan() || *x < 0.0) {
+        if let Some(e) = dijkstra::first_bad(v, dijkstra::negative_or_nan) {
             return Err(value_error(format!("{name}: variance of edge {e} is {} (must be >= 0, not NaN)", v[e])));
         }
         Ok(v)
@@ -258,7 +258,7 @@ impl Kernel {
             if let Some(bad) = (0..n).find(|&v| (p[v] >= 0) != (e[v] >= 0)) {
                 return Err(value_error(format!("tree {i}: node {bad} has a parent without an edge or one without the other")));
             }
-            if let Some(bad) = v.iter().position(|x| x.is_nan()) {
+            if let Some(bad) = dijkstra::first_bad(v, f64::is_nan) {
                 return Err(value_error(format!("tree {i}: value of edge {bad} is NaN")));
             }
             ps.push(p);
@@ -439,7 +439,9 @@ impl Kernel {
 
     /// Seconds per tree of `reps` trees from `source`, cycling through `weights` (fresh weights
     /// each call): the binary-heap floor `benchmarks/bench_requests.py` sets requests beside,
-    /// timed inside Rust so that no Python call is counted.
+    /// timed inside Rust so that no Python call is counted. `lazy` (the default) times the
+    /// textbook lazy binary heap (the floor), `lazy=False` the engine's own indexed heap.
+    #[pyo3(signature = (weights, outbound, source, reps, lazy = true))]
     fn time_trees(
         &self,
         py: Python<'_>,
@@ -447,6 +449,7 @@ impl Kernel {
         outbound: bool,
         source: i64,
         reps: usize,
+        lazy: bool,
     ) -> PyResult<f64> {
         let source = self.check_node(source, "source")?;
         if weights.is_empty() || reps == 0 {
@@ -457,10 +460,11 @@ impl Kernel {
             .map(|w| self.check_weights(w, "weights"))
             .collect::<PyResult<Vec<&[f64]>>>()?;
         let csr = self.csr(outbound);
+        let solve = if lazy { dijkstra::solve_lazy } else { dijkstra::solve };
         Ok(py.detach(|| {
             let started = std::time::Instant::now();
             for i in 0..reps {
-                let tree = dijkstra::solve(csr, checked[i % checked.len()], source, f64::INFINITY);
+                let tree = solve(csr, checked[i % checked.len()], source, f64::INFINITY);
                 std::hint::black_box(&tree);
             }
             started.elapsed().as_secs_f64() / reps as f64
