@@ -30,6 +30,7 @@ from dronerange.physics.drones import DroneProfile, resolve_drone
 from dronerange.physics.models import resolve_energy_model
 from dronerange.physics.noise import check_can_fly, check_noise
 from dronerange.physics.paper import DEFAULT as PAPER_MODEL
+from dronerange.physics.paper import PaperModel
 from dronerange.physics.structures import with_structures
 from dronerange.planning import TreeKernel
 from dronerange.registry import Registry
@@ -366,6 +367,8 @@ class World:
         """Ground truth under ``config`` and ``config.empty()`` (the two legs), together."""
         if self.drone is not None:
             self.drone.check_payload(config.payload_kg)
+        if self.kernel.native is not None and type(self.physics) is PaperModel:
+            return self.physics.native_energies(self.graph, self.shelter, config)
         return self.physics.edge_energies(self.graph, self.shelter, config)
 
     def trip_fixed_j(self, config: Configuration) -> float:

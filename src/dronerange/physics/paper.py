@@ -101,6 +101,27 @@ class PaperModel(EnergyModel):
         return (self.ad * (self.mass_kg + config.payload_kg) * wind + self.e,
                 self.ad * (self.mass_kg + 0.0) * wind + self.e)
 
+    def native_energies(self, graph: Graph, shelter: FloatArray, config: Configuration
+                        ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`edge_energies` in one compiled call (``native/src/physics.rs``): same bits.
+
+        Used by worlds on the native engine (``World.true_energies``); it needs
+        ``dronerange_native``.
+        """
+        from dronerange.engines import native_module
+        module = native_module()
+        if module is None:
+            return self.edge_energies(graph, shelter, config)
+        toward = math.radians(config.wind_direction_deg + 180.0)
+        n = graph.n_edges
+        shelter_e = np.ascontiguousarray(np.broadcast_to(np.asarray(shelter, np.float64), (n,)))
+        return module.paper_energies(  # type: ignore[no-any-return]
+            heading_trig(graph), shelter_e, np.ascontiguousarray(graph.length_m, np.float64),
+            (math.cos(toward), math.sin(toward), float(config.wind_speed)),
+            (float(self.airspeed), float(self.b), float(self.c)),
+            (self.ad * (self.mass_kg + config.payload_kg), self.ad * (self.mass_kg + 0.0),
+             float(self.e)))
+
     @property
     def prior_k_j_per_m(self) -> float:
         """``A_c D_c (m0 + l_max / 2) (V_max^2 B_c + C_c)``; the default is ``PRIOR_K_J_PER_M``."""
