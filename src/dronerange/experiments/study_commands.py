@@ -1,7 +1,8 @@
 """``dronerange reproduce explorers|fleet|sensitivity|theorem``: the studies' command-line face.
 
 Each command checks its options and its output paths (one line if unusable, before any
-run), then calls its study with a folder: :func:`~dronerange.experiments.explorers.write_explorers`,
+run), then calls its study with a folder:
+:func:`~dronerange.experiments.explorers_md.write_explorers`,
 :func:`~dronerange.experiments.fleet.write_fleet`,
 :func:`~dronerange.experiments.sensitivity.write_sensitivity` and
 :func:`~dronerange.experiments.theorem.write_theorem`. The studies import no command line.
