@@ -216,3 +216,11 @@ def test_command_refuses_bad_options(bad: str, capsys: pytest.CaptureFixture[str
         main()
     err = capsys.readouterr().err
     assert exc.value.code == 2 and err.startswith("error: ") and len(err.splitlines()) == 1
+
+
+def test_the_estimate_counts_only_the_runs_not_stored(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    search = th.Search(maps=("grid:n=4,seed=1",), beliefs=("paper",), configurations=1,
+                       seeds=(1,), requests=20, every=10)
+    assert th.estimate_search(search, tmp_path).startswith("2 runs to do (40 requests)")
+    th.run_search(search, tmp_path, progress=False)
+    assert th.estimate_search(search, tmp_path).startswith("0 runs to do (0 requests)")

@@ -108,8 +108,8 @@ PROFILES = {
                              "(+ Astana when its file is at hand) x 2 seeds, 60 requests "
                              "(tests)"),
     "medium": ExplorerProfile("medium", _synthetic("random", 3), _synthetic("grid", 3),
-                              SMALL_CITIES[:3], (1, 2), (0.0, 0.3), 500,
-                              "3 maps a family x 2 seeds = 6 runs a cell and family, alpha "
+                              SMALL_CITIES[:3], tuple(range(1, 8)), (0.0, 0.3), 500,
+                              "3 maps a family x 7 seeds = 21 runs a cell and family, alpha "
                               "0 and 0.3, 500 requests"),
     "full": ExplorerProfile("full", _synthetic("random", 4), _synthetic("grid", 4),
                             SMALL_CITIES, (1, 2, 3, 4, 5), (0.0, 0.1, 0.2, 0.3), 2000,

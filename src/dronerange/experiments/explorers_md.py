@@ -53,7 +53,8 @@ the fronts.
 95% interval (maps, then seeds within a map; the pooled figure weights the families
 equally). Differences are paired run by run (the same map, seed and alpha in both cells)
 with the 95% cluster-robust interval (maps as clusters, Student-t on maps - 1 degrees of
-freedom; pooled: families weighted equally, Welch-Satterthwaite degrees of freedom).
+freedom; pooled: families weighted equally, Welch-Satterthwaite degrees of freedom). In the
+figure a cell's alphas are joined by a line, the filled marker at the smallest alpha.
 
 ### Belief and rule, separated
 
