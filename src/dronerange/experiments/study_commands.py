@@ -20,7 +20,7 @@ import typer
 
 from dronerange import cli_options as opt
 from dronerange.cli_paths import check_output, check_output_dir
-from dronerange.errors import ParameterError
+from dronerange.errors import ParameterError, as_typed
 from dronerange.experiments.fleet import PROFILES
 from dronerange.experiments.sensitivity import SETTINGS
 from dronerange.experiments.theorem import CITIES, GRID, RANDOM
@@ -66,7 +66,8 @@ def explorers_command(
 
     opt.apply_data_dir(data_dir)
     prof = explorer_profile(profile)
-    executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
+    with as_typed("workers", "scheduler", "dask_local"):
+        executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
     folder = check_output_dir(out or Path("out") / "experiments" / f"explorers-{profile}",
                               "--out")  # before the runs: a file in the way is one line now
     target = check_output(section or folder / "explorers.md", "--section", suffixes=(".md",))
@@ -156,7 +157,8 @@ def sensitivity_command(
     )
 
     prof = study_profile(profile)
-    chosen = select_settings(settings)
+    with as_typed(ids="--settings"):
+        chosen = select_settings(settings)
     folder = check_output_dir(out or Path("out") / "experiments" / f"sensitivity-{profile}",
                               "--out")
     target = check_output(section or folder / "sensitivity.md", "--section",
@@ -214,7 +216,8 @@ def theorem_command(
                                                                and every < 1):
         raise ParameterError("--configurations, --requests, --every and --seeds must be "
                              "positive")
-    executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
+    with as_typed("workers", "scheduler", "dask_local"):
+        executor = Executor(workers=workers, scheduler=scheduler, dask_local=dask_local)
     search = Search(maps=tuple(m.strip() for m in maps.split(";") if m.strip())
                     if maps else (GRID, RANDOM, *CITIES), configurations=configurations,
                     seeds=seed_list, requests=requests,
