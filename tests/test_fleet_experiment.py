@@ -35,7 +35,7 @@ def test_capacity_by_hand_on_a_lattice() -> None:
 
 def test_the_rates_are_multiples_of_the_hand_computed_capacity() -> None:
     capacity = 3600.0 / (2 * 3200.0 / 15 / 15.0 + 120.0)
-    profile = replace(TINY, drones=(1, 4), multiples=(0.25, 4.0))
+    profile = replace(TINY, drones=(1, 4), multiples=(0.25, 4.0), fastest=200)
     planned = F.study_jobs(profile)
     got = {(p.multiple, p.job.fleet.drones, p.variant): p.job.fleet.rate_per_h
            for p in planned if p.job.fleet is not None}
@@ -46,9 +46,10 @@ def test_the_rates_are_multiples_of_the_hand_computed_capacity() -> None:
                    (4.0, 4, "coordinated"): pytest.approx(4 * capacity)}
     by = {(p.multiple, p.job.fleet.drones): p.job.settings for p in planned
           if p.job.fleet is not None}
-    # Four times one drone's capacity: 4 x the requests and the cadence; N = 4 keeps up.
+    # Four times one drone's capacity: 4 x the requests for one drone (N = 4 keeps up), and
+    # every run evaluated every 2% of the fastest crossing's 200 requests.
     assert (by[(4.0, 1)].requests, by[(4.0, 1)].eval_every) == (160, 4)
-    assert (by[(4.0, 4)].requests, by[(4.0, 4)].eval_every) == (40, 1)
+    assert (by[(4.0, 4)].requests, by[(4.0, 4)].eval_every) == (40, 4)
     assert {p.job.settings.strategy for p in planned if p.variant == "naive"} == {
         "frontier:avoid_in_flight=false"}
 
@@ -82,6 +83,7 @@ def test_run_measures_by_hand() -> None:
     assert row["edge_coverage_flights"] == pytest.approx(8.0)
     # Gaps up to the crossing: 1800 s each; as a share of the 4800 s crossing time.
     assert row["edge_coverage_gap"] == pytest.approx(1800 / 4800)
+    assert row["edge_coverage_evals"] == 2 and row["recall_evals"] == 0
     # Recall reaches 0.9 at the first evaluation: its time is that evaluation's.
     assert row["recall_h"] == pytest.approx(0.5) and row["recall_gap"] == pytest.approx(1.0)
     assert row["dropped"] == pytest.approx(3 / 40) and row["drones"] == 2
@@ -91,7 +93,8 @@ def test_run_measures_by_hand() -> None:
 def _runs(**changes: object) -> pd.DataFrame:
     base = {"map": GRID4, "family": "grid", "seed": 1, "multiple": 1.0, "rate_per_h": 20.0,
             "utilisation": 0.5, "dropped": 0.0, "in_flight": 0.0, "edge_coverage_gap": 0.01,
-            "recall_gap": 0.02, "recall_h": 1.0, "recall_flights": 10.0}
+            "recall_gap": 0.02, "recall_h": 1.0, "recall_flights": 10.0,
+            "edge_coverage_evals": 60, "recall_evals": 0}
     rows = [{**base, "variant": "coordinated", "drones": 1, "edge_coverage_h": 10.0,
              "edge_coverage_flights": 100.0},
             {**base, "variant": "coordinated", "drones": 4, "edge_coverage_h": 4.0,

@@ -63,9 +63,9 @@ class FleetProfile:
 
     A run has ``requests`` requests where its fleet keeps up with the arrivals and
     ``requests x multiple / N`` above (requests it cannot serve are dropped, and the
-    target takes that many more arrivals); it is evaluated every ``EVAL_SHARE x fastest``
-    requests, scaled alike, ``fastest`` being the fewest requests a run is expected to
-    need to edge coverage :data:`TARGET`.
+    target takes up to that many more arrivals); every run is evaluated every
+    ``EVAL_SHARE x fastest`` requests, ``fastest`` being the fewest requests a run is
+    expected to need to edge coverage :data:`TARGET`.
     """
 
     name: str
@@ -89,8 +89,13 @@ class FleetProfile:
         return math.ceil(self.requests * self.load(multiple, drones))
 
     def eval_every_at(self, multiple: float, drones: int) -> int:
-        """Requests between evaluations of such a run."""
-        return max(1, math.floor(EVAL_SHARE * self.fastest * self.load(multiple, drones)))
+        """Requests between evaluations of such a run: the same at every rate and N.
+
+        A saturated fleet drops requests, so its crossing takes more arrivals than the
+        fastest run's, and the same cadence in requests resolves it at least as finely.
+        """
+        del multiple, drones  # one cadence for all: see above
+        return max(1, math.floor(EVAL_SHARE * self.fastest))
 
     @property
     def runs(self) -> int:
@@ -228,8 +233,11 @@ def at(position: float, series: Sequence[float] | np.ndarray) -> float:
 def run_measures(points: pd.DataFrame, planned: Sequence[Planned]) -> pd.DataFrame:
     """One row per run: hours and landed flights to each measure's target, and the fleet's.
 
-    ``*_gap`` is the largest simulated time between two evaluations up to the crossing,
-    as a share of the time of the crossing (how finely the crossing is resolved).
+    ``*_evals`` counts the evaluations before the crossing (their mean spacing is the
+    crossing's time over that count; 0: the first evaluation already reaches the target,
+    whose time is then an upper bound), and ``*_gap`` is the largest simulated time between
+    two evaluations up to the crossing, as a share of its time (Poisson arrivals spread
+    the gaps of a cadence counted in requests).
     """
     import pandas as pd
 
@@ -260,6 +268,7 @@ def run_measures(points: pd.DataFrame, planned: Sequence[Planned]) -> pd.DataFra
                 math.isfinite(pos) else np.array([])
             row[f"{column}_gap"] = float(gaps.max()) / (hours * 3600.0) if len(gaps) and \
                 hours > 0 else math.nan
+            row[f"{column}_evals"] = math.ceil(pos) if math.isfinite(pos) else math.nan
             row[f"{column}_final"] = float(run[column].iloc[-1])
         out.append(row)
     return pd.DataFrame(out)
@@ -301,6 +310,8 @@ def summary(runs: pd.DataFrame) -> pd.DataFrame:
                 row[f"{column}_{name}"], row[f"{column}_{name}_ci"] = mean, half
             row[f"{column}_reached"] = int(np.isfinite(tn).sum())
             row[f"{column}_gap"] = float(group[f"{column}_gap"].max())
+            row[f"{column}_evals"] = float(group[f"{column}_evals"].min())
+            row[f"{column}_at_first"] = int((group[f"{column}_evals"] == 0).sum())
         for name in ("utilisation", "dropped", "in_flight"):
             row[name] = float(group[name].mean())
         out.append(row)

@@ -54,9 +54,13 @@ trips that the belief has measured, on the run's panel of $panel configurations)
 reachable, on the same panel). "Hours to edge coverage $target" is the simulated time
 until edge coverage first reaches $target, interpolated linearly between the two
 evaluations around the crossing; "flights" are the trips landed by then. Evaluations are
-$eval_share% of the fewest requests a crossing is expected to take apart; the largest gap
-seen is $gap_coverage% of the hours to edge coverage $target and $gap_recall% of the hours
-to recall $target (column "eval. gap"). Mean ± 95% half-width over runs (a run = map x
+$eval_share% of the fewest requests a crossing is expected to take apart (counted in
+requests: at least $min_evals evaluations precede every run's crossing of edge coverage
+$target, so their mean spacing is at most $mean_spacing% of its time). Poisson arrivals
+spread single gaps: the largest seen is $gap_coverage% of the hours to edge coverage
+$target. Recall rises much sooner: $recall_first of $recall_runs runs reach recall $target
+by the first evaluation (their hours are an upper bound), the largest gap is $gap_recall%
+of the hours to recall $target. Mean ± 95% half-width over runs (a run = map x
 seed): Student t with maps as clusters, the map families weighted equally
 (`experiments/stats.py`, `by_family`). Ratios are per run against the same map, seed and
 rate's one drone, then averaged.
@@ -119,6 +123,10 @@ def _cell(row: Any, name: str, digits: int = 2) -> str:
     return _pm(row[name], row[f"{name}_ci"], digits)
 
 
+def _count(value: float) -> str:
+    return "—" if not math.isfinite(value) else f"{value:.0f}"
+
+
 def _pct(share: float) -> str:
     return "—" if not math.isfinite(share) else f"{100 * share:.1f}"
 
@@ -131,8 +139,9 @@ def coverage_table(table: pd.DataFrame) -> list[str]:
            "throughput ratio (landed flights/h, N vs 1) | learning per flight (flights to "
            f"{name}, 1 vs N) | utilisation (share of drone time flying) | dropped (share of "
            "requests) | "
-           f"trips in the air at a decision | eval. gap (% of the hours to {name}) |",
-           "|---:|---:|---:|---:|---|---|---|---|---|---:|---:|---:|---:|"]
+           f"trips in the air at a decision | evaluations before {name} (fewest run) | "
+           f"largest eval. gap (% of the hours to {name}) |",
+           "|---:|---:|---:|---:|---|---|---|---|---|---:|---:|---:|---:|---:|"]
     for r in _records(table[table["variant"] == COORDINATED], ["multiple", "drones"]):
         out.append(
             f"| {r['multiple']:g} | {r['rate_per_h']:.1f} | {r['drones']} | "
@@ -140,7 +149,8 @@ def coverage_table(table: pd.DataFrame) -> list[str]:
             f"{_cell(r, 'edge_coverage_flights', 0)} | {_cell(r, 'edge_coverage_speedup')} | "
             f"{_cell(r, 'edge_coverage_throughput')} | "
             f"{_cell(r, 'edge_coverage_per_flight')} | {r['utilisation']:.2f} | "
-            f"{r['dropped']:.2f} | {r['in_flight']:.1f} | {_pct(r['edge_coverage_gap'])} |")
+            f"{r['dropped']:.2f} | {r['in_flight']:.1f} | {_count(r['edge_coverage_evals'])} | "
+            f"{_pct(r['edge_coverage_gap'])} |")
     return out
 
 
@@ -149,12 +159,14 @@ def recall_table(table: pd.DataFrame) -> list[str]:
     name = f"recall {TARGET}"
     out = [f"| rate (x capacity) | N | runs reaching | hours to {name} | landed flights to "
            f"{name} | speed-up in hours to {name}, T(1)/T(N) | learning per flight (flights "
-           f"to {name}, 1 vs N) | eval. gap (% of the hours to {name}) |",
-           "|---:|---:|---:|---|---|---|---|---:|"]
+           f"to {name}, 1 vs N) | runs at {name} by the first evaluation | evaluations before "
+           f"{name} (fewest run) | largest eval. gap (% of the hours to {name}) |",
+           "|---:|---:|---:|---|---|---|---|---:|---:|---:|"]
     for r in _records(table[table["variant"] == COORDINATED], ["multiple", "drones"]):
         out.append(f"| {r['multiple']:g} | {r['drones']} | {r['recall_reached']}/{r['runs']} | "
                    f"{_cell(r, 'recall_h')} | {_cell(r, 'recall_flights', 0)} | "
                    f"{_cell(r, 'recall_speedup')} | {_cell(r, 'recall_per_flight')} | "
+                   f"{r['recall_at_first']} | {_count(r['recall_evals'])} | "
                    f"{_pct(r['recall_gap'])} |")
     return out
 
@@ -296,6 +308,7 @@ def render(result: StudyResult, profile: FleetProfile, *, command: str, figure: 
     table = summary(result.runs)
     diffs = naive_differences(result.runs)
     cap = result.runs.groupby("map")["capacity_per_h"].first()
+    co = table["variant"] == COORDINATED
     return TEMPLATE.substitute(
         command=command, generated=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         profile=profile.name, about=profile.describe(), notes=" ".join(notes),
@@ -305,6 +318,10 @@ def render(result: StudyResult, profile: FleetProfile, *, command: str, figure: 
         rates=", ".join(f"{m * cap.mean():.1f}" for m in profile.multiples),
         panel=profile.panel_size, target=TARGET, eval_share=f"{100 * EVAL_SHARE:g}",
         gap_coverage=_pct(float(table["edge_coverage_gap"].max())),
+        min_evals=_count(float(table["edge_coverage_evals"].min())),
+        mean_spacing=_pct(1.0 / float(table["edge_coverage_evals"].min())),
+        recall_first=int(table.loc[co, "recall_at_first"].sum()),
+        recall_runs=int(table.loc[co, "runs"].sum()),
         gap_recall=_pct(float(table["recall_gap"].max())), figure=figure,
         speedup_prose="\n".join(speedup_prose(table)),
         coverage_table="\n".join(coverage_table(table)),
