@@ -333,7 +333,7 @@ def render(result: StudyResult, profile: FleetProfile, *, command: str, figure: 
 
 def write_fleet(folder: Path, section: Path, result: StudyResult, profile: FleetProfile, *,
                 command: str, notes: Sequence[str] = ()) -> Path:
-    """Write the section, its figure beside it (``fleet.png``) and the CSVs into ``folder``.
+    """Write the section, its figure and its runs beside it, and the CSVs into ``folder``.
 
     ``fleet_runs.csv`` has one row per run, ``fleet_summary.csv`` one per point and
     ``fleet_naive.csv`` the paired naive - coordinated differences.
@@ -343,6 +343,8 @@ def write_fleet(folder: Path, section: Path, result: StudyResult, profile: Fleet
     table = summary(result.runs)
     diffs = naive_differences(result.runs)
     result.runs.to_csv(folder / "fleet_runs.csv", index=False)
+    if section.parent.resolve() != folder.resolve():  # the section's data beside it
+        result.runs.to_csv(section.parent / "fleet_runs.csv", index=False)
     table.to_csv(folder / "fleet_summary.csv", index=False)
     diffs.to_csv(folder / "fleet_naive.csv", index=False)
     figure = plot(result, table, diffs, section.parent / "fleet.png")
