@@ -71,8 +71,9 @@ rate's one drone, then averaged.
 
 Speed-up in hours (T(1) / T(N)) = throughput ratio (landed flights per hour, N vs 1) x
 learning per flight (flights to edge coverage $target, 1 vs N), exactly, run by run. A
-throughput ratio near N says the arrivals keep the drones flying; learning per flight
-near 1 says a fleet's flights teach the belief as much as one drone's.
+throughput ratio near N says the arrivals keep the drones flying, one near 1 that the
+arrivals, not the drones, limit the flights (an extra drone finds no request to fly);
+learning per flight near 1 says a fleet's flights teach the belief as much as one drone's.
 
 $speedup_prose
 
@@ -298,8 +299,8 @@ def plot(result: StudyResult, table: pd.DataFrame, diffs: pd.DataFrame, path: Pa
 
 
 def _curve_multiple(multiples: Sequence[float]) -> float:
-    """The rate of the coverage-against-flights panel: 1 x capacity if run, else the middle."""
-    return 1.0 if 1.0 in multiples else multiples[len(multiples) // 2]
+    """The rate of the coverage-against-flights panel: the highest (most trips in the air)."""
+    return max(multiples)
 
 
 def render(result: StudyResult, profile: FleetProfile, *, command: str, figure: str,
