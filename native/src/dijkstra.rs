@@ -143,20 +143,18 @@ pub fn solve(csr: &Csr, weights: &[f64], source: usize, limit: f64) -> Tree {
     let mut dist = vec![f64::INFINITY; n];
     let mut pred = vec![NO_PRED; n];
     let mut parent_edge = vec![-1i64; n];
-    let mut scanned = vec![false; n];
     let mut heap = IndexedHeap::new(n);
     dist[source] = 0.0;
     heap.push_or_decrease(&dist, source);
     while let Some(v) = heap.pop(&dist) {
-        scanned[v] = true;
         let d = dist[v];
         for j in csr.indptr[v]..csr.indptr[v + 1] {
             let w = csr.indices[j] as usize;
-            if scanned[w] {
-                continue;
-            }
             let next = d + weights[csr.edge[j] as usize];
-            if next <= limit && dist[w] > next {
+            // A scanned neighbour never passes: its distance is at most d <= next (weights are
+            // >= 0), so scipy's "not scanned" test is implied. Both comparisons are evaluated
+            // (`&`, not `&&`): one branch per edge instead of two hard-to-predict ones.
+            if (next <= limit) & (dist[w] > next) {
                 dist[w] = next;
                 pred[w] = v as i32;
                 parent_edge[w] = i64::from(csr.edge[j]);

@@ -21,7 +21,7 @@ pub struct IndexedHeap {
 #[inline]
 fn before(dist: &[f64], a: u32, b: u32) -> bool {
     let (da, db) = (dist[a as usize], dist[b as usize]);
-    da < db || (da == db && a > b)
+    (da < db) | ((da == db) & (a > b)) // no short-circuit: fewer mispredicted branches
 }
 
 impl IndexedHeap {
@@ -79,9 +79,8 @@ impl IndexedHeap {
             }
             let mut best = first;
             for c in first + 1..(first + ARITY).min(len) {
-                if before(dist, self.nodes[c], self.nodes[best]) {
-                    best = c;
-                }
+                // A select, not a jump: which child wins is a coin toss for the predictor.
+                best = if before(dist, self.nodes[c], self.nodes[best]) { c } else { best };
             }
             let b = self.nodes[best];
             if !before(dist, b, v) {
