@@ -77,6 +77,31 @@ def test_bounded_kernels_keep_the_reference():
     assert type(trip_planner(ctx, Configuration(0.5, 2.0, 0.0), np.inf)) is TripPlanner
 
 
+def test_an_evaluation_on_the_requests_plan_equals_one_solving_its_own_trees():
+    from dronerange import constants as k
+    from dronerange.planning import near_threshold
+
+    world = load_world("random:n=150,seed=2", engine="native")
+    b = simulate(world, SimulationSettings(requests=30, seed=3, eval_every=30)).belief
+    ctx = context(world, "native", b)
+    config = Configuration(0.7, 5.0, 200.0)
+    planner = trip_planner(ctx, config, np.inf)
+    native_trees = ctx.kernel.native
+    keys = (b.tree_key(config), b.tree_key(config.empty()))
+    assert native_trees.plan_for(keys) is planner.plan
+    assert native_trees.plan_for((keys[0], None)) is None
+    args = (b.trip_moments(config), world.true_energies(config), b.flown, world.budget_j)
+    for phi in (0.5, k.PHI, 1.0):
+        rest = (phi, near_threshold(phi), (np.inf, np.inf), k.TIE_RTOL)
+        assert (native_trees.metrics(*args, *rest, plan=planner.plan)
+                == native_trees.metrics(*args, *rest))
+    other = TreeKernel(world.graph, engine="native").native
+    with pytest.raises(ValueError, match="another kernel"):
+        other.metrics(*args, *rest, plan=planner.plan)
+    with pytest.raises(ValueError, match="belief_limit"):
+        native_trees.metrics(*args, rest[0], rest[1], (1e6, np.inf), rest[3], plan=planner.plan)
+
+
 # --- the boundary ------------------------------------------------------------------------
 
 

@@ -57,6 +57,12 @@ pub struct Pending {
 pub fn belief_trees(g: &Rooted, m: &TripMoments, limit: f64) -> [(Tree, Vec<f64>); 2] {
     let out = dijkstra::solve(g.forward, m.loaded_mean, g.base, limit);
     let back = dijkstra::solve(g.reverse, m.empty_mean, g.base, limit);
+    let (out_var, back_var) = variance_sums(&out, &back, m);
+    [(out, out_var), (back, back_var)]
+}
+
+/// The variance sums of the belief's two trees (one call of the reference's `path_sums`).
+pub fn variance_sums(out: &Tree, back: &Tree, m: &TripMoments) -> (Vec<f64>, Vec<f64>) {
     let n = out.dist.len();
     let sums = jumping::path_sums(
         &[&out.pred, &back.pred],
@@ -65,8 +71,7 @@ pub fn belief_trees(g: &Rooted, m: &TripMoments, limit: f64) -> [(Tree, Vec<f64>
         n,
     );
     let mut sums = sums.into_iter();
-    let (out_var, back_var) = (sums.next().unwrap_or_default(), sums.next().unwrap_or_default());
-    [(out, out_var), (back, back_var)]
+    (sums.next().unwrap_or_default(), sums.next().unwrap_or_default())
 }
 
 /// The reference's `probabilistic_reachable` up to `Phi` of the nodes it leaves in `ask`.

@@ -19,10 +19,21 @@ type TripOut = (Vec<usize>, Vec<usize>, f64, f64);
 #[pyclass(frozen, module = "dronerange_native")]
 pub struct Plan {
     kernel: Py<Kernel>,
+    base: usize,
     trees: MeanTrees,
 }
 
 impl Plan {
+    /// The two mean trees (for the evaluation of the same request).
+    pub(crate) fn trees(&self) -> &MeanTrees {
+        &self.trees
+    }
+
+    /// Whether this plan was solved on `kernel` from `base`.
+    pub(crate) fn is_of(&self, kernel: &Kernel, base: usize) -> bool {
+        std::ptr::eq(self.kernel.get(), kernel) && self.base == base
+    }
+
     fn sums(m: &TripMoments, out: &[usize], back: &[usize]) -> (f64, f64) {
         trip_sums(m.loaded_mean, m.loaded_var, m.empty_mean, m.empty_var, out, back)
     }
@@ -46,7 +57,7 @@ impl Plan {
         let base = k.check_node(base, "base")?;
         let limit = check_limit(limit)?;
         let trees = py.detach(|| MeanTrees::solve(&k.forward, &k.reverse, loaded, empty, base, limit));
-        Ok(Plan { kernel: kernel.unbind(), trees })
+        Ok(Plan { kernel: kernel.unbind(), base, trees })
     }
 
     /// Whether the outbound tree reaches `out_node` and the return tree `back_node`.

@@ -12,6 +12,8 @@ use pyo3::prelude::*;
 use crate::dijkstra::{self, Csr, OptimalInput};
 use crate::evaluate::{self, Rooted, Rule, TripMoments};
 use crate::jumping;
+use crate::plan::MeanTrees;
+use crate::pyplan::Plan;
 
 fn value_error(message: String) -> PyErr {
     PyValueError::new_err(message)
@@ -112,10 +114,24 @@ impl Kernel {
     #[allow(clippy::too_many_arguments)]
     fn learned_of(&self, py: Python<'_>, m: &TripMoments, base: usize, budget: f64, phi: f64,
                   rule: Rule, limit: f64, ndtr: &Bound<'_, PyAny>) -> PyResult<Vec<bool>> {
+        self.learned_on(py, m, None, (base, budget, phi, rule, limit), ndtr)
+    }
+
+    /// [`Kernel::learned_of`] on the mean trees of `solved` when given (the same weights'
+    /// trees, solved whole: a plan of this request under the same belief version).
+    fn learned_on(&self, py: Python<'_>, m: &TripMoments, solved: Option<&MeanTrees>,
+                  (base, budget, phi, rule, limit): (usize, f64, f64, Rule, f64),
+                  ndtr: &Bound<'_, PyAny>) -> PyResult<Vec<bool>> {
         let g = self.rooted(base);
-        let pending = py.detach(|| {
-            let [(out, out_var), (back, back_var)] = evaluate::belief_trees(&g, m, limit);
-            evaluate::learned_mask(&out.dist, &out_var, &back.dist, &back_var, budget, phi, rule)
+        let pending = py.detach(|| match solved {
+            Some(trees) => {
+                let (out_var, back_var) = evaluate::variance_sums(&trees.out, &trees.back, m);
+                evaluate::learned_mask(&trees.out.dist, &out_var, &trees.back.dist, &back_var, budget, phi, rule)
+            }
+            None => {
+                let [(out, out_var), (back, back_var)] = evaluate::belief_trees(&g, m, limit);
+                evaluate::learned_mask(&out.dist, &out_var, &back.dist, &back_var, budget, phi, rule)
+            }
         });
         let passes = if pending.ask.is_empty() {
             Vec::new()
@@ -318,7 +334,10 @@ impl Kernel {
     /// `near` is the shortcut's `(Phi^-1(phi), margin)` (None: `Phi` of every uncertain
     /// node); `ndtr` computes `Phi` of the few nodes that need it (scipy's `ndtr`).
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (moments, loaded, empty, flown, base, budget_j, phi, near, belief_limit, truth_limit, rtol, ndtr))]
+    ///
+    /// `plan` (a `Plan` of the same moments' means, solved whole) gives the belief's trees
+    /// instead of solving them again (a rejected request's evaluation: the belief unchanged).
+    #[pyo3(signature = (moments, loaded, empty, flown, base, budget_j, phi, near, belief_limit, truth_limit, rtol, ndtr, plan = None))]
     fn metrics<'py>(
         &self,
         py: Python<'py>,
@@ -334,6 +353,7 @@ impl Kernel {
         truth_limit: f64,
         rtol: f64,
         ndtr: Bound<'py, PyAny>,
+        plan: Option<PyRef<'py, Plan>>,
     ) -> PyResult<(f64, f64, f64)> {
         let m = self.check_moments(&moments, "moments")?;
         let loaded = self.check_weights(&loaded, "loaded")?;
@@ -344,7 +364,14 @@ impl Kernel {
         let rule = check_rule(phi, near)?;
         let (belief_limit, truth_limit) = (check_limit(belief_limit)?, check_limit(truth_limit)?);
         let rtol = check_rtol(rtol)?;
-        let learned = self.learned_of(py, &m, base, budget, phi, rule, belief_limit, &ndtr)?;
+        if plan.is_some() && belief_limit != f64::INFINITY {
+            return Err(value_error("a plan's trees are whole: belief_limit must be inf with a plan".into()));
+        }
+        if plan.as_ref().is_some_and(|p| !p.is_of(self, base)) {
+            return Err(value_error("the plan was solved on another kernel or from another base".into()));
+        }
+        let solved = plan.as_ref().map(|p| p.trees());
+        let learned = self.learned_on(py, &m, solved, (base, budget, phi, rule, belief_limit), &ndtr)?;
         let g = self.rooted(base);
         let [recall, precision, coverage] = py.detach(|| {
             let (reach, optimal) = evaluate::truth(&g, loaded, empty, budget, truth_limit, rtol);

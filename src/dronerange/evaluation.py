@@ -137,9 +137,10 @@ def metrics_at(world: World, belief: Belief, config: Configuration, phi: float, 
     if native is not None and not world.kernel.bounded:
         # One call; the planner solves its own trees (microseconds on a small map). Big maps
         # keep the kernel's cached, prefetched trees (below; a tree there costs milliseconds).
+        plan = native.plan_for((belief.tree_key(config), belief.tree_key(config.empty())))
         return Metrics(*native.metrics(belief.trip_moments(config), (loaded, empty),
                                        belief.flown, budget_j, phi, near_threshold(phi),
-                                       _limits(world, budget_j, phi), k.TIE_RTOL))
+                                       _limits(world, budget_j, phi), k.TIE_RTOL, plan=plan))
     jobs = [*trip_jobs(belief, config, limit=decision_limit(budget_j, phi)),
             *_truth_jobs(loaded, empty, budget_j)]
     ahead = [] if plan_next is None else trip_jobs(belief, plan_next, variance=False,

@@ -13,7 +13,7 @@ compiled side checks lengths, NaN, negative weights and node ids and raises ``Va
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Hashable, Sequence
 from types import ModuleType
 from typing import Any
 
@@ -39,6 +39,13 @@ class NativeTrees:
         self._kernel = module.Kernel(graph.n_nodes, np.ascontiguousarray(graph.tail),
                                      np.ascontiguousarray(graph.head))
         self._base = int(graph.base)
+        # The last request's plan under its belief keys (a rejected request's evaluation
+        # reuses its trees: the same belief version, the same configuration's means).
+        self._last_plan: tuple[Hashable, Any] | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle the kernel (rebuilt from its graph), not the last plan."""
+        return {**self.__dict__, "_last_plan": None}
 
     def solve(self, jobs: Sequence[tuple[FloatArray, bool]], source: int,
               limits: Sequence[float], *, alone: bool = False) -> list[CachedTree]:
@@ -87,22 +94,35 @@ class NativeTrees:
         return module.Plan(self._kernel, _f64(loaded_mean), _f64(empty_mean),
                                  self._base, float(limit))
 
+    def remember(self, keys: Hashable, plan: Any) -> None:
+        """Keep ``plan`` as the trees of ``keys`` (a belief's two ``tree_key``s)."""
+        self._last_plan = (keys, plan)
+
+    def plan_for(self, keys: tuple[Hashable, Hashable]) -> Any:
+        """The remembered plan when ``keys`` name its trees (no ``None`` key), else None."""
+        last = self._last_plan
+        if last is None or None in keys or last[0] != keys:
+            return None
+        return last[1]
+
     # --- the evaluation in one call each (dronerange.evaluation) --------------------------
 
-    def metrics(self, moments: Moments4, energies: tuple[FloatArray, FloatArray],
+    def metrics(self, moments: Moments4, energies: tuple[FloatArray, FloatArray],  # noqa: PLR0913
                 flown: np.ndarray, budget_j: float, phi: float, near: Near,
-                limits: tuple[float, float], rtol: float) -> tuple[float, float, float]:
+                limits: tuple[float, float], rtol: float, *, plan: Any = None
+                ) -> tuple[float, float, float]:
         """Recall, precision and edge coverage of one evaluation (``metrics_at``).
 
         ``limits`` bound the belief's and the true trees; ``near`` is
-        :func:`~dronerange.planning.probability.near_threshold` of ``phi``.
+        :func:`~dronerange.planning.probability.near_threshold` of ``phi``; ``plan`` (from
+        :meth:`plan_for`) gives the belief's trees when they were solved already.
         """
         from scipy.special import ndtr
         loaded, empty = energies
         return self._kernel.metrics(  # type: ignore[no-any-return]
             _moments(moments), _f64(loaded), _f64(empty), _bool(flown), self._base,
             float(budget_j), float(phi), near, float(limits[0]), float(limits[1]),
-            float(rtol), ndtr)
+            float(rtol), ndtr, plan)
 
     def learned(self, moments: Moments4, budget_j: float, phi: float, near: Near,
                 limit: float) -> np.ndarray:

@@ -65,6 +65,8 @@ class NativeTripPlanner(TripPlanner):
         self.moments = ctx.belief.trip_moments(config)
         # Unbounded kernels only (trip_planner): they solve whole trees whatever the limit.
         self.plan = native.plan(self.moments[0], self.moments[2], float("inf"))
+        belief = ctx.belief
+        native.remember((belief.tree_key(config), belief.tree_key(config.empty())), self.plan)
 
     def trip(self, destination: int) -> TripSums | None:
         """As :meth:`TripPlanner.trip`."""
