@@ -249,10 +249,11 @@ def run_measures(points: pd.DataFrame, planned: Sequence[Planned]) -> pd.DataFra
         run = run.sort_values("requests_done")
         p = plan[str(key)]
         t = run["sim_time_s"].to_numpy(dtype=float)
+        drones = p.job.fleet.drones if p.job.fleet is not None else 1
         row: dict[str, Any] = {
             "map": p.job.map_spec, "family": parse_spec(p.job.map_spec)[0], "seed": p.job.seed,
-            "variant": p.variant, "multiple": p.multiple, "drones": p.job.fleet.drones
-            if p.job.fleet else 1, "capacity_per_h": p.capacity_per_h,
+            "variant": p.variant, "multiple": p.multiple, "drones": drones,
+            "capacity_per_h": p.capacity_per_h,
             "rate_per_h": float(run["rate_per_h"].iloc[0]), "requests": p.job.settings.requests,
             "eval_every": p.job.settings.eval_every,
             "utilisation": float(run["utilisation"].iloc[0]),
@@ -264,14 +265,20 @@ def run_measures(points: pd.DataFrame, planned: Sequence[Planned]) -> pd.DataFra
             hours = at(pos, t) / 3600.0
             row[f"{column}_h"] = hours
             row[f"{column}_flights"] = at(pos, run["flights"].to_numpy(dtype=float))
-            gaps = np.diff(np.concatenate([[0.0], t]))[: math.ceil(pos) + 1] if \
-                math.isfinite(pos) else np.array([])
-            row[f"{column}_gap"] = float(gaps.max()) / (hours * 3600.0) if len(gaps) and \
-                hours > 0 else math.nan
+            row[f"{column}_gap"] = _largest_gap(t, pos)
             row[f"{column}_evals"] = math.ceil(pos) if math.isfinite(pos) else math.nan
             row[f"{column}_final"] = float(run[column].iloc[-1])
         out.append(row)
     return pd.DataFrame(out)
+
+
+def _largest_gap(times: np.ndarray, position: float) -> float:
+    """The largest gap between evaluations (from time 0) up to ``position``, as its share."""
+    crossed = at(position, times)
+    if not (math.isfinite(crossed) and crossed > 0):
+        return math.nan
+    gaps = np.diff(np.concatenate([[0.0], times]))[: math.ceil(position) + 1]
+    return float(gaps.max()) / crossed
 
 
 def _effect(values: np.ndarray, group: pd.DataFrame) -> tuple[float, float, int]:
