@@ -27,7 +27,6 @@ from fastapi import APIRouter, Query, Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.requests import Request
 
-from dronerange import constants as k
 from dronerange.belief import bucket_of, make_belief
 from dronerange.configuration import Configuration
 from dronerange.errors import ParameterError, ThrottledError
@@ -37,7 +36,15 @@ from dronerange.planning import TreeKernel, probabilistic_reachable, success_pro
 from dronerange.service import answers
 from dronerange.service.answers import typed
 from dronerange.service.quarantine import QuarantineBoard, replay
-from dronerange.service.schemas import INVALID, THROTTLED, responses
+from dronerange.service.schemas import (
+    INVALID,
+    THROTTLED,
+    PayloadQuery,
+    PhiQuery,
+    WindDirectionQuery,
+    WindSpeedQuery,
+    responses,
+)
 from dronerange.service.state import ServiceState, prior_rng
 from dronerange.strategies import StrategyParams
 
@@ -135,10 +142,10 @@ def _frame(state: ServiceState, kernel: TreeKernel, belief: Any, config: Configu
 
 @router.get("/history", responses=responses(INVALID, THROTTLED), **typed(answers.History))
 def history(request: Request,
-            payload_kg: Annotated[float, Query(ge=0.0, le=k.PAYLOAD_MAX_KG)] = 0.0,
-            wind_speed: Annotated[float, Query(ge=0.0, le=k.WIND_SPEED_MAX)] = 0.0,
-            wind_direction_deg: Annotated[float, Query(allow_inf_nan=False)] = 0.0,
-            phi: Annotated[float | None, Query(ge=0.0, le=1.0)] = None,
+            payload_kg: PayloadQuery = 0.0,
+            wind_speed: WindSpeedQuery = 0.0,
+            wind_direction_deg: WindDirectionQuery = 0.0,
+            phi: PhiQuery = None,
             every: Annotated[int | None, Query(ge=1, le=10**9)] = None,
             _auth: Auth = None) -> dict[str, Any]:
     """The learned area after 0, N, 2N, ... reports and now, replayed from the log.

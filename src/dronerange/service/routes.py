@@ -17,7 +17,6 @@ from fastapi.responses import FileResponse, Response
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.requests import Request
 
-from dronerange import constants as k
 from dronerange.configuration import Configuration
 from dronerange.errors import NotFoundError
 from dronerange.layout import layout
@@ -31,7 +30,11 @@ from dronerange.service.schemas import (
     NOT_FOUND,
     UNAVAILABLE,
     DeliveryRequest,
+    PayloadQuery,
+    PhiQuery,
     TelemetryIn,
+    WindDirectionQuery,
+    WindSpeedQuery,
     responses,
 )
 from dronerange.service.state import ServiceState, TelemetryReport, graph_digest
@@ -157,10 +160,10 @@ def post_abort(request: Request, delivery_id: DeliveryId, _auth: Auth = None
 
 @router.get("/coverage", responses=responses(NOT_FOUND, INVALID), **typed(answers.Coverage))
 def coverage(request: Request,
-             payload_kg: Annotated[float, Query(ge=0.0, le=k.PAYLOAD_MAX_KG)] = 0.0,
-             wind_speed: Annotated[float, Query(ge=0.0, le=k.WIND_SPEED_MAX)] = 0.0,
-             wind_direction_deg: Annotated[float, Query(allow_inf_nan=False)] = 0.0,
-             phi: Annotated[float | None, Query(ge=0.0, le=1.0)] = None,
+             payload_kg: PayloadQuery = 0.0,
+             wind_speed: WindSpeedQuery = 0.0,
+             wind_direction_deg: WindDirectionQuery = 0.0,
+             phi: PhiQuery = None,
              base: Annotated[str | None, Query(
                  max_length=40, description="another base of the log (GET /bases)")] = None,
              _auth: Auth = None) -> dict[str, Any]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
+from fastapi import Query
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictBool
 
 from dronerange import constants as k
@@ -35,6 +36,11 @@ def _json_integer(value: Any) -> Any:
 StrictId = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(_json_integer)]
 Degrees = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-1e9, le=1e9)]
 Joules = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, le=1e15)]
+# A configuration and a threshold as query parameters (GET /coverage, GET /history).
+PayloadQuery = Annotated[float, Query(ge=0.0, le=k.PAYLOAD_MAX_KG)]
+WindSpeedQuery = Annotated[float, Query(ge=0.0, le=k.WIND_SPEED_MAX)]
+WindDirectionQuery = Annotated[float, Query(allow_inf_nan=False)]
+PhiQuery = Annotated[float | None, Query(ge=0.0, le=1.0)]
 
 
 class DeliveryRequest(BaseModel):
