@@ -48,7 +48,8 @@ def simulate(small_run: tuple[Any, Any], monkeypatch: pytest.MonkeyPatch, tmp_pa
     monkeypatch.setattr(maps, "load_world", load_world)
     monkeypatch.setattr(fleet_cli, "run_simulation", run_simulation)
     monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("DRONERANGE_DATA_DIR", raising=False)
+    # --data-dir sets the variable for the process: monkeypatch puts the old value back.
+    monkeypatch.setenv("DRONERANGE_DATA_DIR", str(tmp_path))
 
     def invoke(*args: str) -> tuple[int, str, dict[str, Any]]:
         seen.clear()
