@@ -12,6 +12,8 @@ use pyo3::prelude::*;
 use crate::dijkstra::{self, Csr, OptimalInput};
 use crate::evaluate::{self, Rooted, Rule, TripMoments};
 use crate::jumping;
+use crate::plan::MeanTrees;
+use crate::pyplan::Plan;
 
 fn value_error(message: String) -> PyErr {
     PyValueError::new_err(message)
@@ -93,7 +95,7 @@ impl Kernel {
 
     fn check_variance<'a>(&self, array: &'a PyReadonlyArray1<'_, f64>, name: &str) -> PyResult<&'a [f64]> {
         let v = self.check_edges(array, name)?;
-        if let Some(e) = v.iter().position(|x| x.is_nan() || *x < 0.0) {
+        if let Some(e) = dijkstra::first_bad(v, dijkstra::negative_or_nan) {
             return Err(value_error(format!("{name}: variance of edge {e} is {} (must be >= 0, not NaN)", v[e])));
         }
         Ok(v)
@@ -112,10 +114,24 @@ impl Kernel {
     #[allow(clippy::too_many_arguments)]
     fn learned_of(&self, py: Python<'_>, m: &TripMoments, base: usize, budget: f64, phi: f64,
                   rule: Rule, limit: f64, ndtr: &Bound<'_, PyAny>) -> PyResult<Vec<bool>> {
+        self.learned_on(py, m, None, (base, budget, phi, rule, limit), ndtr)
+    }
+
+    /// [`Kernel::learned_of`] on the mean trees of `solved` when given (the same weights'
+    /// trees, solved whole: a plan of this request under the same belief version).
+    fn learned_on(&self, py: Python<'_>, m: &TripMoments, solved: Option<&MeanTrees>,
+                  (base, budget, phi, rule, limit): (usize, f64, f64, Rule, f64),
+                  ndtr: &Bound<'_, PyAny>) -> PyResult<Vec<bool>> {
         let g = self.rooted(base);
-        let pending = py.detach(|| {
-            let [(out, out_var), (back, back_var)] = evaluate::belief_trees(&g, m, limit);
-            evaluate::learned_mask(&out.dist, &out_var, &back.dist, &back_var, budget, phi, rule)
+        let pending = py.detach(|| match solved {
+            Some(trees) => {
+                let (out_var, back_var) = evaluate::variance_sums(&trees.out, &trees.back, m);
+                evaluate::learned_mask(&trees.out.dist, &out_var, &trees.back.dist, &back_var, budget, phi, rule)
+            }
+            None => {
+                let [(out, out_var), (back, back_var)] = evaluate::belief_trees(&g, m, limit);
+                evaluate::learned_mask(&out.dist, &out_var, &back.dist, &back_var, budget, phi, rule)
+            }
         });
         let passes = if pending.ask.is_empty() {
             Vec::new()
@@ -258,7 +274,7 @@ impl Kernel {
             if let Some(bad) = (0..n).find(|&v| (p[v] >= 0) != (e[v] >= 0)) {
                 return Err(value_error(format!("tree {i}: node {bad} has a parent without an edge or one without the other")));
             }
-            if let Some(bad) = v.iter().position(|x| x.is_nan()) {
+            if let Some(bad) = dijkstra::first_bad(v, f64::is_nan) {
                 return Err(value_error(format!("tree {i}: value of edge {bad} is NaN")));
             }
             ps.push(p);
@@ -318,7 +334,10 @@ impl Kernel {
     /// `near` is the shortcut's `(Phi^-1(phi), margin)` (None: `Phi` of every uncertain
     /// node); `ndtr` computes `Phi` of the few nodes that need it (scipy's `ndtr`).
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (moments, loaded, empty, flown, base, budget_j, phi, near, belief_limit, truth_limit, rtol, ndtr))]
+    ///
+    /// `plan` (a `Plan` of the same moments' means, solved whole) gives the belief's trees
+    /// instead of solving them again (a rejected request's evaluation: the belief unchanged).
+    #[pyo3(signature = (moments, loaded, empty, flown, base, budget_j, phi, near, belief_limit, truth_limit, rtol, ndtr, plan = None))]
     fn metrics<'py>(
         &self,
         py: Python<'py>,
@@ -334,6 +353,7 @@ impl Kernel {
         truth_limit: f64,
         rtol: f64,
         ndtr: Bound<'py, PyAny>,
+        plan: Option<PyRef<'py, Plan>>,
     ) -> PyResult<(f64, f64, f64)> {
         let m = self.check_moments(&moments, "moments")?;
         let loaded = self.check_weights(&loaded, "loaded")?;
@@ -344,7 +364,14 @@ impl Kernel {
         let rule = check_rule(phi, near)?;
         let (belief_limit, truth_limit) = (check_limit(belief_limit)?, check_limit(truth_limit)?);
         let rtol = check_rtol(rtol)?;
-        let learned = self.learned_of(py, &m, base, budget, phi, rule, belief_limit, &ndtr)?;
+        if plan.is_some() && belief_limit != f64::INFINITY {
+            return Err(value_error("a plan's trees are whole: belief_limit must be inf with a plan".into()));
+        }
+        if plan.as_ref().is_some_and(|p| !p.is_of(self, base)) {
+            return Err(value_error("the plan was solved on another kernel or from another base".into()));
+        }
+        let solved = plan.as_ref().map(|p| p.trees());
+        let learned = self.learned_on(py, &m, solved, (base, budget, phi, rule, belief_limit), &ndtr)?;
         let g = self.rooted(base);
         let [recall, precision, coverage] = py.detach(|| {
             let (reach, optimal) = evaluate::truth(&g, loaded, empty, budget, truth_limit, rtol);
@@ -439,7 +466,9 @@ impl Kernel {
 
     /// Seconds per tree of `reps` trees from `source`, cycling through `weights` (fresh weights
     /// each call): the binary-heap floor `benchmarks/bench_requests.py` sets requests beside,
-    /// timed inside Rust so that no Python call is counted.
+    /// timed inside Rust so that no Python call is counted. `lazy` (the default) times the
+    /// textbook lazy binary heap (the floor), `lazy=False` the engine's own indexed heap.
+    #[pyo3(signature = (weights, outbound, source, reps, lazy = true))]
     fn time_trees(
         &self,
         py: Python<'_>,
@@ -447,6 +476,7 @@ impl Kernel {
         outbound: bool,
         source: i64,
         reps: usize,
+        lazy: bool,
     ) -> PyResult<f64> {
         let source = self.check_node(source, "source")?;
         if weights.is_empty() || reps == 0 {
@@ -457,10 +487,11 @@ impl Kernel {
             .map(|w| self.check_weights(w, "weights"))
             .collect::<PyResult<Vec<&[f64]>>>()?;
         let csr = self.csr(outbound);
+        let solve = if lazy { dijkstra::solve_lazy } else { dijkstra::solve };
         Ok(py.detach(|| {
             let started = std::time::Instant::now();
             for i in 0..reps {
-                let tree = dijkstra::solve(csr, checked[i % checked.len()], source, f64::INFINITY);
+                let tree = solve(csr, checked[i % checked.len()], source, f64::INFINITY);
                 std::hint::black_box(&tree);
             }
             started.elapsed().as_secs_f64() / reps as f64
@@ -495,6 +526,7 @@ fn dronerange_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Kernel>()?;
     m.add_function(wrap_pyfunction!(crate::pybelief::bucket_rows, m)?)?;
     m.add_class::<crate::pyplan::Plan>()?;
+    m.add_function(wrap_pyfunction!(crate::pyphysics::paper_energies, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
