@@ -114,7 +114,11 @@ class PaperModel(EnergyModel):
             return self.edge_energies(graph, shelter, config)
         toward = math.radians(config.wind_direction_deg + 180.0)
         n = graph.n_edges
-        shelter_e = np.ascontiguousarray(np.broadcast_to(np.asarray(shelter, np.float64), (n,)))
+        shelter_e = shelter
+        if not (isinstance(shelter, np.ndarray) and shelter.shape == (n,)
+                and shelter.dtype == np.float64 and shelter.flags.c_contiguous):
+            shelter_e = np.ascontiguousarray(np.broadcast_to(np.asarray(shelter, np.float64),
+                                                             (n,)))
         return module.paper_energies(  # type: ignore[no-any-return]
             heading_trig(graph), shelter_e, np.ascontiguousarray(graph.length_m, np.float64),
             (math.cos(toward), math.sin(toward), float(config.wind_speed)),
