@@ -68,13 +68,13 @@ def test_a_spec_runs_as_its_object() -> None:
 
 
 def test_options_are_in_the_job_key() -> None:
-    base = Job(SPEC, 1, strategy="safe-gp")
-    two = Job(SPEC, 1, strategy="safe-gp:beta=2")
-    assert Job(SPEC, 1, strategy="safe-gp:beta=2.0").key == two.key
-    assert len({base.key, two.key, Job(SPEC, 1, strategy="safe-gp:beta=3").key,
-                Job(SPEC, 1, belief="paper:sigma_scale=0.5").key}) == 4
-    assert Job(SPEC, 1, strategy="frontier").key == Job(SPEC, 1).key  # old keys unchanged
-    assert two.strategy == "safe-gp:beta=2.0"
+    base = Job.of(SPEC, 1, strategy="safe-gp")
+    two = Job.of(SPEC, 1, strategy="safe-gp:beta=2")
+    assert Job.of(SPEC, 1, strategy="safe-gp:beta=2.0").key == two.key
+    assert len({base.key, two.key, Job.of(SPEC, 1, strategy="safe-gp:beta=3").key,
+                Job.of(SPEC, 1, belief="paper:sigma_scale=0.5").key}) == 4
+    assert Job.of(SPEC, 1, strategy="frontier").key == Job.of(SPEC, 1).key  # old keys unchanged
+    assert two.settings.strategy == "safe-gp:beta=2.0"
 
 
 def test_a_list_of_specs_splits_on_names() -> None:
