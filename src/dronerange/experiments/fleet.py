@@ -210,8 +210,8 @@ def crossing(values: Sequence[float] | np.ndarray, target: float = TARGET) -> fl
     Linear between the two points around the crossing; 0 when the first point already
     reaches it.
 
-    >>> crossing([0.5, 0.8, 0.95, 0.85]), crossing([0.95]), crossing([0.1, 0.2])
-    (1.6666666666666667, 0.0, nan)
+    >>> round(crossing([0.5, 0.8, 0.95, 0.85]), 6), crossing([0.95]), crossing([0.1, 0.2])
+    (1.666667, 0.0, nan)
     """
     v = np.asarray(values, dtype=float)
     hit = np.flatnonzero(v >= target)
@@ -220,7 +220,7 @@ def crossing(values: Sequence[float] | np.ndarray, target: float = TARGET) -> fl
     j = int(hit[0])
     if j == 0:
         return 0.0
-    return j - 1 + (target - v[j - 1]) / (v[j] - v[j - 1])
+    return float(j - 1 + (target - v[j - 1]) / (v[j] - v[j - 1]))
 
 
 def at(position: float, series: Sequence[float] | np.ndarray) -> float:
