@@ -102,6 +102,23 @@ def test_an_evaluation_on_the_requests_plan_equals_one_solving_its_own_trees():
         native_trees.metrics(*args, rest[0], rest[1], (1e6, np.inf), rest[3], plan=planner.plan)
 
 
+def test_whole_trees_for_optimal_and_random_equal_the_kernels():
+    from dronerange.strategies.planner import native_trees
+
+    world = load_world("grid:n=7,seed=2", engine="native")
+    ctx = context(world, "native", None)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        loaded, empty = rng.random(world.graph.n_edges), rng.integers(0, 3, world.graph.n_edges)
+        plan = native_trees(ctx, loaded, empty.astype(float))
+        out, back = TreeKernel(world.graph, engine="python").trees(
+            [(loaded, None, True), (empty.astype(float), None, False)])
+        for d in world.graph.destinations.tolist():
+            assert plan.paths(d) == (out.edges_to(d), back.edges_to(d))
+            assert plan.distance(d) == float(out.dist[d] + back.dist[d])
+    assert native_trees(context(world, "python", None), loaded, loaded) is None
+
+
 # --- the boundary ------------------------------------------------------------------------
 
 

@@ -67,6 +67,19 @@ impl Plan {
         Ok(self.trees.reaches(a, b))
     }
 
+    /// The two tree paths of `destination` in flight order (`Tree.edges_to` on both trees;
+    /// empty where a tree does not reach it).
+    fn paths(&self, destination: i64) -> PyResult<(Vec<usize>, Vec<usize>)> {
+        let d = self.kernel.get().check_node(destination, "destination")?;
+        Ok((self.trees.path(true, d), self.trees.path(false, d)))
+    }
+
+    /// `out.dist[destination] + back.dist[destination]`: the trip's tree distance.
+    fn distance(&self, destination: i64) -> PyResult<f64> {
+        let d = self.kernel.get().check_node(destination, "destination")?;
+        Ok(self.trees.out.dist[d] + self.trees.back.dist[d])
+    }
+
     /// The mean-shortest trip to `destination` with its mean and variance under `moments`
     /// (`Tree.edges_to` on both trees, then `PlanningContext.moments`), or None where a
     /// tree does not reach it.

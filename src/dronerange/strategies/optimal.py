@@ -7,6 +7,7 @@ import numpy as np
 from dronerange.errors import ParameterError
 from dronerange.planning import within_budget
 from dronerange.strategies.base import Decision, PlanningContext, Request, Strategy, Trip
+from dronerange.strategies.planner import native_trees
 
 
 class Optimal(Strategy):
@@ -26,11 +27,17 @@ class Optimal(Strategy):
             raise ParameterError("the optimal strategy needs the true energies (truth)")
         loaded = ctx.truth(request.config)
         empty = ctx.truth(request.config.empty())
-        out_tree, back_tree = ctx.kernel.trees([(loaded, None, True), (empty, None, False)])
         d = request.destination
-        energy = float(out_tree.dist[d] + back_tree.dist[d])
+        plan = native_trees(ctx, loaded, empty)  # the native engine's pair of trees
+        if plan is None:
+            out_tree, back_tree = ctx.kernel.trees([(loaded, None, True), (empty, None, False)])
+            energy = float(out_tree.dist[d] + back_tree.dist[d])
+        else:
+            energy = float(plan.distance(d))
         if within_budget(energy, ctx.budget_j):  # the one "<= B" rule (a tie succeeds)
-            trip = Trip.from_edges(ctx.graph, out_tree.edges_to(d), back_tree.edges_to(d), d)
+            out, back = ((out_tree.edges_to(d), back_tree.edges_to(d)) if plan is None
+                         else plan.paths(d))
+            trip = Trip.from_edges(ctx.graph, out, back, d)
             return Decision.accept(trip, predicted_energy_j=energy, decision_probability=1.0,
                                    success_probability=1.0)
         return Decision.reject(f"not truly reachable: {energy:.0f} J > budget "

@@ -8,14 +8,17 @@ belief's mean and variance of the trip. The reference answers with :class:`Tree`
 (:func:`trip_planner`: unbounded trees, per-edge moments) one compiled ``Plan`` solves both
 trees and walks and sums the paths in numpy's order (``native/src/plan.rs``), so trips and
 sums are the same bits. Probabilities and decisions stay with the strategies.
+:func:`native_trees` is the same compiled pair of whole trees for Optimal (true energies)
+and Random (drawn weights).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from dronerange.belief.protocol import joint_moments
 from dronerange.configuration import Configuration
+from dronerange.graph import FloatArray
 
 if TYPE_CHECKING:
     from dronerange.strategies.base import PlanningContext
@@ -89,3 +92,15 @@ def trip_planner(ctx: PlanningContext, config: Configuration, limit: float) -> T
     if kernel.native is None or kernel.bounded or joint_moments(ctx.belief):
         return TripPlanner(ctx, config, limit)
     return NativeTripPlanner(ctx, config, limit)
+
+
+def native_trees(ctx: PlanningContext, loaded: FloatArray, empty: FloatArray) -> Any:
+    """Both whole trees of ``loaded`` and ``empty`` as one compiled ``Plan``, or None.
+
+    ``loaded`` weighs the outbound tree, ``empty`` the return one; the plan answers
+    ``paths(d)`` and ``distance(d)``; None on the Python engine. They are what
+    ``ctx.kernel.trees`` gives for two unkeyed jobs without a limit (whole trees on every
+    map), for strategies whose trees are not the belief's (Optimal, Random).
+    """
+    native = ctx.kernel.native
+    return None if native is None else native.plan(loaded, empty, float("inf"))

@@ -6,6 +6,7 @@ import numpy as np
 
 from dronerange.errors import ParameterError
 from dronerange.strategies.base import Decision, PlanningContext, Request, Strategy
+from dronerange.strategies.planner import native_trees
 
 
 class RandomTrip(Strategy):
@@ -32,7 +33,11 @@ class RandomTrip(Strategy):
                ) -> Decision:
         """Draw outbound and return weights, then test the two shortest walks as one trip."""
         e = ctx.graph.n_edges
+        d = request.destination
+        if ctx.kernel.native is not None:  # both draws first, then both trees in one Plan
+            out_w = rng.uniform(self.low, self.high, e)
+            plan = native_trees(ctx, out_w, rng.uniform(self.low, self.high, e))
+            return self.test_trip(request, ctx, *plan.paths(d))
         out_tree = ctx.kernel.tree(rng.uniform(self.low, self.high, e), outbound=True)
         back_tree = ctx.kernel.tree(rng.uniform(self.low, self.high, e), outbound=False)
-        d = request.destination
         return self.test_trip(request, ctx, out_tree.edges_to(d), back_tree.edges_to(d))
