@@ -168,3 +168,5 @@ def test_fuzzed_plan_boundary_raises_or_answers(a, b, base, d, u, v, limit):
             plan.trip((a, b, a, b), d)
         with contextlib.suppress(ValueError, TypeError, OverflowError):
             plan.expansion((a, b, b, a), d, u, v)
+        with contextlib.suppress(ValueError, OverflowError):
+            assert len(plan.paths(d)) == 2 and plan.distance(d) >= 0
