@@ -28,6 +28,22 @@ def _private_map_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     os.environ.setdefault("DRONERANGE_CACHE_DIR", str(tmp_path_factory.mktemp("map-cache")))
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _one_engine_without_notes() -> None:
+    """On a Python-only install, name the engine so commands print no fallback note.
+
+    A command run without ``--engine`` where the native module is missing says so in a
+    line on stderr (test_engines.py checks that line in a clean environment); the tests
+    that check a command's stderr line by line would otherwise count it too.
+    """
+    import os
+
+    from dronerange.engines import ENV_VAR, native_available
+
+    if not native_available():
+        os.environ.setdefault(ENV_VAR, "python")
+
+
 @pytest.fixture(scope="session")
 def postgres() -> Iterator[PostgresServer]:
     """A private PostgreSQL server for the session (skips with an install hint if none)."""
