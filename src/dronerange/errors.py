@@ -180,17 +180,24 @@ def check_seed(seed: int, option: str = "seed") -> int:
 def as_typed_text(message: str, options: dict[str, str]) -> str:
     """``message`` with each parameter of ``options`` named by its option instead.
 
-    A name is replaced where it is the message's subject (its first word), and a snake_case
-    name (``base_node``) wherever it stands alone; elsewhere a plain word is prose ("one
-    base", "port 5432 failed" in a driver's message) and stays.
+    A name is replaced where it is the message's subject (its first word), where its value
+    follows it in parentheses (``drones (3)``), and a snake_case name (``base_node``)
+    wherever it stands alone; elsewhere a plain word is prose ("one base", "port 5432
+    failed" in a driver's message) and stays.
 
     >>> as_typed_text("base and base_node need db_url (one base)",
     ...               {"base": "--base", "base_node": "--base-node", "db_url": "--db"})
     '--base and --base-node need --db (one base)'
+    >>> as_typed_text("requests (2) must be at least drones (3)",
+    ...               {"requests": "--requests", "drones": "--drones"})
+    '--requests (2) must be at least --drones (3)'
     """
     for name, option in options.items():
-        where = r"(?<![\w.'\"/-])" if "_" in name else "^"
-        message = re.sub(where + re.escape(name) + r"(?![\w'\"/-]|\.\w)", option, message)
+        alone = r"(?![\w'\"/-]|\.\w)"
+        before = r"(?<![\w.'\"/-])"
+        where = (before + re.escape(name) + alone if "_" in name
+                 else "^" + re.escape(name) + alone + "|" + before + re.escape(name) + r"(?= \()")
+        message = re.sub(where, option, message)
     return message
 
 

@@ -100,8 +100,8 @@ def serve(
             flight_margin=flight_margin, flight_grace_s=flight_grace,
             engine=opt.apply_engine(engine))
     # Options, paths and the port are checked before the log or the token is written.
-    with as_typed("db", "host", "port", "token", "log_level", "base_node",
-                  request_timeout_s="--request-timeout"):
+    with as_typed("db", "host", "port", "token", "log_level", "base_node", db_url="--db",
+                  db_path="--db", request_timeout_s="--request-timeout"):
         run_service(settings, host=host, port=port, token=token, log_level=log_level,
                     allowed_hosts=allowed_host, request_timeout_s=request_timeout,
                     echo=typer.echo)
