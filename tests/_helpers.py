@@ -230,3 +230,23 @@ def drive(state: Any, rng: np.random.Generator, count: int) -> list[dict[str, An
                                                                             answer)))}
         answers.append(answer)
     return answers
+
+
+def one_way_world(spec: str = "random:n=200", seed: int = 17) -> World:
+    """``spec``'s map with a quarter of its edges dropped (drawn from ``seed``): one-way
+    streets, so the reverse graph differs from the graph (generated maps are symmetric)."""
+    from dronerange.maps import load_world, map_streams, world_from_graph
+
+    g = load_world(spec).graph
+    keep = np.random.default_rng(seed).random(g.n_edges) >= 0.25
+    graph = Graph.from_edges(g.x, g.y, g.tail[keep], g.head[keep], source="one-way map")
+    _, buildings, panel = map_streams(seed)
+    return world_from_graph("test:one-way", seed, graph, buildings, panel)
+
+
+def on_engine(world: World, engine: str, bounded: bool | None = None) -> World:
+    """``world`` with a fresh tree kernel of ``engine`` (``bounded``: the kernel's default)."""
+    import dataclasses
+
+    return dataclasses.replace(world, kernel=TreeKernel(world.graph, engine=engine,
+                                                        bounded=bounded))

@@ -15,7 +15,6 @@ Skipped where the native engine is not installed (a Python-only install).
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 
 import numpy as np
 import pandas as pd
@@ -25,8 +24,9 @@ from hypothesis import strategies as st
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from _helpers import on_engine, one_way_world
 from dronerange.graph import Graph
-from dronerange.maps import World, load_world, map_streams, world_from_graph
+from dronerange.maps import World, load_world
 from dronerange.planning import TreeJob, TreeKernel
 from dronerange.sim import SimulationSettings, simulate
 
@@ -139,21 +139,9 @@ def test_cached_trees_distances_and_reachability_agree():
 # --- whole runs --------------------------------------------------------------------------
 
 
-def on(world: World, engine: str) -> World:
-    return dataclasses.replace(world, kernel=TreeKernel(world.graph, engine=engine))
-
-
-def one_way_world() -> World:
-    g = load_world("random:n=200").graph
-    keep = np.random.default_rng(17).random(g.n_edges) >= 0.25
-    graph = Graph.from_edges(g.x, g.y, g.tail[keep], g.head[keep], source="one-way map")
-    _, buildings, panel = map_streams(17)
-    return world_from_graph("test:one-way", 17, graph, buildings, panel)
-
-
 def assert_same_rows(world: World, settings_: SimulationSettings) -> None:
-    a = simulate(on(world, "python"), settings_)
-    b = simulate(on(world, "native"), settings_)
+    a = simulate(on_engine(world, "python"), settings_)
+    b = simulate(on_engine(world, "native"), settings_)
     pd.testing.assert_frame_equal(a.rows, b.rows, check_exact=True)
     assert a.belief.flown.tobytes() == b.belief.flown.tobytes()
 
@@ -162,7 +150,7 @@ def assert_same_rows(world: World, settings_: SimulationSettings) -> None:
                                   "grid:n=6,seed=3,physics=liu,noise=0.1"])
 @pytest.mark.parametrize("strategy", ["frontier", "shortest-path", "optimal", "random"])
 def test_rows_equal_for_every_strategy(spec, strategy):
-    world = one_way_world() if spec == "one-way" else load_world(spec)
+    world = one_way_world("random:n=200", 17) if spec == "one-way" else load_world(spec)
     for eval_every in (0, 9):
         assert_same_rows(world, SimulationSettings(strategy=strategy, requests=60, seed=2,
                                                    eval_every=eval_every))
@@ -191,8 +179,8 @@ def test_fleet_rows_equal():
     world = load_world("random:n=200,seed=3")
     fleet = FleetSettings(drones=3, rate_per_h=40.0, bases=2)
     run = SimulationSettings(strategy="frontier", requests=40, seed=1, eval_every=10)
-    a = simulate_fleet(on(world, "python"), run, fleet)
-    b = simulate_fleet(on(world, "native"), run, fleet)
+    a = simulate_fleet(on_engine(world, "python"), run, fleet)
+    b = simulate_fleet(on_engine(world, "native"), run, fleet)
     pd.testing.assert_frame_equal(a.rows, b.rows, check_exact=True)
 
 

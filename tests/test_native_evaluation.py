@@ -11,20 +11,18 @@ input with ``ValueError``; a hypothesis fuzz test checks it never crashes.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from _helpers import on_engine, one_way_world
 from dronerange import constants as k
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.evaluation import Metrics, learned_reachable, metrics_at, panel_metrics, truth_at
-from dronerange.graph import Graph
-from dronerange.maps import World, load_world, map_streams, world_from_graph
+from dronerange.maps import World, load_world
 from dronerange.planning import (
-    TreeKernel,
     decision_limit,
     near_threshold,
     probabilistic_reachable,
@@ -37,22 +35,9 @@ native = pytest.importorskip("dronerange_native")
 PHIS = (0.0, 0.3, 0.5, 0.9, k.PHI, 1.0 - 1e-12, 1.0)
 
 
-def on(world: World, engine: str, bounded: bool | None = None) -> World:
-    return dataclasses.replace(world, kernel=TreeKernel(world.graph, engine=engine,
-                                                        bounded=bounded))
-
-
-def one_way_world() -> World:
-    g = load_world("random:n=120").graph
-    keep = np.random.default_rng(5).random(g.n_edges) >= 0.25
-    graph = Graph.from_edges(g.x, g.y, g.tail[keep], g.head[keep], source="one-way map")
-    _, buildings, panel = map_streams(5)
-    return world_from_graph("test:one-way", 5, graph, buildings, panel)
-
-
 def learned_belief(world: World, belief: str, requests: int):
     """A belief after ``requests`` Frontier requests (regression active or not)."""
-    run = simulate(on(world, "python"), SimulationSettings(
+    run = simulate(on_engine(world, "python"), SimulationSettings(
         strategy="frontier", belief=belief, requests=requests, seed=3, eval_every=requests))
     return run.belief
 
@@ -60,7 +45,7 @@ def learned_belief(world: World, belief: str, requests: int):
 WORLDS = {
     "random": lambda: load_world("random:n=150,seed=2"),
     "grid-ties": lambda: load_world("grid:n=7,seed=2"),
-    "one-way": one_way_world,
+    "one-way": lambda: one_way_world("random:n=120", 5),
     "noise": lambda: load_world("grid:n=6,seed=3,physics=liu,noise=0.1"),
 }
 
@@ -72,7 +57,7 @@ WORLDS = {
 def test_metrics_masks_and_truths_equal_the_reference(name, belief, requests, bounded):
     world = WORLDS[name]()
     b = learned_belief(world, belief, requests)
-    py, nat = on(world, "python", bounded), on(world, "native", bounded)
+    py, nat = on_engine(world, "python", bounded), on_engine(world, "native", bounded)
     configs = random_configurations(np.random.default_rng(requests), 6)
     for config in configs:
         truth_py, truth_nat = truth_at(py, config), truth_at(nat, config)
@@ -102,10 +87,10 @@ def test_nodes_exactly_on_the_threshold_take_phi_of_z():
     world = load_world("random:n=100,seed=4")
     b = learned_belief(world, "paper", 30)
     lm, lv, em, ev = b.trip_moments(Configuration(0.5, 4.0, 90.0))
-    out, back = on(world, "python").kernel.trees([(lm, lv, True), (em, ev, False)])
+    out, back = on_engine(world, "python").kernel.trees([(lm, lv, True), (em, ev, False)])
     node = int(np.flatnonzero((out.variance + back.variance) > 0)[7])
     budget = float(out.dist[node] + back.dist[node])
-    compiled = on(world, "native").kernel.native
+    compiled = on_engine(world, "native").kernel.native
     for phi in (0.5, float(np.nextafter(0.5, 1.0))):
         assert near_threshold(phi) is not None
         reference = probabilistic_reachable(out, back, budget, phi)
@@ -118,7 +103,7 @@ def test_a_panel_evaluation_of_a_run_equals_the_reference():
     world = load_world("random:n=150,seed=6")
     rows = []
     for engine in ("python", "native"):
-        run = RunState(on(world, engine), belief="residual", seed=4, panel_size=5)
+        run = RunState(on_engine(world, engine), belief="residual", seed=4, panel_size=5)
         for edges in ([0, 3], [5]):
             run.belief.update(Configuration(1.0, 3.0, 10.0), edges, np.full(len(edges), 900.0))
         rows.append([run.evaluate_panel(phi) for phi in (0.5, k.PHI, 1.0)])

@@ -31,13 +31,13 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.special import ndtr, ndtri
 
-from _helpers import ref_probability
+from _helpers import one_way_world, ref_probability
 from dronerange import constants as k
 from dronerange.belief import Belief, bucket_of, load_belief, make_belief, save_belief
 from dronerange.configuration import Configuration, random_configurations
 from dronerange.engines import native_available
 from dronerange.graph import FloatArray, Graph, IntArray
-from dronerange.maps import World, load_world, map_streams, world_from_graph
+from dronerange.maps import World, load_world
 from dronerange.planning import (
     Tree,
     TreeJob,
@@ -150,19 +150,15 @@ def assert_tree_is(tree: Tree, graph: Graph, weights: FloatArray, variance: Floa
 
 
 @lru_cache(maxsize=1)
-def one_way_world() -> World:
-    """The random map with a quarter of its edges dropped: one-way streets, so the
-    reverse graph differs from the graph (generated maps are symmetric)."""
-    g = load_world(RANDOM).graph
-    keep = np.random.default_rng(17).random(g.n_edges) >= 0.25
-    graph = Graph.from_edges(g.x, g.y, g.tail[keep], g.head[keep], source="one-way map")
-    assert graph.n_nodes > 150
-    _, buildings, panel = map_streams(17)
-    return world_from_graph("test:one-way", 17, graph, buildings, panel)
+def cached_one_way_world() -> World:
+    """The random map with one-way streets (``one_way_world``), built once."""
+    world = one_way_world(RANDOM, 17)
+    assert world.graph.n_nodes > 150
+    return world
 
 
 def world(spec: str) -> World:
-    return one_way_world() if spec == ONE_WAY else load_world(spec)
+    return cached_one_way_world() if spec == ONE_WAY else load_world(spec)
 
 
 # --- 1. batched and memoised trees ------------------------------------------------------
