@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from dronerange import constants as k
-from dronerange.experiments.stats import by_family
+from dronerange.experiments.stats import by_family, first_crossing
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -213,14 +213,7 @@ def crossing(values: Sequence[float] | np.ndarray, target: float = TARGET) -> fl
     >>> round(crossing([0.5, 0.8, 0.95, 0.85]), 6), crossing([0.95]), crossing([0.1, 0.2])
     (1.666667, 0.0, nan)
     """
-    v = np.asarray(values, dtype=float)
-    hit = np.flatnonzero(v >= target)
-    if not len(hit):
-        return math.nan
-    j = int(hit[0])
-    if j == 0:
-        return 0.0
-    return float(j - 1 + (target - v[j - 1]) / (v[j] - v[j - 1]))
+    return first_crossing(np.arange(len(values)), values, target)
 
 
 def at(position: float, series: Sequence[float] | np.ndarray) -> float:

@@ -26,6 +26,7 @@ non-zero, or ``< 0.0005``.
 from __future__ import annotations
 
 import functools
+import math
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -340,6 +341,27 @@ def fdr_bh(p_values: Sequence[float] | np.ndarray) -> np.ndarray:
 CORRECTIONS = {"holm": holm, "fdr": fdr_bh}
 
 
+def first_crossing(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray,
+                   threshold: float) -> float:
+    """Where the curve ``(x, y)`` first reaches ``threshold``, linear between its points.
+
+    ``x[0]`` when the first point already reaches it; NaN when no point does. The fleet
+    study's crossings (``x`` = evaluation index) and the report's learning speed
+    (``x`` = requests) both read their curves with it.
+
+    >>> first_crossing([10, 20, 30], [0.5, 0.7, 0.9], 0.8), first_crossing([10], [0.5], 0.8)
+    (25.0, nan)
+    """
+    xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    hit = np.flatnonzero(ys >= threshold)
+    if not len(hit):
+        return math.nan
+    i = int(hit[0])
+    if i == 0 or ys[i] == ys[i - 1]:
+        return float(xs[i])
+    return float(xs[i - 1] + (threshold - ys[i - 1]) / (ys[i] - ys[i - 1]) * (xs[i] - xs[i - 1]))
+
+
 def format_level(mean: float, low: float, high: float) -> str:
     """``0.955 [0.948, 0.961]``; four digits when the interval is narrower than +-0.005.
 
@@ -389,8 +411,22 @@ def format_effect(mean: float, half: float, *, signed: bool = True) -> str:
     return f"{text} ± {format_half(half)}"
 
 
-__all__ = ["CONFIDENCE", "CORRECTIONS", "RESAMPLES", "SEED", "Effect", "bootstrap_columns",
-           "bootstrap_groups",
-           "by_family",
-           "cluster_t", "fdr_bh", "format_effect", "format_half", "format_level", "holm", "pool",
-           "two_stage_bootstrap"]
+__all__ = [
+    "CONFIDENCE",
+    "CORRECTIONS",
+    "RESAMPLES",
+    "SEED",
+    "Effect",
+    "bootstrap_columns",
+    "bootstrap_groups",
+    "by_family",
+    "cluster_t",
+    "fdr_bh",
+    "first_crossing",
+    "format_effect",
+    "format_half",
+    "format_level",
+    "holm",
+    "pool",
+    "two_stage_bootstrap",
+]

@@ -26,7 +26,7 @@ import pandas as pd
 
 from dronerange.experiments.aggregate import with_rates
 from dronerange.experiments.figure import FAMILY_ORDER, label, map_family_of
-from dronerange.experiments.stats import Effect, by_family, format_effect, holm
+from dronerange.experiments.stats import Effect, by_family, first_crossing, format_effect, holm
 from dronerange.experiments.table import PAPER_TABLE, alpha_label
 
 LEVEL = 0.025  # one-sided: the two-sided 95% interval on the claimed side
@@ -188,15 +188,8 @@ def first_reach(curve: pd.DataFrame, metric: str, threshold: float) -> float:
     (25.0, 10.0, nan)
     """
     c = curve.sort_values("requests_done")
-    x = c["requests_done"].to_numpy(dtype=float)
-    y = c[metric].to_numpy(dtype=float)
-    hit = np.flatnonzero(y >= threshold)
-    if len(hit) == 0:
-        return float("nan")
-    i = int(hit[0])
-    if i == 0 or y[i] == y[i - 1]:
-        return float(x[i])
-    return float(x[i - 1] + (threshold - y[i - 1]) / (y[i] - y[i - 1]) * (x[i] - x[i - 1]))
+    return first_crossing(c["requests_done"].to_numpy(dtype=float), c[metric].to_numpy(dtype=float),
+                          threshold)
 
 
 def reach_times(points: pd.DataFrame, metric: str, threshold: float) -> pd.DataFrame:
