@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -12,7 +12,7 @@ from dronerange.belief.buckets import N_FEATURES
 from dronerange.graph import FloatArray, Graph, IntArray
 
 if TYPE_CHECKING:
-    from scipy.sparse import csr_matrix
+    from scipy.sparse import csc_matrix
 
 
 class ResidualBelief(Belief):
@@ -35,8 +35,10 @@ class ResidualBelief(Belief):
         self.res_y = np.zeros(graph.n_edges)
         self.res_x = np.zeros((graph.n_edges, N_FEATURES))
         self.res_n = np.zeros(graph.n_edges)
-        self._kernel_key = -1
-        self._kernel: csr_matrix | None = None
+        self._columns = _KernelColumns.empty()
+        self._kernel: csc_matrix | None = None
+        self._denominator = np.ones(0)
+        self._kernel_flown = np.zeros(0, np.int64)  # the flown edges the columns cover
         self._field_version = -1
         self._field = np.zeros(graph.n_edges)
 
@@ -46,27 +48,51 @@ class ResidualBelief(Belief):
         np.add.at(self.res_x, edges, x)
         np.add.at(self.res_n, edges, 1.0)
 
-    def _kernel_matrix(self) -> tuple[csr_matrix, IntArray]:
-        from scipy.sparse import csr_matrix
-        from scipy.spatial import cKDTree
+    def _kernel_matrix(self) -> tuple[csc_matrix, IntArray]:
+        """The Gaussian kernel ``K`` (edges x flown edges, columns in edge-id order).
+
+        Built column by column as edges are first flown: a new flown edge's column is its
+        neighbours within ``RESIDUAL_CUTOFF_M`` (one k-d tree query of the new edges) and
+        itself, merged into the stored columns. Rebuilding the whole matrix on every new
+        flown edge cost a dense city map (Los Angeles, 540,000 pairs) 17 ms a flight.
+        ``csc @ v`` adds each row's terms in ascending column order, as the CSR product of
+        the whole rebuild did, so the field is the same bits (tested against it).
+        """
+        from scipy.sparse import csc_matrix
         flown = np.flatnonzero(self.flown)
-        if self._kernel_key != len(flown) or self._kernel is None:
-            g = self.graph
-            if self._midpoint_tree is None:
-                self._midpoint_tree = cKDTree(np.column_stack([g.mid_x, g.mid_y]))
-            flown_mids = np.column_stack([g.mid_x[flown], g.mid_y[flown]])
-            pairs = self._midpoint_tree.sparse_distance_matrix(
-                cKDTree(flown_mids), k.RESIDUAL_CUTOFF_M, output_type="coo_matrix")
-            # scipy 1.17 keeps zero distances (an edge and its reverse twin share a
-            # midpoint); whether it does or not, each flown edge weighs itself exactly once.
-            other = pairs.row != flown[pairs.col]
-            weight = np.exp(-0.5 * (pairs.data[other] / k.RESIDUAL_BANDWIDTH_M) ** 2)
-            rows = np.concatenate([pairs.row[other], flown])
-            cols = np.concatenate([pairs.col[other], np.arange(len(flown))])
-            vals = np.concatenate([weight, np.ones(len(flown))])
-            self._kernel = csr_matrix((vals, (rows, cols)), shape=(g.n_edges, len(flown)))
-            self._kernel_key = len(flown)
+        if self._kernel is None or self._kernel.shape[1] != len(flown):
+            new = np.setdiff1d(flown, self._kernel_flown, assume_unique=True)
+            if len(new) + len(self._kernel_flown) != len(flown):  # a restore unflew edges
+                self._columns = _KernelColumns.empty()
+                new = flown
+            self._columns = self._columns.merged(self._new_columns(new))
+            rows, weights, edge_of = self._columns
+            indptr = np.searchsorted(edge_of, flown).astype(np.int64)
+            indptr = np.append(indptr, len(rows))
+            self._kernel = csc_matrix((weights, rows, indptr),
+                                      shape=(self.graph.n_edges, len(flown)))
+            self._denominator = self._kernel @ np.ones(len(flown)) + 1.0
+            self._kernel_flown = flown
         return self._kernel, flown
+
+    def _new_columns(self, new: IntArray) -> _KernelColumns:
+        """The kernel columns of the newly flown edges ``new`` (ascending), sorted by edge."""
+        from scipy.spatial import cKDTree
+        g = self.graph
+        if self._midpoint_tree is None:
+            self._midpoint_tree = cKDTree(np.column_stack([g.mid_x, g.mid_y]))
+        pairs = self._midpoint_tree.sparse_distance_matrix(
+            cKDTree(np.column_stack([g.mid_x[new], g.mid_y[new]])), k.RESIDUAL_CUTOFF_M,
+            output_type="coo_matrix")
+        # scipy 1.17 keeps zero distances (an edge and its reverse twin share a
+        # midpoint); whether it does or not, each flown edge weighs itself exactly once.
+        other = pairs.row != new[pairs.col]
+        weight = np.exp(-0.5 * (pairs.data[other] / k.RESIDUAL_BANDWIDTH_M) ** 2)
+        rows = np.concatenate([pairs.row[other], new])
+        edge_of = np.concatenate([new[pairs.col[other]], new])
+        weights = np.concatenate([weight, np.ones(len(new))])
+        order = np.argsort(edge_of, kind="stable")
+        return _KernelColumns(rows[order].astype(np.int32), weights[order], edge_of[order])
 
     def residual_field(self) -> FloatArray:
         """Smoothed mean residual per metre at every edge under the current fit.
@@ -78,7 +104,7 @@ class ResidualBelief(Belief):
             coef, _ = self.fit()
             kernel, flown = self._kernel_matrix()
             resid = (self.res_y[flown] - self.res_x[flown] @ coef) / self.res_n[flown]
-            self._field = (kernel @ resid) / (kernel @ np.ones(len(flown)) + 1.0)
+            self._field = (kernel @ resid) / self._denominator
             self._field_version = self.version
         return self._field
 
@@ -113,5 +139,26 @@ class ResidualBelief(Belief):
     def restore(self, state: dict[str, np.ndarray]) -> None:
         """The base arrays plus the per-edge residual sums."""
         super().restore(state)
+        self._kernel = None  # the flown edges changed: the columns are checked on next use
         self.res_y, self.res_x = state["res_y"].copy(), state["res_x"].copy()
         self.res_n = state["res_n"].copy()
+
+
+class _KernelColumns(NamedTuple):
+    """The residual kernel's stored columns: entries sorted by their column's edge id."""
+
+    rows: IntArray
+    weights: FloatArray
+    edge_of: IntArray
+
+    @classmethod
+    def empty(cls) -> _KernelColumns:
+        """No columns yet."""
+        return cls(np.zeros(0, np.int32), np.zeros(0), np.zeros(0, np.int64))
+
+    def merged(self, other: _KernelColumns) -> _KernelColumns:
+        """Both sets of columns (none shared), still sorted by edge: one O(entries) merge."""
+        at = np.searchsorted(self.edge_of, other.edge_of)
+        return _KernelColumns(np.insert(self.rows, at, other.rows),
+                              np.insert(self.weights, at, other.weights),
+                              np.insert(self.edge_of, at, other.edge_of))
