@@ -4,6 +4,8 @@ On the native engine the ``paper`` and ``residual`` beliefs fill their bucket ve
 compiled call; here every bucket of learned beliefs (before the regression, after it, with
 measured edges) equals the numpy fill bit for bit, a subclass that changes the model keeps
 numpy, and the boundary refuses bad input with ``ValueError`` (hypothesis fuzz: never a crash).
+The native update of one leg (``dronerange_native.learn_leg``: sums, counts, the flown mask,
+the nearest-flown distances) equals numpy's after every leg of random flights.
 """
 
 from __future__ import annotations
@@ -17,9 +19,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dronerange import constants as k
-from dronerange.belief import make_belief
+from dronerange.belief import bucket_of, make_belief
 from dronerange.belief.paper import PaperBelief
-from dronerange.configuration import Configuration
+from dronerange.configuration import Configuration, random_configurations
 from dronerange.maps import load_world
 from dronerange.sim import SimulationSettings, simulate
 
@@ -133,3 +135,69 @@ def test_fuzzed_bucket_boundary_raises_or_answers(p, a, b, e, m, x, kind):
     with contextlib.suppress(ValueError, TypeError, OverflowError):
         mu, var = native.bucket_rows([p], [terms], [e], [m], a, b, p)
         assert mu.shape == var.shape == (1, len(a))
+
+
+LEARN_WORLD = load_world("random:n=150,seed=5", engine="python")
+legs = st.lists(st.tuples(st.integers(0, 2**31), st.lists(
+    st.integers(0, LEARN_WORLD.graph.n_edges - 1), min_size=1, max_size=14)),
+    min_size=1, max_size=12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(flights=legs, belief=st.sampled_from(["paper", "residual"]))
+def test_learning_a_leg_natively_equals_numpy(flights, belief):
+    """Legs with repeated and already flown edges: every learned array the same bits."""
+    pair = [make_belief(belief, LEARN_WORLD.graph, np.random.default_rng(3)) for _ in range(2)]
+    pair[1].native_fill = True
+    calls = []
+    real = native.learn_leg
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(native, "learn_leg", lambda *a: calls.append(1) or real(*a))
+        for seed, edges in flights:
+            config = random_configurations(np.random.default_rng(seed), 1)[0]
+            energy = LEARN_WORLD.true_energy(config)[edges] * 1.1
+            for b in pair:
+                b.update(config, edges, energy)
+            ref, got = pair
+            for name in ("flown", "nearest_flown_m", "known_sum", "known_count", "xtx", "xty"):
+                assert getattr(ref, name).tobytes() == getattr(got, name).tobytes(), name
+            assert ref._flown_version == got._flown_version
+            m0, v0 = ref.moments(bucket_of(config))
+            m1, v1 = got.moments(bucket_of(config))
+            assert m0.tobytes() == m1.tobytes() and v0.tobytes() == v1.tobytes()
+    assert len(calls) == len(flights)
+
+
+def learn_arrays(e=3):
+    """Fresh (total, count, flown, nearest, mid_x, mid_y) of an ``e``-edge map."""
+    return (np.zeros(e), np.zeros(e, dtype=np.int64), np.zeros(e, dtype=bool),
+            np.full(e, np.inf), np.arange(e, dtype=np.float64), np.zeros(e))
+
+
+@pytest.mark.parametrize(("edges", "energy", "message"), [
+    (np.array([3]), np.ones(1), "edge ids"),
+    (np.array([-1]), np.ones(1), "edge ids"),
+    (np.array([0]), np.array([np.nan]), "finite and non-negative"),
+    (np.array([0]), np.array([-1.0]), "finite and non-negative"),
+    (np.array([0]), np.array([np.inf]), "finite and non-negative"),
+    (np.array([0, 1]), np.ones(1), "same length"),
+])
+def test_a_bad_leg_raises_value_error_and_changes_nothing(edges, energy, message):
+    arrays = learn_arrays()
+    before = [a.copy() for a in arrays]
+    with pytest.raises(ValueError, match=message):
+        native.learn_leg(*arrays, edges.astype(np.int64), energy)
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(arrays, before, strict=True))
+
+
+def test_learn_leg_checks_array_lengths_and_dtypes():
+    total, count, flown, nearest, mid_x, mid_y = learn_arrays()
+    with pytest.raises(ValueError, match="2 entries"):
+        native.learn_leg(total, count, flown[:2], nearest, mid_x, mid_y, np.array([0]),
+                         np.ones(1))
+    with pytest.raises(ValueError, match="contiguous"):
+        native.learn_leg(np.zeros(6)[::2], count, flown, nearest, mid_x, mid_y,
+                         np.array([0]), np.ones(1))
+    with pytest.raises(TypeError):
+        native.learn_leg(total, count.astype(np.int32), flown, nearest, mid_x, mid_y,
+                         np.array([0]), np.ones(1))

@@ -1,15 +1,17 @@
-//! The Python function `dronerange_native.bucket_rows`: a belief's bucket vectors.
+//! The Python functions `dronerange_native.bucket_rows` (a belief's bucket vectors) and
+//! `dronerange_native.learn_leg` (one flown leg into its per-edge arrays).
 //!
 //! Every input is checked before it is used (lengths, NaN, negative variances, measured
 //! edge ids); a bad one raises `ValueError`, a wrong dtype `TypeError`.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::belief::{self, Bucket, Terms};
 use crate::dijkstra::first_bad;
+use crate::learn::{self, Learned};
 
 /// A bucket's terms as Python passes them: `(wl, wl_cos, a, b)` (the paper fold) or
 /// `(one_minus_w, w, model_mean)` (the plain blend); `None` is the prior alone.
@@ -92,4 +94,58 @@ pub(crate) fn bucket_rows<'py>(
     let shape = (k, e);
     let as_array = |v: Vec<f64>| Array2::from_shape_vec(shape, v).map_err(|x| err(x.to_string()));
     Ok((as_array(mu)?.into_pyarray(py), as_array(var)?.into_pyarray(py)))
+}
+
+/// A writable contiguous 1-d array's slice of `e` entries, else why not.
+fn writable<'a, T: numpy::Element>(array: &'a mut PyReadwriteArray1<'_, T>, e: usize, name: &str) -> PyResult<&'a mut [T]> {
+    let s = array.as_slice_mut().map_err(|_| err(format!("{name} must be a contiguous 1-d array")))?;
+    if s.len() != e {
+        return Err(err(format!("{name} has {} entries, the map {e} edges", s.len())));
+    }
+    Ok(s)
+}
+
+/// One flown leg into a belief's arrays (`Belief.update` on small maps, `native/src/learn.rs`):
+/// the bucket's `total` and `count` rows, the `flown` mask and `nearest` flown distances are
+/// changed in place; returns the edges flown for the first time (ascending). The edge ids,
+/// energies (finite, non-negative) and lengths are checked before anything changes.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn learn_leg<'py>(
+    py: Python<'py>,
+    mut total: PyReadwriteArray1<'py, f64>,
+    mut count: PyReadwriteArray1<'py, i64>,
+    mut flown: PyReadwriteArray1<'py, bool>,
+    mut nearest: PyReadwriteArray1<'py, f64>,
+    mid_x: PyReadonlyArray1<'py, f64>,
+    mid_y: PyReadonlyArray1<'py, f64>,
+    edges: PyReadonlyArray1<'py, i64>,
+    energy: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let mid_x = mid_x.as_slice().map_err(|_| err("mid_x must be a contiguous 1-d array".into()))?;
+    let e = mid_x.len();
+    let mid_y = numbers(&mid_y, e, "mid_y")?;
+    let edges = edges.as_slice().map_err(|_| err("edges must be a contiguous 1-d array".into()))?;
+    let energy = energy.as_slice().map_err(|_| err("energy must be a contiguous 1-d array".into()))?;
+    if edges.len() != energy.len() {
+        return Err(err("edges and energy_j must have the same length".into()));
+    }
+    if let Some(&bad) = edges.iter().find(|&&x| x < 0 || x as usize >= e) {
+        return Err(err(format!("edge ids must be in [0, {e}), got {bad}")));
+    }
+    if first_bad(energy, |x| !x.is_finite() || x < 0.0).is_some() {
+        return Err(err("energies must be finite and non-negative".into()));
+    }
+    if first_bad(mid_x, |x| !x.is_finite()).is_some() || first_bad(mid_y, |x| !x.is_finite()).is_some() {
+        return Err(err("midpoints must be finite".into()));
+    }
+    let edges: Vec<usize> = edges.iter().map(|&x| x as usize).collect();
+    let arrays = Learned {
+        total: writable(&mut total, e, "total")?,
+        count: writable(&mut count, e, "count")?,
+        flown: writable(&mut flown, e, "flown")?,
+        nearest: writable(&mut nearest, e, "nearest")?,
+    };
+    let new = learn::learn_leg(arrays, mid_x, mid_y, &edges, energy);
+    Ok(new.into_iter().map(|x| x as i64).collect::<Vec<_>>().into_pyarray(py))
 }

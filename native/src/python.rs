@@ -525,6 +525,7 @@ impl Kernel {
 fn dronerange_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Kernel>()?;
     m.add_function(wrap_pyfunction!(crate::pybelief::bucket_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(crate::pybelief::learn_leg, m)?)?;
     m.add_class::<crate::pyplan::Plan>()?;
     m.add_function(wrap_pyfunction!(crate::pyphysics::paper_energies, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

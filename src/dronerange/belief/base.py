@@ -202,13 +202,14 @@ class Belief(ABC):
         if not np.logical_and.reduce(np.isfinite(energy)) or np.minimum.reduce(energy) < 0:
             raise MeasurementError("energies must be finite and non-negative")
         bucket = bucket_of(config)
-        self._stats.add(bucket, edges, energy)
         self._known.pop(bucket, None)
-        new = edges[~self.flown[edges]]
-        if len(new):
-            new = np.unique(new)
-            self.flown[new] = True
-            self._note_flown(new)
+        if not self._learn_natively(bucket, edges, energy):
+            self._stats.add(bucket, edges, energy)
+            new = edges[~self.flown[edges]]
+            if len(new):
+                new = np.unique(new)
+                self.flown[new] = True
+                self._note_flown(new)
         x = features(config, self.graph.heading_deg[edges])
         y = energy / self.graph.length_m[edges]
         self.xtx += x.T @ x
@@ -217,6 +218,29 @@ class Belief(ABC):
         self.n_measurements += len(edges)
         self.observe(x, y, edges)
         self.version += 1
+
+    def _learn_natively(self, bucket: int, edges: IntArray, energy: FloatArray) -> bool:
+        """The leg's sums, flown mask and nearest-flown distances in one compiled call.
+
+        On the native engine (``native_fill``), where the stats are dense rows and the
+        distances brute force (small maps; ``native/src/learn.rs``, the same bits as the
+        numpy below). False: nothing done, numpy does it.
+        """
+        brute_force = (self.graph.n_edges < self.SPATIAL_MIN_EDGES
+                       or not np.isfinite(self.learning_radius_m()))
+        if not (self.native_fill and brute_force) or self._stats.sparse:
+            return False
+        from dronerange.engines import native_module
+        module = native_module()
+        if module is None or type(self)._note_flown is not Belief._note_flown:
+            return False
+        total, count = self._stats.row(bucket)
+        g = self.graph
+        new = module.learn_leg(total, count, self.flown, self.nearest_flown_m, g.mid_x, g.mid_y,
+                               edges, energy)
+        if len(new):
+            self._flown_version += 1
+        return True
 
     def _note_flown(self, new: IntArray) -> None:
         """Lower ``nearest_flown_m`` with newly flown edges.

@@ -124,6 +124,11 @@ class KnownStats:
         np.add.at(count, pos, 1)
         self._idx[bucket], self._sum[bucket], self._count[bucket] = idx, total, count
 
+    def row(self, bucket: int) -> tuple[FloatArray, IntArray]:
+        """The dense sum and count rows of ``bucket`` (writable views; dense stats only)."""
+        assert self._total is not None and self._counts is not None, "dense stats only"
+        return self._total[bucket], self._counts[bucket]
+
     def means(self, bucket: int) -> tuple[IntArray, FloatArray]:
         """The measured edges of ``bucket`` (ascending) and their mean joules."""
         if self._total is not None and self._counts is not None:
