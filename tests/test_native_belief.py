@@ -86,21 +86,21 @@ def test_the_native_fill_runs_and_a_changed_model_keeps_numpy(monkeypatch):
 # --- the boundary ------------------------------------------------------------------------
 
 E = np.ones(3)
-NO_EDGES, NO_MEANS = np.zeros(0, dtype=np.int64), np.zeros(0)
+NO_TOTAL, NO_COUNT = np.zeros(3), np.zeros(3, dtype=np.int64)
 
 
-def rows(priors=(E,), terms=(None,), edges=(NO_EDGES,), means=(NO_MEANS,), scale=E, var=E,
+def rows(priors=(E,), terms=(None,), totals=(NO_TOTAL,), counts=(NO_COUNT,), scale=E, var=E,
          floor=E):
-    return native.bucket_rows(list(priors), list(terms), list(edges), list(means), scale,
+    return native.bucket_rows(list(priors), list(terms), list(totals), list(counts), scale,
                               var, floor)
 
 
 def test_a_fold_and_a_blend_by_hand():
     mu, var = rows(priors=(E, E), terms=((E, -E, 2.0, 0.5), (0.5 * E, 0.5 * E, 4 * E)),
-                   edges=(np.array([1]), np.zeros(0, dtype=np.int64)),
-                   means=(np.array([0.25]), np.zeros(0)), scale=3 * E, var=2 * E,
+                   totals=(np.array([0.0, 0.75, 0.0]), NO_TOTAL),
+                   counts=(np.array([0, 3, 0]), NO_COUNT), scale=3 * E, var=2 * E,
                    floor=0.5 * E)
-    # Fold: 1 * 3 + 1 * 2 - 0.5 = 4.5, edge 1 known at 0.25, floored to 0.5.
+    # Fold: 1 * 3 + 1 * 2 - 0.5 = 4.5, edge 1 known at 0.75 / 3 = 0.25, floored to 0.5.
     # Blend: 0.5 * (1 * 3) + 0.5 * 4 = 3.5.
     assert mu.tolist() == [[4.5, 0.5, 4.5], [3.5, 3.5, 3.5]]
     assert var.tolist() == [[2.0, 0.0, 2.0], [2.0, 2.0, 2.0]]
@@ -110,8 +110,10 @@ def test_a_fold_and_a_blend_by_hand():
     ({"priors": (E[:2],)}, "2 entries"),
     ({"priors": (np.array([1.0, np.nan, 1.0]),)}, "NaN"),
     ({"terms": ((E, E, np.nan, 1.0),)}, "NaN"),
-    ({"edges": (np.array([3]),), "means": (np.ones(1),)}, "not an edge id"),
-    ({"edges": (np.array([0, 1]),), "means": (np.ones(1),)}, "1 entries"),
+    ({"totals": (np.array([0.0, np.nan, 0.0]),)}, "NaN"),
+    ({"totals": (np.ones(2),)}, "2 entries"),
+    ({"counts": (np.array([0, 1]),)}, "2 entries"),
+    ({"counts": (np.array([0, -1, 0]),)}, "negative"),
     ({"var": -E}, "negative"),
     ({"terms": ()}, "as many"),
 ])
@@ -133,7 +135,7 @@ arrays = st.one_of(
 def test_fuzzed_bucket_boundary_raises_or_answers(p, a, b, e, m, x, kind):
     terms = {"prior": None, "fold": (a, b, x, 1.0), "blend": (a, b, p)}[kind]
     with contextlib.suppress(ValueError, TypeError, OverflowError):
-        mu, var = native.bucket_rows([p], [terms], [e], [m], a, b, p)
+        mu, var = native.bucket_rows([p], [terms], [m], [e], a, b, p)
         assert mu.shape == var.shape == (1, len(a))
 
 

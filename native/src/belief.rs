@@ -2,7 +2,8 @@
 //!
 //! A bucket's means are the prior's ratios times a per-edge scale, plus (once the
 //! regression is active) the folded model terms of the `paper` belief, `w L a + w L cos d b`;
-//! then the measured edges take their mean energies (variance 0) and every mean is raised to
+//! then the measured edges take their mean energies (the sum over the count, variance 0) and
+//! every mean is raised to
 //! the floor `min_mu`. Each element is the reference's numpy expression on the same operands
 //! in the same order (`((prior * scale) + wl * a) + wl_cos * b`, no fused multiply-add), so
 //! the vectors are the reference's bit for bit.
@@ -18,13 +19,13 @@ pub enum Terms<'a> {
     Blend { one_minus_w: &'a [f64], w: &'a [f64], model: &'a [f64] },
 }
 
-/// One bucket's inputs: the prior's ratios, its terms, the measured edges (checked below
-/// `prior.len()`) and their mean energies.
+/// One bucket's inputs: the prior's ratios, its terms, and per edge the measured joules'
+/// sum and count (an edge with a count above 0 is known).
 pub struct Bucket<'a> {
     pub prior: &'a [f64],
     pub terms: Terms<'a>,
-    pub known_edges: &'a [i64],
-    pub known_means: &'a [f64],
+    pub known_total: &'a [f64],
+    pub known_count: &'a [i64],
 }
 
 /// numpy's `maximum` of two numbers without NaN handling differences: NaN propagates from `x`.
@@ -58,9 +59,11 @@ pub fn bucket_rows(buckets: &[Bucket], scale: &[f64], shared_var: &[f64], min_mu
             }
         }
         var.extend_from_slice(shared_var);
-        for (&edge, &mean) in bucket.known_edges.iter().zip(bucket.known_means) {
-            mu[start + edge as usize] = mean;
-            var[start + edge as usize] = 0.0;
+        for (i, (&total, &count)) in bucket.known_total.iter().zip(bucket.known_count).enumerate() {
+            if count > 0 {
+                mu[start + i] = total / count as f64; // numpy: float64 / int64 as float64
+                var[start + i] = 0.0;
+            }
         }
         for (m, &floor) in mu[start..].iter_mut().zip(min_mu) {
             *m = maximum(*m, floor);
@@ -81,24 +84,24 @@ mod tests {
         let wl_cos = [0.0, 1.0, -1.0];
         let (half, model) = ([0.5; 3], [2.0, 4.0, 6.0]);
         let buckets = [
-            Bucket { prior: &prior, terms: Terms::Prior, known_edges: &[2], known_means: &[0.5] },
+            Bucket { prior: &prior, terms: Terms::Prior, known_total: &[0.0, 0.0, 1.0], known_count: &[0, 0, 2] },
             Bucket {
                 prior: &prior,
                 terms: Terms::Fold { wl: &wl, wl_cos: &wl_cos, a: 3.0, b: 2.0 },
-                known_edges: &[],
-                known_means: &[],
+                known_total: &[0.0; 3],
+                known_count: &[0; 3],
             },
             Bucket {
                 prior: &prior,
                 terms: Terms::Blend { one_minus_w: &half, w: &half, model: &model },
-                known_edges: &[0],
-                known_means: &[7.0],
+                known_total: &[21.0, 0.0, 0.0],
+                known_count: &[3, 0, 0],
             },
         ];
         let (mu, var) = bucket_rows(&buckets, &scale, &[4.0, 4.0, 4.0], &[1.0, 1.0, 1.0]);
-        // Row 0: prior * scale, edge 2 known at 0.5, raised to the floor 1.
+        // Row 0: prior * scale, edge 2 known at 1 / 2 = 0.5, raised to the floor 1.
         // Row 1: 10 + 0 + 0; 5 + 6 + 2 = 13; 15 + 12 - 2 = 25.
-        // Row 2: edge 0 known (7, variance 0); 2.5 + 2 = 4.5; 7.5 + 3 = 10.5.
+        // Row 2: edge 0 known (21 / 3 = 7, variance 0); 2.5 + 2 = 4.5; 7.5 + 3 = 10.5.
         assert_eq!(mu, vec![10.0, 5.0, 1.0, 10.0, 13.0, 25.0, 7.0, 4.5, 10.5]);
         assert_eq!(var, vec![4.0, 4.0, 0.0, 4.0, 4.0, 4.0, 0.0, 4.0, 4.0]);
     }

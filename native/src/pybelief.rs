@@ -41,23 +41,23 @@ fn numbers<'a>(array: &'a PyReadonlyArray1<'_, f64>, e: usize, name: &str) -> Py
 
 /// Means and variances of a belief's buckets, one row each, as `Belief._fill` computes them
 /// (`native/src/belief.rs`): `priors[i]` the prior's ratios of bucket `i`, `terms[i]` its
-/// model terms, `known_edges[i]` and `known_means[i]` its measured edges; `scale`,
-/// `shared_var` and `min_mu` per edge.
+/// model terms, `known_total[i]` and `known_count[i]` its measured joules' sums and counts
+/// per edge; `scale`, `shared_var` and `min_mu` per edge.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn bucket_rows<'py>(
     py: Python<'py>,
     priors: Vec<PyReadonlyArray1<'py, f64>>,
     terms: Vec<Option<TermArrays<'py>>>,
-    known_edges: Vec<PyReadonlyArray1<'py, i64>>,
-    known_means: Vec<PyReadonlyArray1<'py, f64>>,
+    known_total: Vec<PyReadonlyArray1<'py, f64>>,
+    known_count: Vec<PyReadonlyArray1<'py, i64>>,
     scale: PyReadonlyArray1<'py, f64>,
     shared_var: PyReadonlyArray1<'py, f64>,
     min_mu: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Rows<'py>> {
     let k = priors.len();
-    if terms.len() != k || known_edges.len() != k || known_means.len() != k {
-        return Err(err("bucket_rows needs as many priors, terms, known edges and means".into()));
+    if terms.len() != k || known_total.len() != k || known_count.len() != k {
+        return Err(err("bucket_rows needs as many priors, terms, known totals and counts".into()));
     }
     let e = scale.as_slice().map_err(|_| err("scale must be a contiguous 1-d array".into()))?.len();
     let scale = numbers(&scale, e, "scale")?;
@@ -83,12 +83,15 @@ pub(crate) fn bucket_rows<'py>(
                 model: numbers(model, e, "model")?,
             },
         };
-        let edges = known_edges[i].as_slice().map_err(|_| err("known edges must be a contiguous 1-d array".into()))?;
-        let means = numbers(&known_means[i], edges.len(), &format!("known means of bucket {i}"))?;
-        if let Some(&bad) = edges.iter().find(|&&x| x < 0 || x as usize >= e) {
-            return Err(err(format!("bucket {i}: known edge {bad} is not an edge id in 0..{e}")));
+        let total = numbers(&known_total[i], e, &format!("known total of bucket {i}"))?;
+        let count = known_count[i].as_slice().map_err(|_| err("known counts must be a contiguous 1-d array".into()))?;
+        if count.len() != e {
+            return Err(err(format!("known count of bucket {i} has {} entries, the map {e} edges", count.len())));
         }
-        buckets.push(Bucket { prior, terms, known_edges: edges, known_means: means });
+        if let Some(j) = count.iter().position(|&c| c < 0) {
+            return Err(err(format!("known count of bucket {i}: entry {j} is negative")));
+        }
+        buckets.push(Bucket { prior, terms, known_total: total, known_count: count });
     }
     let (mu, var) = py.detach(|| belief::bucket_rows(&buckets, scale, shared_var, min_mu));
     let shape = (k, e);

@@ -450,11 +450,11 @@ class Belief(ABC):
     def _native_rows(self, buckets: list[int]) -> tuple[FloatArray, FloatArray] | None:
         from dronerange.engines import native_module
         module = native_module()
-        inputs = None if module is None else self._native_terms(buckets)
+        inputs = None if module is None or self._stats.sparse else self._native_terms(buckets)
         if inputs is None:
             return None
         terms, scale, shared = inputs
-        known = [self._known_means(b) for b in buckets]
+        known = [self._stats.row(b) for b in buckets]
         return module.bucket_rows(  # type: ignore[no-any-return, union-attr]
             [np.ascontiguousarray(self._prior.row(b), dtype=np.float64) for b in buckets],
             terms, [kn[0] for kn in known], [kn[1] for kn in known], scale, shared,
