@@ -38,6 +38,7 @@ from dronerange.errors import ParameterError
 from dronerange.maps import World, load_world
 from dronerange.sim.step import RunState, draw_requests
 from dronerange.strategies import StrategyParams, Trip, nodes_of
+from dronerange.strategies.planner import trip_planner
 
 CLIP = 10.0  # normalised means and sds are clipped to [0, CLIP]: finite bounds
 SUMMARY_KEYS = ("acceptance_rate", "success_rate", "delivery_rate", "recall", "precision",
@@ -187,14 +188,21 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
     # --- candidates ----------------------------------------------------------------
 
     def _next_request(self) -> None:
-        """Draw the next request (one at a time, as the simulator's stream) and its trips."""
+        """Draw the next request (one at a time, as the simulator's stream) and its trips.
+
+        The trips and their moments come from the strategies' planner (one compiled plan on
+        the native engine), as Frontier's do.
+        """
         self._request = draw_requests(self.world, self._request_rng, 1)[0]
         ctx, request, g = self._ctx, self._request, self.world.graph
         ctx.budget_j = self.world.budget_for(request.config)  # less take-off and landing
         d = request.destination
-        out_tree, back_tree = ctx.mean_trees(request.config)
+        planner = trip_planner(ctx, request.config, float("inf"))  # whole trees reach all
         self._explore_draw = float(self._strategy_rng.random())
-        direct = self._candidate("direct", out_tree.edges_to(d), back_tree.edges_to(d), None)
+        shortest = planner.trip(d)
+        assert shortest is not None, "an unbounded tree reaches every node"
+        out, back, mean, var = shortest
+        direct = self._candidate("direct", out, back, (mean, var), (mean, var))
         frontier_draws = (self._explore_draw < self.params.beta
                           or direct.decision_probability < self.params.phi)
         preds, succs = ctx.kernel.predecessors(d), g.successors(d)
@@ -203,23 +211,22 @@ class DroneRangeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
             rng = self._strategy_rng if j == 0 and frontier_draws else self._extra_rng
             v_a = int(preds[rng.integers(len(preds))])
             v_b = int(succs[rng.integers(len(succs))])
-            rho1, rho2 = out_tree.edges_to(v_a), back_tree.edges_to(v_b)
-            cands.append(self._candidate(
-                "frontier", [*rho1, ctx.kernel.edge_id(v_a, d)],
-                [ctx.kernel.edge_id(d, v_b), *rho2], (rho1, rho2)))
+            expansion = planner.expansion(d, v_a, v_b)
+            assert expansion is not None, "an unbounded tree reaches every node"
+            test_mean, test_var, (out, back, mean, var) = expansion
+            cands.append(self._candidate("frontier", out, back, (mean, var),
+                                         (test_mean, test_var)))
         self._candidates = cands
 
     def _candidate(self, kind: str, out_edges: list[int], back_edges: list[int],
-                   tested: tuple[list[int], list[int]] | None) -> Candidate:
-        """A trip with its moments; ``tested`` is the part the acceptance test sees."""
-        ctx, config = self._ctx, self._request.config
-        mean, var = ctx.moments(config, out_edges, back_edges)
-        test_mean, test_var = (mean, var) if tested is None else ctx.moments(config, *tested)
+                   moments: tuple[float, float], tested: tuple[float, float]) -> Candidate:
+        """A trip with its moments; ``tested`` are those of the part the acceptance test sees."""
+        ctx, (mean, var) = self._ctx, moments
         g = self.world.graph
         trip = Trip(kind, nodes_of(g, out_edges, g.base),
                     nodes_of(g, back_edges, self._request.destination),
                     tuple(out_edges), tuple(back_edges))
-        return Candidate(trip, mean, var, ctx.probability(test_mean, test_var),
+        return Candidate(trip, mean, var, ctx.probability(*tested),
                          ctx.probability(mean, var, alpha=0.0))
 
     # --- observation ---------------------------------------------------------------
