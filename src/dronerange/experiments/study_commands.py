@@ -176,6 +176,9 @@ def sensitivity_command(
     estimate_only: Annotated[bool, typer.Option(
         "--estimate", help="Print the expected wall time of the jobs not yet done, then stop.")
                              ] = False,
+    note: Annotated[list[str] | None, typer.Option(
+        help="A sentence for the section's header (repeatable), e.g. how the run went.")
+                    ] = None,
 ) -> None:
     """Sensitivity: each open choice of the paper as a setting, paired against the baseline."""
     from dronerange.experiments.sensitivity import (
@@ -201,7 +204,7 @@ def sensitivity_command(
         typer.echo(f"{len(todo)} jobs to run; expected: {est.describe()}")
         return
     figure = write_sensitivity(folder, target, prof, chosen, workers=workers,
-                               progress=progress, command=_command_line())
+                               progress=progress, command=_command_line(), notes=note or ())
     typer.echo(f"wrote {target}, {figure} and {folder / 'sensitivity_final.csv'}")
 
 
