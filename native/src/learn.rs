@@ -4,8 +4,9 @@
 //! `np.add.at` does), its edges not flown before are marked flown, and every edge's distance
 //! to the nearest flown edge is lowered by the new ones: the squared midpoint distance
 //! `dx * dx + dy * dy` (no fused multiply-add), its minimum over the new edges, one square
-//! root, then the minimum with the old distance. Minima of numbers without NaN do not depend
-//! on their order, so this is `Belief._note_flown_everywhere` bit for bit.
+//! root, then the minimum with the old distance. Minima of numbers without NaN (nor negative
+//! zeros: squares and distances) do not depend on their order, so this is
+//! `Belief._note_flown_everywhere` bit for bit.
 
 /// The per-edge arrays a leg changes (all `mid_x.len()` long, checked by the caller).
 pub struct Learned<'a> {
@@ -30,20 +31,17 @@ pub fn learn_leg(arrays: Learned, mid_x: &[f64], mid_y: &[f64], edges: &[usize],
         arrays.flown[edge] = true;
     }
     if !new.is_empty() {
-        for (i, nearest) in arrays.nearest.iter_mut().enumerate() {
-            let mut best = f64::INFINITY;
-            for &b in &new {
-                let dx = mid_x[i] - mid_x[b];
-                let dy = mid_y[i] - mid_y[b];
-                let d2 = dx * dx + dy * dy;
-                if d2 < best {
-                    best = d2;
-                }
+        // New edges outside, every edge inside: contiguous loops that LLVM vectorises.
+        let mut best = vec![f64::INFINITY; mid_x.len()];
+        for &b in &new {
+            let (bx, by) = (mid_x[b], mid_y[b]);
+            for ((d2, &x), &y) in best.iter_mut().zip(mid_x).zip(mid_y) {
+                let (dx, dy) = (x - bx, y - by);
+                *d2 = d2.min(dx * dx + dy * dy);
             }
-            let d = best.sqrt();
-            if d < *nearest {
-                *nearest = d;
-            }
+        }
+        for (nearest, d2) in arrays.nearest.iter_mut().zip(best) {
+            *nearest = nearest.min(d2.sqrt());
         }
     }
     new
