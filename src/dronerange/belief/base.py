@@ -226,9 +226,7 @@ class Belief(ABC):
         distances brute force (small maps; ``native/src/learn.rs``, the same bits as the
         numpy below). False: nothing done, numpy does it.
         """
-        brute_force = (self.graph.n_edges < self.SPATIAL_MIN_EDGES
-                       or not np.isfinite(self.learning_radius_m()))
-        if not (self.native_fill and brute_force) or self._stats.sparse:
+        if not (self.native_fill and self._nearest_by_brute_force()) or self._stats.sparse:
             return False
         from dronerange.engines import native_module
         module = native_module()
@@ -250,12 +248,16 @@ class Belief(ABC):
         On maps of ``SPATIAL_MIN_EDGES`` edges or more, through a k-d tree of the edge
         midpoints: only edges within :meth:`learning_radius_m` of a new edge are touched.
         """
-        radius = self.learning_radius_m()
-        if self.graph.n_edges < self.SPATIAL_MIN_EDGES or not np.isfinite(radius):
+        if self._nearest_by_brute_force():
             self._note_flown_everywhere(new)
         else:
-            self._note_flown_near(new, radius)
+            self._note_flown_near(new, self.learning_radius_m())
         self._flown_version += 1
+
+    def _nearest_by_brute_force(self) -> bool:
+        """Whether new flown edges lower every edge's distance (small maps, or no radius)."""
+        return (self.graph.n_edges < self.SPATIAL_MIN_EDGES
+                or not np.isfinite(self.learning_radius_m()))
 
     # The index pays once a map has tens of thousands of edges (a brute-force pass over
     # 30,000 edges costs ~0.2 ms per new edge; the k-d tree touches a disc of the radius).
