@@ -34,6 +34,7 @@ from dronerange.experiments.report._claims import (
     table_claims,
 )
 from dronerange.experiments.report._points import (
+    merge_points,
     plan_from_metadata,
     plan_metadata,
     report_points,
@@ -252,3 +253,73 @@ def test_compute_counts_every_job_early_ones_too() -> None:
     figure, table, early = jobs(["a", "b"], 5000), jobs(["b", "c"], 2000), jobs(["d"], 500)
     c = _compute(figure, table, early)
     assert c["jobs"] == 4 and c["requests"] == 5000 * 2 + 2000 + 500  # "b" once
+
+
+def _split_by_belief(frame: pd.DataFrame, meta: dict) -> list[tuple[pd.DataFrame, dict]]:
+    """The fixture as if each belief had been swept on its own (the table: paper only)."""
+    plan = meta["plan"]
+    parts = []
+    for belief, table in (("paper", ["paper"]), ("residual", [])):
+        rows = frame[frame["belief"] == belief].reset_index(drop=True)
+        part_plan = {**plan, "beliefs": [belief], "table_beliefs": table}
+        history = [{**e, "ran": 1} for e in meta.get("history") or []]
+        compute = {"jobs": 3, "requests": 30, "core_s": 1.5, "cpu_s": 1.0}
+        parts.append((rows, {**meta, "plan": part_plan, "history": history,
+                             "compute": compute, "folder": f"out/{belief}",
+                             "diagnostics": {belief: meta["diagnostics"][belief]}}))
+    return parts
+
+
+def test_merging_one_file_per_belief_makes_the_one_sweep_report(tmp_path: Path) -> None:
+    frame, meta = read_points(FIXTURE)
+    merged, merged_meta = merge_points(_split_by_belief(frame, meta))
+    pd.testing.assert_frame_equal(merged, frame.sort_values(
+        ["map", "seed", "strategy", "belief", "alpha", "requests"]).reset_index(drop=True))
+    assert merged_meta["plan"] == meta["plan"]  # beliefs united in order, table paper only
+    assert merged_meta["compute"] == {"jobs": 6, "requests": 60, "core_s": 3.0, "cpu_s": 2.0}
+    assert merged_meta["diagnostics"] == meta["diagnostics"]
+    assert [e["beliefs"] for e in merged_meta["history"]] == (
+        ["paper"] * len(meta["history"]) + ["residual"] * len(meta["history"]))
+    whole = report_from_points(frame, meta, report_path=tmp_path / "a" / "R.md",
+                               assets=tmp_path / "a")[-1].read_text()
+    joined = report_from_points(merged, merged_meta, report_path=tmp_path / "b" / "R.md",
+                                assets=tmp_path / "b")[-1].read_text()
+    def body(text: str) -> str:
+        return text[text.index("## Experiment 1"):text.index("## Files")]
+
+    assert body(joined) == body(whole)
+    assert "`out/paper/jobs/`, `out/residual/jobs/`" in joined  # both sweeps' folders
+    assert "| sweep finished (UTC) | beliefs |" in joined  # each sweep says what it ran
+    assert "| sweep finished (UTC) | beliefs |" not in whole
+
+
+def test_merging_refuses_other_plans_and_shared_rows() -> None:
+    frame, meta = read_points(FIXTURE)
+    paper, residual = _split_by_belief(frame, meta)
+    other = (residual[0], {**residual[1], "plan": {**residual[1]["plan"], "seeds": [1]}})
+    with pytest.raises(ParameterError, match="differ in seeds"):
+        merge_points([paper, other])
+    with pytest.raises(ParameterError, match="same \\(map, seed"):
+        merge_points([paper, paper])
+
+
+def test_reproduce_report_merges_points_files_cli(tmp_path: Path) -> None:
+    frame, meta = read_points(FIXTURE)
+    paths = []
+    for rows, part_meta in _split_by_belief(frame, meta):
+        paths.append(write_points(rows, tmp_path / f"{part_meta['plan']['beliefs'][0]}.parquet",
+                                  part_meta))
+    cmd = [sys.executable, "-m", "dronerange.cli", "reproduce", "report",
+           "--points", str(paths[0]), "--points", str(paths[1]),
+           "--report-path", str(tmp_path / "R.md"), "--assets", str(tmp_path / "fig"),
+           "--include", str(tmp_path / "none.md")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    again, again_meta = read_points(tmp_path / "fig" / "points.parquet")
+    assert sorted(set(again["belief"])) == ["paper", "residual"] and len(again) == len(frame)
+    assert again_meta["plan"] == meta["plan"]
+    assert "fig/points.parquet" in (tmp_path / "R.md").read_text()
+    mixed = [*cmd[:6], str(FIXTURE), "--points", str(paths[0]), *cmd[9:]]
+    bad = subprocess.run(mixed, capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "error: --points" in bad.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in bad.stderr

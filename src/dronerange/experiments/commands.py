@@ -279,10 +279,12 @@ def report(
                           "(out/experiments/sensitivity-PROFILE/sensitivity.md or "
                           "docs/sensitivity.md; out/experiments/theorem.md or "
                           "docs/theorem.md).")] = None,
-    points: Annotated[Path | None, typer.Option(
+    points: Annotated[list[Path] | None, typer.Option(
         "--points", help="Make the report from this points file alone (a points.parquet "
                          "that an earlier report wrote beside its figures): no simulation, "
-                         "the plan read from the file; the sweep options are ignored.")
+                         "the plan read from the file; the sweep options are ignored. "
+                         "Repeat it to merge runs of one plan for different beliefs; the "
+                         "merged file is written to ASSETS/points.parquet.")
                       ] = None,
 ) -> None:
     """Run the figure and the table (one sweep), then write OUT/REPORT.md with the comparison."""
@@ -297,7 +299,7 @@ def report(
     formats = check_formats(figure_format.split(","))
     command = "dronerange " + shlex.join(["reproduce", "report", *sys.argv[3:]]) \
         if sys.argv[1:3] == ["reproduce", "report"] else ""
-    if points is not None:
+    if points:
         _report_from_points(points, out=out, report_path=report_path, assets=assets,
                             formats=formats, include=include, command=command)
         return
@@ -330,10 +332,10 @@ def report(
         typer.echo(f"wrote {path}")
 
 
-def _report_from_points(points: Path, *, out: Path | None, report_path: Path | None,
+def _report_from_points(points: list[Path], *, out: Path | None, report_path: Path | None,
                         assets: Path | None, formats: tuple[str, ...],
                         include: list[Path] | None, command: str) -> None:
-    """``reproduce report --points FILE``: the report from one points file, in seconds."""
+    """``reproduce report --points FILE [--points FILE]``: the report from points files."""
     import time
 
     from dronerange.cli_paths import check_output, check_output_dir
@@ -343,23 +345,32 @@ def _report_from_points(points: Path, *, out: Path | None, report_path: Path | N
         read_points,
         report_from_points,
     )
-    from dronerange.experiments.report._points import plan_from_metadata
+    from dronerange.experiments.report._points import (
+        merge_points,
+        plan_from_metadata,
+        write_points,
+    )
 
     started = time.perf_counter()
-    with as_typed(path="--points"):
-        frame, meta = read_points(points)
+    with as_typed(path="--points", parts="--points"):
+        parts = [read_points(path) for path in points]
+        frame, meta = parts[0] if len(parts) == 1 else merge_points(parts)
     plan = plan_from_metadata(meta["plan"])
     folder = _out(out, plan.profile)
     report = report_path if report_path is not None else folder / "REPORT.md"
     check_output(report, "--report-path", suffixes=(".md",))
     if assets is not None:
         check_output_dir(assets, "--assets")
+    assets_dir = assets if assets is not None else default_assets(report, folder)
+    points_file = points[0]
+    if len(parts) > 1:  # one file holds the merged report's data from now on
+        points_file = write_points(frame, assets_dir / "points.parquet", meta)
+        typer.echo(f"merged {len(parts)} points files into {points_file}")
     written = report_from_points(
-        frame, meta, report_path=report, formats=formats,
-        assets=assets if assets is not None else default_assets(report, folder),
+        frame, meta, report_path=report, formats=formats, assets=assets_dir,
         sections=include if include else default_sections(plan.profile),
-        command=command or None, points_file=points)
-    typer.echo(f"report from {points} ({len(frame):,} points) in "
+        command=command or None, points_file=points_file)
+    typer.echo(f"report from {', '.join(map(str, points))} ({len(frame):,} points) in "
                f"{time.perf_counter() - started:.1f} s")
     for path in written:
         typer.echo(f"wrote {path}")

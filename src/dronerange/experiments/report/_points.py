@@ -33,7 +33,7 @@ so ``reproduce report --points FILE`` rebuilds the whole report from this one fi
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -90,13 +90,69 @@ def plan_from_metadata(meta: Mapping[str, Any]) -> Plan:
     return Plan(**values)
 
 
+_SUMMED = ("jobs", "requests", "core_s", "cpu_s")
+
+
+def merge_points(parts: Sequence[tuple[pd.DataFrame, Mapping[str, Any]]]
+                 ) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Points files of one plan run for different beliefs, as one file's rows and metadata.
+
+    A sweep of a second belief (the ``residual`` belief at the paper's size) runs on its own,
+    in its own folder; merged with the first, the report compares the beliefs as if one
+    sweep had run both. The plans must agree except for their beliefs, and no row may be in
+    two parts. The merged history keeps each sweep with the beliefs it ran (``beliefs``),
+    the compute totals are summed and the diagnostics united.
+    """
+    if not parts:
+        raise ParameterError("parts: no points files to merge")
+    plans = [plan_from_metadata(meta["plan"]) for _, meta in parts]
+    ignored = {"beliefs", "table_beliefs"}
+    first = {k: v for k, v in plan_metadata(plans[0]).items() if k not in ignored}
+    for plan in plans[1:]:
+        other = {k: v for k, v in plan_metadata(plan).items() if k not in ignored}
+        differ = sorted(k for k in first.keys() | other.keys() if first.get(k) != other.get(k))
+        if differ:
+            raise ParameterError(f"parts come from different plans (they differ in "
+                                 f"{', '.join(differ)}); only their beliefs may differ")
+    beliefs = _union(p.beliefs for p in plans)
+    table = _union(p.beliefs if p.table_beliefs is None else p.table_beliefs for p in plans)
+    plan = dataclasses.replace(plans[0], beliefs=beliefs, table_beliefs=table)
+    frame = pd.concat([f for f, _ in parts], ignore_index=True)
+    if frame[list(KEYS)].duplicated().any():
+        raise ParameterError("parts: two points files hold a row for the same (map, seed, "
+                             "strategy, belief, alpha, requests); merge files of "
+                             "different beliefs")
+    frame = frame.sort_values(list(KEYS)).reset_index(drop=True)
+    history = [{"beliefs": ", ".join(p.beliefs), **entry}
+               for p, (_, meta) in zip(plans, parts, strict=True)
+               for entry in meta.get("history") or []]
+    computes = [meta.get("compute") or {} for _, meta in parts]
+    compute = ({k: sum(c.get(k, 0) for c in computes) for k in _SUMMED}
+               if all(computes) else {})
+    meta = {**{k: v for k, v in parts[0][1].items() if k != "folder"},
+            "plan": plan_metadata(plan), "history": history,
+            "compute": compute,
+            "command": " ; ".join(str(m.get("command", "")) for _, m in parts),
+            "folders": [str(d) for _, m in parts
+                        for d in m.get("folders") or [m.get("folder", "")]],
+            "diagnostics": {k: v for _, m in parts
+                            for k, v in (m.get("diagnostics") or {}).items()}}
+    return frame.astype(_TYPES), meta
+
+
+def _union(groups: Iterable[Sequence[str]]) -> tuple[str, ...]:
+    return tuple(dict.fromkeys(b for group in groups for b in group))
+
+
 def write_points(points: pd.DataFrame, path: str | Path, meta: Mapping[str, Any]) -> Path:
     """``points`` as Parquet with ``meta`` (plan, history, compute, diagnostics) attached."""
     from dronerange.experiments.provenance import write_parquet
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return write_parquet(points, path, metadata={"schema": SCHEMA_VERSION, **meta})
+    partial = path.with_name(path.name + ".partial")  # the old file stays whole until then
+    write_parquet(points, partial, metadata={"schema": SCHEMA_VERSION, **meta})
+    return partial.replace(path)
 
 
 def read_points(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
@@ -129,5 +185,5 @@ def read_points(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
     return frame.astype(_TYPES), meta
 
 
-__all__ = ["KEYS", "POINTS_COLUMNS", "SCHEMA_VERSION", "as_sweep_points", "plan_from_metadata",
-           "plan_metadata", "read_points", "report_points", "write_points"]
+__all__ = ["KEYS", "POINTS_COLUMNS", "SCHEMA_VERSION", "as_sweep_points", "merge_points",
+           "plan_from_metadata", "plan_metadata", "read_points", "report_points", "write_points"]

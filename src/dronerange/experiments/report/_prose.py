@@ -73,7 +73,7 @@ class ReportFacts:
     """Everything the prose needs (computed by ``write_report``)."""
 
     plan: Plan
-    folder: str
+    folders: Sequence[str]  # the sweeps' results folders (one per merged points file)
     curves: pd.DataFrame
     values: pd.DataFrame
     claims: Mapping[str, Sequence[Claim]]  # per belief, corrected
@@ -154,11 +154,15 @@ def compute_md(compute: Mapping[str, Any], history: Sequence[Mapping[str, Any]])
            f"{format_seconds(cpu_s) if np.isfinite(cpu_s) else '—'} | {per} |"]
     sweeps = [e for e in history if e.get("description") in SWEEP_KINDS and e.get("ran")]
     if sweeps:
-        out += ["", "| sweep finished (UTC) | jobs run | wall | executor | machine | load "
-                "average at the end |", "|---|---:|---:|---|---|---:|"]
+        by_belief = any("beliefs" in e for e in sweeps)  # merged points files (one per belief)
+        out += ["", "| sweep finished (UTC) | " + ("beliefs | " if by_belief else "")
+                + "jobs run | wall | executor | machine | load average at the end |",
+                "|---|" + ("---|" if by_belief else "") + "---:|---:|---|---|---:|"]
         for e in sweeps:
             load = e.get("load_avg")
-            out.append(f"| {e['finished_utc']} | {int(e['ran']):,} | "
+            out.append(f"| {e['finished_utc']} | "
+                       + (f"{e.get('beliefs', '')} | " if by_belief else "")
+                       + f"{int(e['ran']):,} | "
                        f"{format_seconds(float(e['wall_s']))} | {e['executor']} | "
                        f"{e.get('machine', '')} | "
                        f"{f'{load:.1f}' if isinstance(load, float) else '—'} |")
@@ -240,16 +244,21 @@ LEVELS_MEASURED = (
 
 
 def _files_md(f: ReportFacts) -> str:
-    folder, profile = f.folder, f.plan.profile
+    profile = f.plan.profile
     data = ([f"* The report's data: [`{f.points_file}`]({f.points_file}) (one row per map, "
              "seed, strategy, belief, alpha and evaluated request; schema in "
              "docs/experiments.md); `dronerange reproduce report --points "
              f"{f.points_file}` remakes this report from it alone, in seconds."]
             if f.points_file else [])
+    raw = "; ".join(f"`{d}/figure_points.parquet`, `{d}/table_points.parquet`"
+                    for d in f.folders)
+    jobs = ", ".join(f"`{d}/jobs/`" for d in f.folders)
+    aggregates = "; ".join(f"`{d}/figure_curves.csv`, `{d}/table.csv`, `{d}/table.md`"
+                           for d in f.folders)
     return "\n".join([*data,
-        f"* Raw tidy results: `{folder}/figure_points.parquet`, `{folder}/table_points.parquet` "
-        f"(one row per run x evaluated request; not in git); per-job files in `{folder}/jobs/`.",
-        f"* Aggregates: `{folder}/figure_curves.csv`, `{folder}/table.csv`, `{folder}/table.md`.",
+        f"* Raw tidy results: {raw} (one row per run x evaluated request; not in git); "
+        f"per-job files in {jobs}.",
+        f"* Aggregates: {aggregates}.",
         f"* Regenerate: `dronerange reproduce report --profile {profile}` (finished jobs are "
         "reused; see docs/experiments.md)."])
 
