@@ -14,6 +14,7 @@ the honest run's, and releasing the held reports shows what the attack would hav
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -201,3 +202,38 @@ def test_true_energies_lie_within_the_bounds(spec: str) -> None:
             continue  # refused at the request
         for energy in world.true_energies(config):
             assert np.all(energy >= floor) and np.all(energy <= ceiling), config
+
+
+def test_calibrating_from_the_log_leaves_out_what_the_belief_held(
+        tmp_path: Path, honest: ServiceState, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from _helpers import cli
+    from dronerange.calibration.servicelog import calibrate_from_db
+    from dronerange.physics import resolve_drone
+    from dronerange.service.trusted import learned_deliveries
+
+    state = run(tmp_path / "log.db", "inflate")
+    learned, held = learned_deliveries(state.db_path)
+    honest_learned, honest_held = learned_deliveries(honest.db_path)
+    assert held == POISONED and honest_held == 0
+    assert learned == honest_learned  # the same honest flights, the faulty ones out
+    drone = resolve_drone("m100")
+    assert drone is not None
+    fitted = calibrate_from_db(state.db_path, model="paper", drone=drone, trusted=learned)
+    clean = calibrate_from_db(honest.db_path, model="paper", drone=drone)
+    assert fitted.constants == clean.constants and fitted.heldout_mape == clean.heldout_mape
+    assert fitted.warnings == [f"{POISONED} reported deliveries held out of the base's belief "
+                               "(a quarantined drone's, or discarded) are left out of the fit"]
+    poisoned_fit = calibrate_from_db(state.db_path, model="paper", drone=drone)
+    # what the fit would have learned from them: its held-out error several times the clean one
+    assert poisoned_fit.heldout_mape > 4 * clean.heldout_mape
+    assert poisoned_fit.constants["b"] > 1.1 * clean.constants["b"]
+    code, out, err = cli(capsys, monkeypatch, "calibrate", "--db",
+                         f"sqlite:///{state.db_path}", "--model", "paper", "--json")
+    assert code == 0, err
+    assert f"warning: {POISONED} reported deliveries held out" in err
+    assert len(json.loads(out)["flights"]) == len(learned)
+    # An operator's release puts them back: the calibration then sees them too.
+    state.settle_quarantine(1, "release")
+    learned_after, held_after = learned_deliveries(state.db_path)
+    assert held_after == 0 and learned_after > learned

@@ -21,7 +21,8 @@ def calibrate_command(
         help="Folder in the CMU M100 dataset layout (parameters.csv, flights/<id>.csv).")
     ] = None,
     db: Annotated[str | None, typer.Option(
-        help="A base's log instead: sqlite:///PATH (its stored telemetry).")] = None,
+        help="A base's log instead: sqlite:///PATH (the telemetry its belief learned; "
+             "reports the service held out, a quarantined drone's, are left out).")] = None,
     model: Annotated[str, typer.Option(help="Energy model to fit: liu or paper.")] = "liu",
     drone: Annotated[str, typer.Option(
         help="Drone profile: m100 (= m100-tb48d), m100-tb47d, iris or a profile FILE.json "
@@ -55,10 +56,15 @@ def calibrate_command(
     else:
         from dronerange.calibration.servicelog import calibrate_from_db
         from dronerange.service.store import parse_db_url
+        from dronerange.service.trusted import learned_deliveries
 
         with as_typed("db"):
             path = parse_db_url(db or "")
-        result = calibrate_from_db(path, model=model, drone=profile, folds=folds)
+        trusted = None
+        if path.is_file():  # else calibrate_from_db says so
+            trusted, _ = learned_deliveries(path)  # what the base's belief learned
+        result = calibrate_from_db(path, model=model, drone=profile, folds=folds,
+                                   trusted=trusted)
     if out is not None:
         made_by = "dronerange " + " ".join(shlex.quote(a) for a in sys.argv[1:])
         data = model_to_file_dict(result.model, made_by=made_by, **result.file_extra())

@@ -118,14 +118,25 @@ def _fit_db(world: World, rows: list[tuple[int, Configuration, np.ndarray, float
     raise FlightLogError(f"unknown model {model!r} to calibrate; known: liu, paper")
 
 
-def calibrate_from_db(path: Path, *, model: str, drone: DroneProfile, folds: int = 5
-                      ) -> Calibration:
-    """Fit ``model`` to the log's edge energies; held-out error by k-fold over deliveries."""
+def calibrate_from_db(path: Path, *, model: str, drone: DroneProfile, folds: int = 5,
+                      trusted: set[int] | None = None) -> Calibration:
+    """Fit ``model`` to the log's edge energies; held-out error by k-fold over deliveries.
+
+    ``trusted``: fit only these deliveries' reports (those the base's belief learned;
+    :func:`dronerange.service.trusted.learned_deliveries`), so that reports the service
+    held out of its belief, a faulty drone's, stay out of the fit too.
+    """
     spec, rows = read_db(path)
+    left_out = 0
+    if trusted is not None:
+        reported = {r[0] for r in rows}
+        rows = [r for r in rows if r[0] in trusted]
+        left_out = len(reported) - len({r[0] for r in rows})
     world = load_world(spec)
     deliveries = np.array(sorted({r[0] for r in rows}))
     if len(deliveries) < 2:
-        raise FlightLogError(f"{path}: at least 2 reported deliveries are needed")
+        raise FlightLogError(f"{path}: at least 2 reported deliveries are needed" + (
+            f" ({left_out} more were held out of the base's belief)" if left_out else ""))
     k = max(2, min(folds, len(deliveries)))
     fold_of = {int(d): i % k for i, d in enumerate(deliveries)}
     measured = {int(d): 0.0 for d in deliveries}
@@ -149,6 +160,10 @@ def calibrate_from_db(path: Path, *, model: str, drone: DroneProfile, folds: int
                 "baseline_j": baseline[d], "error": (predicted[d] - measured[d]) / measured[d],
                 "negative_current_rows": 0} for d in measured]
     constants = {key: float(v) for key, v in final.describe()["constants"].items()}
+    warnings = ([f"{left_out} reported deliveries held out of the base's belief (a "
+                 "quarantined drone's, or discarded) are left out of the fit"]
+                if left_out else [])
     return Calibration(model=final, constants=constants, heldout_mape=float(np.mean(errors)),
                        flights=flights, baseline_mape=float(np.mean(
-                           [abs(baseline[d] - measured[d]) / measured[d] for d in measured])))
+                           [abs(baseline[d] - measured[d]) / measured[d] for d in measured])),
+                       warnings=warnings)

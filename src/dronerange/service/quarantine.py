@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Annotated, Any, NamedTuple, Protocol
 
@@ -211,11 +211,14 @@ class QuarantineBoard:
 
 
 def replay(belief: Belief, board: QuarantineBoard, reports: Iterable[LoggedReport],
-           actions: Iterable[Action]) -> Iterator[tuple[LoggedReport, Verdict]]:
+           actions: Iterable[Action], *,
+           released: Callable[[LoggedReport], None] | None = None
+           ) -> Iterator[tuple[LoggedReport, Verdict]]:
     """Rebuild the belief and the board from the log, report by report.
 
     Each operator action is applied after the report it followed (``after_seq``), as
     it was live; yields every report with its verdict once it is learned or held.
+    ``released`` is called with each held report an operator's release learns.
     """
     pending = deque(sorted(actions, key=lambda a: a.after_seq))
 
@@ -224,6 +227,8 @@ def replay(belief: Belief, board: QuarantineBoard, reports: Iterable[LoggedRepor
             a = pending.popleft()
             for held in board.settle(a.drone_id, a.action):
                 apply_report(belief, held.config, held.outbound, held.back)
+                if released is not None:
+                    released(held)
 
     for report in reports:
         act(report.seq)

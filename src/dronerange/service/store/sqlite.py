@@ -118,6 +118,60 @@ def parse_db_url(url: str) -> Path:
     return Path(rest[1:])
 
 
+def logged_reports(conn: sqlite3.Connection) -> Iterator[LoggedReport]:
+    """Every report with measurements in the order it was applied, streamed by one query.
+
+    Each leg comes in index order; an aborted flight (no measurements) is not yielded.
+    """
+    cur = conn.execute(
+        "SELECT t.seq, t.delivery_id, json_extract(d.answer, '$.drone_id'), d.payload_kg,"
+        " d.wind_speed, d.wind_direction_deg, m.leg, m.idx, m.edge, m.energy_j"
+        " FROM telemetry t JOIN deliveries d ON d.id = t.delivery_id"
+        " JOIN measurements m ON m.delivery_id = t.delivery_id"
+        " ORDER BY t.seq, m.leg = 'return', m.idx")
+    for seq, rows in itertools.groupby(cur, key=lambda r: int(r[0])):
+        legs: dict[str, list[Measurement]] = {"outbound": [], "return": []}
+        first = None
+        for r in rows:
+            first = first or r
+            legs[str(r[6])].append(Measurement(str(r[6]), int(r[7]), int(r[8]), float(r[9])))
+        assert first is not None
+        yield LoggedReport(seq, int(first[1]), None if first[2] is None else int(first[2]),
+                           Configuration(float(first[3]), float(first[4]), float(first[5])),
+                           legs["outbound"], legs["return"])
+
+
+def logged_actions(conn: sqlite3.Connection) -> list[Action]:
+    """Every operator action on held reports, in the order taken."""
+    rows = conn.execute(
+        "SELECT after_seq, drone_id, action FROM quarantine_actions ORDER BY id").fetchall()
+    return [Action(int(a), None if d is None else int(d), str(act)) for a, d, act in rows]
+
+
+def read_log_file(path: Path) -> tuple[dict[str, str], list[LoggedReport], list[Action]]:
+    """A log's meta, reports and operator actions, read-only and without taking its lock.
+
+    For readers beside a running service (``dronerange calibrate --db``): one read
+    snapshot of a WAL log, so the three agree. A missing file or one that is not a log
+    raises :class:`StorageError`.
+    """
+    if not path.is_file():
+        raise StorageError(f"{path}: no such log")
+    try:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            conn.execute("BEGIN")
+            meta = {str(k): str(v) for k, v in conn.execute("SELECT key, value FROM meta")}
+            reports = list(logged_reports(conn))
+            actions = logged_actions(conn)
+            conn.execute("COMMIT")
+        finally:
+            conn.close()
+    except sqlite3.Error as exc:
+        raise StorageError(f"{path}: not a dronerange service log ({exc})") from None
+    return meta, reports, actions
+
+
 def storage_error(exc: sqlite3.Error) -> StorageError:
     """A failed write as a 503 whose message names the cause (disk full, read-only, ...)."""
     code = getattr(exc, "sqlite_errorcode", None)
@@ -394,35 +448,15 @@ class Store:
                       int(delivered), int(measurements), int(last), int(aborted))
 
     def replay(self, conn: sqlite3.Connection | None = None) -> Iterator[LoggedReport]:
-        """Every report with measurements in the order it was applied, streamed by one query.
+        """Every report with measurements in the order it was applied (:func:`logged_reports`).
 
-        Each leg comes in index order; an aborted flight (no measurements) is not yielded.
         ``conn`` defaults to the writer's connection.
         """
-        cur = (conn or self._writer).execute(
-            "SELECT t.seq, t.delivery_id, json_extract(d.answer, '$.drone_id'), d.payload_kg,"
-            " d.wind_speed, d.wind_direction_deg, m.leg, m.idx, m.edge, m.energy_j"
-            " FROM telemetry t JOIN deliveries d ON d.id = t.delivery_id"
-            " JOIN measurements m ON m.delivery_id = t.delivery_id"
-            " ORDER BY t.seq, m.leg = 'return', m.idx")
-        for seq, rows in itertools.groupby(cur, key=lambda r: int(r[0])):
-            legs: dict[str, list[Measurement]] = {"outbound": [], "return": []}
-            first = None
-            for r in rows:
-                first = first or r
-                legs[str(r[6])].append(Measurement(str(r[6]), int(r[7]), int(r[8]),
-                                                   float(r[9])))
-            assert first is not None
-            yield LoggedReport(seq, int(first[1]), None if first[2] is None else int(first[2]),
-                               Configuration(float(first[3]), float(first[4]),
-                                             float(first[5])),
-                               legs["outbound"], legs["return"])
+        return logged_reports(conn or self._writer)
 
     def actions(self, conn: sqlite3.Connection | None = None) -> list[Action]:
         """Every operator action on held reports, in the order taken."""
-        rows = (conn or self._writer).execute(
-            "SELECT after_seq, drone_id, action FROM quarantine_actions ORDER BY id").fetchall()
-        return [Action(int(a), None if d is None else int(d), str(act)) for a, d, act in rows]
+        return logged_actions(conn or self._writer)
 
     def log_version(self) -> tuple[int, int]:
         """The last report's seq and the number of operator actions, read by a reader."""
