@@ -297,10 +297,23 @@ def test_merging_refuses_other_plans_and_shared_rows() -> None:
     frame, meta = read_points(FIXTURE)
     paper, residual = _split_by_belief(frame, meta)
     other = (residual[0], {**residual[1], "plan": {**residual[1]["plan"], "seeds": [1]}})
-    with pytest.raises(ParameterError, match="differ in seeds"):
-        merge_points([paper, other])
-    with pytest.raises(ParameterError, match="same \\(map, seed"):
-        merge_points([paper, paper])
+    with pytest.raises(ParameterError, match=r"different plans \(seeds: 1, 2 in A, 1 in B\)"):
+        merge_points([paper, other], names=["A", "B"])
+    with pytest.raises(ParameterError, match="A and B both hold rows of belief paper"):
+        merge_points([paper, paper], names=["A", "B"])
+
+
+def test_merging_takes_the_sweeps_in_time_order_whatever_the_order_given() -> None:
+    frame, meta = read_points(FIXTURE)
+    paper, residual = _split_by_belief(frame, meta)
+    late = [{**e, "finished_utc": "2099-01-01T00:00:00Z"} for e in residual[1]["history"]]
+    residual = (residual[0], {**residual[1], "history": late,
+                              "command": "dronerange reproduce report --belief residual"})
+    one, one_meta = merge_points([paper, residual])
+    two, two_meta = merge_points([residual, paper])
+    pd.testing.assert_frame_equal(one, two)
+    assert one_meta == two_meta and one_meta["plan"]["beliefs"] == ["paper", "residual"]
+    assert one_meta["commands"][-1] == "dronerange reproduce report --belief residual"
 
 
 def test_reproduce_report_merges_points_files_cli(tmp_path: Path) -> None:
@@ -318,8 +331,12 @@ def test_reproduce_report_merges_points_files_cli(tmp_path: Path) -> None:
     again, again_meta = read_points(tmp_path / "fig" / "points.parquet")
     assert sorted(set(again["belief"])) == ["paper", "residual"] and len(again) == len(frame)
     assert again_meta["plan"] == meta["plan"]
-    assert "fig/points.parquet" in (tmp_path / "R.md").read_text()
+    text = (tmp_path / "R.md").read_text()
+    assert "fig/points.parquet" in text
+    assert "reproduce report --points fig/points.parquet`; its sweeps" in text
     mixed = [*cmd[:6], str(FIXTURE), "--points", str(paths[0]), *cmd[9:]]
     bad = subprocess.run(mixed, capture_output=True, text=True, timeout=300)
-    assert bad.returncode == 2 and "error: --points" in bad.stderr.strip().splitlines()[-1]
+    last = bad.stderr.strip().splitlines()[-1]
+    assert bad.returncode == 2 and last.startswith("error: --points: ")
+    assert f"{FIXTURE} and {paths[0]} both hold rows of belief paper" in last
     assert "Traceback" not in bad.stderr

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import sqlite3
 from pathlib import Path
 from typing import Any
 
@@ -233,6 +234,18 @@ def test_calibrating_from_the_log_leaves_out_what_the_belief_held(
     assert code == 0, err
     assert f"warning: {POISONED} reported deliveries held out" in err
     assert len(json.loads(out)["flights"]) == len(learned)
+    fit = tmp_path / "fit.json"
+    code, out, err = cli(capsys, monkeypatch, "calibrate", "--db", str(state.db_path),
+                         "--model", "paper", "--out", str(fit))
+    assert code == 0 and fit.exists(), err
+    assert "--prior-from-fit" not in out  # a log's fit has no covariance to widen a prior by
+    broken = tmp_path / "broken.db"
+    broken.write_bytes(state.db_path.read_bytes())
+    with sqlite3.connect(broken) as conn:
+        conn.execute("UPDATE meta SET value = 'random:n=40,physics=gone.json' WHERE key = 'map'")
+    code, out, err = cli(capsys, monkeypatch, "calibrate", "--db", str(broken))
+    assert code == 2 and err.startswith(f"error: {broken}: the map the log names "
+                                        "(random:n=40,physics=gone.json) cannot be loaded")
     # An operator's release puts them back: the calibration then sees them too.
     state.settle_quarantine(1, "release")
     learned_after, held_after = learned_deliveries(state.db_path)

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from dronerange import cli_options as opt
 from dronerange.errors import ParameterError, as_typed
 
 if TYPE_CHECKING:
@@ -33,8 +34,10 @@ def calibrate_command(
     out: Annotated[Path | None, typer.Option(
         help="Write the fitted model (use it as --physics FILE.json).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    data_dir: opt.DataDirOption = None,
 ) -> None:
     """Fit a model's constants; report the held-out error, the baseline, skips and spread."""
+    opt.apply_data_dir(data_dir)  # --db: the log's map may be a city's extract
     from dronerange.calibration.heldout import calibrate
     from dronerange.calibration.logs import read_logs
     from dronerange.cli_paths import check_output, prepare_output
@@ -58,8 +61,16 @@ def calibrate_command(
         from dronerange.service.store import parse_db_url
         from dronerange.service.trusted import learned_deliveries
 
+        db = db or ""
+        if not db.strip():
+            raise ParameterError("--db is empty; give a base's log as sqlite:///PATH")
+        if "://" in db and not db.startswith("sqlite://"):
+            raise ParameterError(f"--db: calibrate reads a base's SQLite log only "
+                                 f"(sqlite:///PATH), got {db!r}")
         with as_typed("db"):
-            path = parse_db_url(db or "")
+            path = parse_db_url(db)
+        if path.is_dir():
+            raise ParameterError(f"--db: {path} is a folder; give the log file in it")
         trusted = None
         if path.is_file():  # else calibrate_from_db says so
             trusted, _ = learned_deliveries(path)  # what the base's belief learned
@@ -77,8 +88,9 @@ def calibrate_command(
     for line in summary_lines(result, drone=profile.id, folds=folds):
         typer.echo(line)
     if out is not None:
-        typer.echo(f"wrote {out} (use it as --physics {out}; add --prior-from-fit to widen "
-                   f"the belief's prior by the fit's spread)")
+        widen = ("; add --prior-from-fit to widen the belief's prior by the fit's spread"
+                 if result.covariance is not None else "")
+        typer.echo(f"wrote {out} (use it as --physics {out}{widen})")
 
 
 def summary_lines(result: Calibration, *, drone: str, folds: int) -> list[str]:

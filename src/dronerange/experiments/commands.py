@@ -275,16 +275,17 @@ def report(
              "for the first UNTIL (extra short runs), e.g. 10:500; 0:0 for none.")] = "0:0",
     include: Annotated[list[Path] | None, typer.Option(
         "--include", help="Markdown sections to include (repeatable); default: the "
-                          "sensitivity section and the theorem result when they exist "
-                          "(out/experiments/sensitivity-PROFILE/sensitivity.md or "
-                          "docs/sensitivity.md; out/experiments/theorem.md or "
-                          "docs/theorem.md).")] = None,
+                          "sensitivity, theorem, explorer and fleet sections where they "
+                          "exist, each from out/experiments/ when that study ran there, "
+                          "else the committed one (docs/sensitivity.md, docs/theorem.md, "
+                          "docs/report/explorers.md, docs/report/fleet.md).")] = None,
     points: Annotated[list[Path] | None, typer.Option(
         "--points", help="Make the report from this points file alone (a points.parquet "
                          "that an earlier report wrote beside its figures): no simulation, "
                          "the plan read from the file; the sweep options are ignored. "
                          "Repeat it to merge runs of one plan for different beliefs; the "
-                         "merged file is written to ASSETS/points.parquet.")
+                         "merged file is written to ASSETS/points.parquet (replacing it, "
+                         "even when it is one of the inputs).")
                       ] = None,
 ) -> None:
     """Run the figure and the table (one sweep), then write OUT/REPORT.md with the comparison."""
@@ -354,7 +355,8 @@ def _report_from_points(points: list[Path], *, out: Path | None, report_path: Pa
     started = time.perf_counter()
     with as_typed(path="--points", parts="--points"):
         parts = [read_points(path) for path in points]
-        frame, meta = parts[0] if len(parts) == 1 else merge_points(parts)
+        frame, meta = (parts[0] if len(parts) == 1
+                       else merge_points(parts, names=[str(p) for p in points]))
     plan = plan_from_metadata(meta["plan"])
     folder = _out(out, plan.profile)
     report = report_path if report_path is not None else folder / "REPORT.md"
@@ -365,7 +367,9 @@ def _report_from_points(points: list[Path], *, out: Path | None, report_path: Pa
     points_file = points[0]
     if len(parts) > 1:  # one file holds the merged report's data from now on
         points_file = write_points(frame, assets_dir / "points.parquet", meta)
-        typer.echo(f"merged {len(parts)} points files into {points_file}")
+        replaced = [p for p in points if p.resolve() == points_file.resolve()]
+        typer.echo(f"merged {len(parts)} points files into {points_file}"
+                   + (" (it was one of them: from now on give it alone)" if replaced else ""))
     written = report_from_points(
         frame, meta, report_path=report, formats=formats, assets=assets_dir,
         sections=include if include else default_sections(plan.profile),

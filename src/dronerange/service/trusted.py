@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from dronerange.belief import make_belief
-from dronerange.errors import StorageError
+from dronerange.errors import DroneRangeError, StorageError
 from dronerange.maps import load_world
 from dronerange.physics.noise import prior_scale
 from dronerange.service.quarantine import QuarantineBoard, replay
@@ -29,7 +29,11 @@ def learned_deliveries(path: Path) -> tuple[set[int], int]:
     missing = [key for key in ("map", "belief", "seed") if key not in meta]
     if missing:
         raise StorageError(f"{path}: the log's meta has no {', '.join(missing)}")
-    world = load_world(meta["map"])
+    try:
+        world = load_world(meta["map"])
+    except DroneRangeError as exc:
+        raise StorageError(f"{path}: the map the log names ({meta['map']}) cannot be "
+                           f"loaded: {exc}") from None
     belief = make_belief(meta["belief"], world.graph, prior_rng(int(meta["seed"])),
                          **prior_scale(world))
     learned: set[int] = set()

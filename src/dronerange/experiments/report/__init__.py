@@ -59,6 +59,7 @@ from dronerange.experiments.report._points import (
     plan_metadata,
     read_points,
     report_points,
+    sweep_commands,
     write_points,
 )
 from dronerange.experiments.report._prose import TEMPLATE, ReportFacts, render
@@ -204,7 +205,8 @@ def report_from_points(points: pd.DataFrame, meta: Mapping[str, Any], *,
         residual=residual_changes(final, fig_at_table, plan.table_requests),
         figures=figures, compute=dict(meta.get("compute") or {}),
         history=list(meta.get("history") or []),
-        command=str(meta.get("command", "")) if command is None else command,
+        command=" ; ".join(sweep_commands(meta)) if command is None else command,
+        sweep_commands=sweep_commands(meta),
         extra_md=included_sections(sections, report.parent),
         cities_md=str(meta.get("cities_md", "")),
         points_file=_relative(Path(points_file), report.parent) if points_file else "")

@@ -93,51 +93,81 @@ def plan_from_metadata(meta: Mapping[str, Any]) -> Plan:
 _SUMMED = ("jobs", "requests", "core_s", "cpu_s")
 
 
-def merge_points(parts: Sequence[tuple[pd.DataFrame, Mapping[str, Any]]]
-                 ) -> tuple[pd.DataFrame, dict[str, Any]]:
+def merge_points(parts: Sequence[tuple[pd.DataFrame, Mapping[str, Any]]],
+                 names: Sequence[str] | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Points files of one plan run for different beliefs, as one file's rows and metadata.
 
     A sweep of a second belief (the ``residual`` belief at the paper's size) runs on its own,
     in its own folder; merged with the first, the report compares the beliefs as if one
     sweep had run both. The plans must agree except for their beliefs, and no row may be in
-    two parts. The merged history keeps each sweep with the beliefs it ran (``beliefs``),
-    the compute totals are summed and the diagnostics united.
+    two parts (``names`` name the parts in the errors). The parts are taken in the order
+    their sweeps finished, whatever the order given, so the result does not depend on it.
+    The merged history keeps each sweep with the beliefs it ran (``beliefs``), the compute
+    totals are summed, the diagnostics united and the sweeps' commands listed.
     """
     if not parts:
         raise ParameterError("parts: no points files to merge")
+    labels = list(names) if names is not None else [f"part {i + 1}" for i in range(len(parts))]
+    order = sorted(range(len(parts)), key=lambda i: _finished(parts[i][1]))
+    parts, labels = [parts[i] for i in order], [labels[i] for i in order]
     plans = [plan_from_metadata(meta["plan"]) for _, meta in parts]
     ignored = {"beliefs", "table_beliefs"}
     first = {k: v for k, v in plan_metadata(plans[0]).items() if k not in ignored}
-    for plan in plans[1:]:
+    for label, plan in zip(labels[1:], plans[1:], strict=True):
         other = {k: v for k, v in plan_metadata(plan).items() if k not in ignored}
         differ = sorted(k for k in first.keys() | other.keys() if first.get(k) != other.get(k))
         if differ:
-            raise ParameterError(f"parts come from different plans (they differ in "
-                                 f"{', '.join(differ)}); only their beliefs may differ")
+            shown = "; ".join(f"{k}: {_short(first.get(k))} in {labels[0]}, "
+                              f"{_short(other.get(k))} in {label}" for k in differ[:3])
+            raise ParameterError(f"parts come from different plans ({shown}); only their "
+                                 "beliefs may differ")
+    frame = pd.concat([f.assign(_part=i) for i, (f, _) in enumerate(parts)],
+                      ignore_index=True)
+    clash = frame[frame[list(KEYS)].duplicated(keep=False)]
+    if len(clash):
+        row = clash.iloc[0]
+        both = sorted(set(clash[(clash[list(KEYS)] == row[list(KEYS)]).all(axis=1)]["_part"]))
+        raise ParameterError(
+            f"parts: {labels[both[0]]} and {labels[both[1]]} both hold rows of belief "
+            f"{row['belief']} (e.g. {row['map']}, seed {row['seed']}, {row['strategy']}, "
+            f"alpha {row['alpha']:g}, after {row['requests']} requests); merge files of "
+            "different beliefs (a file merged before already holds them: give it alone)")
+    frame = frame.drop(columns="_part").sort_values(list(KEYS)).reset_index(drop=True)
     beliefs = _union(p.beliefs for p in plans)
     table = _union(p.beliefs if p.table_beliefs is None else p.table_beliefs for p in plans)
     plan = dataclasses.replace(plans[0], beliefs=beliefs, table_beliefs=table)
-    frame = pd.concat([f for f, _ in parts], ignore_index=True)
-    if frame[list(KEYS)].duplicated().any():
-        raise ParameterError("parts: two points files hold a row for the same (map, seed, "
-                             "strategy, belief, alpha, requests); merge files of "
-                             "different beliefs")
-    frame = frame.sort_values(list(KEYS)).reset_index(drop=True)
     history = [{"beliefs": ", ".join(p.beliefs), **entry}
                for p, (_, meta) in zip(plans, parts, strict=True)
                for entry in meta.get("history") or []]
     computes = [meta.get("compute") or {} for _, meta in parts]
     compute = ({k: sum(c.get(k, 0) for c in computes) for k in _SUMMED}
                if all(computes) else {})
-    meta = {**{k: v for k, v in parts[0][1].items() if k != "folder"},
-            "plan": plan_metadata(plan), "history": history,
-            "compute": compute,
-            "command": " ; ".join(str(m.get("command", "")) for _, m in parts),
+    meta = {**{k: v for k, v in parts[0][1].items() if k not in ("folder", "command")},
+            "plan": plan_metadata(plan), "history": history, "compute": compute,
+            "commands": [c for _, m in parts for c in sweep_commands(m)],
             "folders": [str(d) for _, m in parts
                         for d in m.get("folders") or [m.get("folder", "")]],
             "diagnostics": {k: v for _, m in parts
                             for k, v in (m.get("diagnostics") or {}).items()}}
     return frame.astype(_TYPES), meta
+
+
+def sweep_commands(meta: Mapping[str, Any]) -> list[str]:
+    """The commands of the sweeps behind a points file (several once merged)."""
+    if meta.get("commands"):
+        return [str(c) for c in meta["commands"]]
+    return [str(meta["command"])] if meta.get("command") else []
+
+
+def _finished(meta: Mapping[str, Any]) -> str:
+    """When a part's first sweep finished (ISO text sorts as time; none: first)."""
+    return min((str(e.get("finished_utc", "")) for e in meta.get("history") or []),
+               default="")
+
+
+def _short(value: Any) -> str:
+    text = ", ".join(map(str, value)) if isinstance(value, list) else str(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _union(groups: Iterable[Sequence[str]]) -> tuple[str, ...]:
@@ -161,7 +191,8 @@ def read_points(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
 
     path = Path(path)
     if not path.is_file():
-        raise ParameterError(f"path {path}: no such file (a points.parquet written by "
+        what = "a folder, not a file" if path.is_dir() else "no such file"
+        raise ParameterError(f"path {path}: {what} (a points.parquet written by "
                              "`dronerange reproduce report`)")
     try:
         frame = pd.read_parquet(path)
@@ -186,4 +217,5 @@ def read_points(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
 
 
 __all__ = ["KEYS", "POINTS_COLUMNS", "SCHEMA_VERSION", "as_sweep_points", "merge_points",
-           "plan_from_metadata", "plan_metadata", "read_points", "report_points", "write_points"]
+           "plan_from_metadata", "plan_metadata", "read_points", "report_points",
+           "sweep_commands", "write_points"]

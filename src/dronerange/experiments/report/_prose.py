@@ -85,6 +85,7 @@ class ReportFacts:
     compute: Mapping[str, Any]
     history: Sequence[Mapping[str, Any]] = field(default_factory=list)
     command: str = ""
+    sweep_commands: Sequence[str] = ()  # the sweeps behind the points (several once merged)
     extra_md: str = ""  # sections from other commands (sensitivity, theorem), verbatim
     cities_md: str = ""  # the city extracts against the paper's squares
     points_file: str = ""  # the report's data, relative to the report
@@ -259,16 +260,23 @@ def _files_md(f: ReportFacts) -> str:
         f"* Raw tidy results: {raw} (one row per run x evaluated request; not in git); "
         f"per-job files in {jobs}.",
         f"* Aggregates: {aggregates}.",
-        f"* Regenerate: `dronerange reproduce report --profile {profile}` (finished jobs are "
-        "reused; see docs/experiments.md)."])
+        f"* Regenerate: this report from its points file, `dronerange reproduce report "
+        f"--points {f.points_file or 'FILE'}`; its sweeps, "
+        + "; ".join(f"`{c}`" for c in (f.sweep_commands
+                                       or [f"dronerange reproduce report --profile {profile}"]))
+        + " (finished jobs in their folders are reused; see docs/experiments.md)."])
 
 
 def render(f: ReportFacts) -> str:
     """The report's Markdown from the computed facts."""
     plan = f.plan
     runs = len(plan.maps) * len(plan.seeds)
+    paper_counts = (plan.figure_requests, plan.table_requests) == (5000, 2000)
+    counts = ("the paper's request counts" if paper_counts else
+              f"{plan.figure_requests} and {plan.table_requests} requests a run against the "
+              "paper's 5000 and 2000")
     size_note = (" — a reduced version of the paper's experiments (fewer maps and seeds than "
-                 "the paper's 600 runs a point; the paper's request counts)."
+                 f"the paper's 600 runs a point; {counts})."
                  if plan.profile != "paper" else
                  f" — the paper's size: {len(plan.maps)} maps x {len(plan.seeds)} seeds = "
                  f"{runs} runs a point (the paper averages 600 numbers a point), the paper's "
