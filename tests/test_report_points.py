@@ -340,3 +340,20 @@ def test_reproduce_report_merges_points_files_cli(tmp_path: Path) -> None:
     assert bad.returncode == 2 and last.startswith("error: --points: ")
     assert f"{FIXTURE} and {paths[0]} both hold rows of belief paper" in last
     assert "Traceback" not in bad.stderr
+
+
+def test_the_summary_counts_every_pooled_claim_once() -> None:
+    from dronerange.experiments.report._checks import summary_md
+
+    frame, meta = read_points(FIXTURE)
+    plan = plan_from_metadata(meta["plan"])
+    sp = frame.rename(columns={"requests": "requests_done"})
+    claims = {b: all_claims(sp[sp["belief"] == b], b, figure_requests=plan.figure_requests,
+                            table_requests=plan.table_requests) for b in plan.beliefs}
+    pooled = [c for cs in claims.values() for c in cs if "pooled" in c.verdicts]
+    text = summary_md(claims)
+    held, failed = map(int, re.search(r"(\d+) hold here and (\d+) do not", text).groups())
+    untestable = re.search(r"\((\d+) cannot be tested at this size\)", text)
+    left = int(untestable.group(1)) if untestable else 0
+    assert held + failed + left == len(pooled)
+    assert left == sum(not c.verdicts["pooled"].testable for c in pooled)

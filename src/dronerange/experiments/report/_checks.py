@@ -155,10 +155,13 @@ def summary_md(claims: Mapping[str, Sequence[Claim]]) -> str:
               if POOLED in c.verdicts and c.verdicts[POOLED].testable]
     held = [f"{c.claim} ({b})" for b, c in tested if c.holds(POOLED, corrected=True)]
     failed = [f"{c.claim} ({b})" for b, c in tested if not c.holds(POOLED, corrected=True)]
+    untestable = sum(1 for cs in claims.values() for c in cs
+                     if POOLED in c.verdicts and not c.verdicts[POOLED].testable)
     out = [f"Of the paper's claims tested below, pooled over the map families (weighted "
            f"equally) and after {CORRECTION}'s correction, {len(held)} hold here and "
-           f"{len(failed)} do not; the per-family verdicts are in *The paper's claims, per "
-           "map family*."]
+           f"{len(failed)} do not"
+           + (f" ({untestable} cannot be tested at this size)" if untestable else "")
+           + "; the per-family verdicts are in *The paper's claims, per map family*."]
     if held:
         out.append("\n**Hold:** " + "; ".join(held) + ".")
     if failed:
