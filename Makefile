@@ -26,7 +26,7 @@ LOCK_EXTRAS = $(shell $(PYTHON) -c 'import tomllib; extras = tomllib.load(open("
 RL_GPU_ONLY := triton nvidia-cusolver nvidia-cuda-cccl nvidia-nvtx cuda-toolkit cuda-bindings \
 	cuda-pathfinder
 
-.PHONY: run test test-rl lint bench lock clean
+.PHONY: run test test-rl lint fuzz bench lock clean
 
 $(STAMP): $(LOCK) pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -78,6 +78,14 @@ endif
 test-rl: $(RL_STAMP)
 	$(BIN)/python -c "import torch, stable_baselines3, sb3_contrib"  # no silent skips
 	$(BIN)/pytest -q -m rl tests/test_gym_rl.py
+
+## cargo fuzz on the native core (nightly Rust and `cargo install cargo-fuzz`; not in `make
+## test`): each target for FUZZ_SECONDS, corpus kept in native/fuzz/corpus/.
+FUZZ_SECONDS ?= 120
+fuzz:
+	cd native && for target in trees csr; do \
+		PATH="$(CARGO_PATH)" cargo +nightly fuzz run $$target -- \
+			-max_total_time=$(FUZZ_SECONDS) || exit 1; done
 
 bench: $(STAMP) $(NATIVE)
 	$(BIN)/python benchmarks/bench_requests.py
