@@ -59,6 +59,7 @@ from dronerange.experiments.report._points import (
     plan_metadata,
     read_points,
     report_points,
+    result_folders,
     sweep_commands,
     write_points,
 )
@@ -197,8 +198,7 @@ def report_from_points(points: pd.DataFrame, meta: Mapping[str, Any], *,
     final = fig[fig["requests_done"] == plan.figure_requests]
     fig_at_table = with_rates(fig[fig["requests_done"] == plan.table_requests])
     facts = ReportFacts(
-        plan=plan, folders=[str(d) for d in meta.get("folders") or [meta.get("folder", "")]],
-        curves=curves, values=values,
+        plan=plan, folders=result_folders(meta), curves=curves, values=values,
         claims=claims, families=families_of(sp),
         context=reason_context(diagnostics, values),
         diagnostic_md=_diagnostic_md(plan, diagnostics) if diagnostics else "",

@@ -145,8 +145,7 @@ def merge_points(parts: Sequence[tuple[pd.DataFrame, Mapping[str, Any]]],
     meta = {**{k: v for k, v in parts[0][1].items() if k not in ("folder", "command")},
             "plan": plan_metadata(plan), "history": history, "compute": compute,
             "commands": [c for _, m in parts for c in sweep_commands(m)],
-            "folders": [str(d) for _, m in parts
-                        for d in m.get("folders") or [m.get("folder", "")]],
+            "folders": [d for _, m in parts for d in result_folders(m)],
             "diagnostics": {k: v for _, m in parts
                             for k, v in (m.get("diagnostics") or {}).items()}}
     return frame.astype(_TYPES), meta
@@ -157,6 +156,11 @@ def sweep_commands(meta: Mapping[str, Any]) -> list[str]:
     if meta.get("commands"):
         return [str(c) for c in meta["commands"]]
     return [str(meta["command"])] if meta.get("command") else []
+
+
+def result_folders(meta: Mapping[str, Any]) -> list[str]:
+    """The results folders of the sweeps behind a points file (several once merged)."""
+    return [str(d) for d in meta.get("folders") or [meta.get("folder", "")]]
 
 
 def _finished(meta: Mapping[str, Any]) -> str:
@@ -218,4 +222,4 @@ def read_points(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
 
 __all__ = ["KEYS", "POINTS_COLUMNS", "SCHEMA_VERSION", "as_sweep_points", "merge_points",
            "plan_from_metadata", "plan_metadata", "read_points", "report_points",
-           "sweep_commands", "write_points"]
+           "result_folders", "sweep_commands", "write_points"]
